@@ -1,0 +1,90 @@
+"""Modelica -> FMI 2.0 FMU (Co-Simulation and Model Exchange), without a Modelica tool.
+
+The route (see ``../shared/design/FMU-BUILD.md``): pymoca parses the model into CasADi
+expressions (:mod:`.translate`), CasADi generates C for the right-hand side (:mod:`.codegen`), a
+generic C wrapper (``c/fmu.c``) implements the FMI 2.0 API around it with an adaptive integrator
+in ``fmi2DoStep``, and :mod:`.package` compiles and zips it deterministically.
+
+Install the pinned exporter packages with ``pip install .[fmu]``; running FMUs does not need them.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import uuid
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+from .description import SOURCE_FILES, model_description
+from .package import ExportError, compile_binary, write_fmu
+from .unsupported import UnsupportedModelError
+
+__all__ = ["ExportError", "UnsupportedModelError", "ExportResult", "export_fmu", "guid_for"]
+
+EXPORTER_VERSION = "1"
+_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+
+
+@dataclass(frozen=True)
+class ExportResult:
+    path: Path
+    guid: str
+    model_name: str
+
+
+def _tool_versions() -> str:
+    import casadi
+    import pymoca
+
+    return f"pyco.export {EXPORTER_VERSION} (pymoca {pymoca.__version__}, CasADi {casadi.__version__})"
+
+
+def guid_for(texts: list[str]) -> str:
+    """A GUID derived from the generated sources, so the same model and exporter give the same GUID."""
+    digest = hashlib.sha256("\0".join(texts).encode()).digest()
+    return "{" + str(uuid.UUID(bytes=digest[:16], version=5)) + "}"
+
+
+def export_fmu(modelica_file: str | Path, output: str | Path, model: str | None = None, cc: str = "gcc") -> ExportResult:
+    """Build an FMI 2.0 FMU (ME + CS, ``binaries/linux64`` and ``sources/``) from a Modelica file.
+
+    Parameters
+    ----------
+    modelica_file:
+        The ``.mo`` file holding one flat, event-free model of Real variables.
+    output:
+        Where to write the ``.fmu``.
+    model:
+        The model's name inside the file; default: the file's stem.
+    cc:
+        The C compiler used for ``binaries/linux64``.
+
+    Raises
+    ------
+    UnsupportedModelError
+        The model uses a construct the exporter refuses; the message names it and its line.
+    ExportError
+        Compiling failed.
+    """
+    from .codegen import generate_functions, model_header
+    from .translate import translate
+
+    modelica_file = Path(modelica_file)
+    flat = translate(modelica_file, model)
+    tool = _tool_versions()
+    c_dir = resources.files(__package__) / "c"
+    sources = {name: (c_dir / name).read_text() for name in (*_HEADERS, "fmu.c")}
+    sources.update(generate_functions(flat))
+    placeholder = "{00000000-0000-0000-0000-000000000000}"
+    draft = [model_header(flat, placeholder), model_description(flat, placeholder, tool), *sorted(sources.values()), flat.source_text]
+    guid = guid_for(draft)
+    sources["model.h"] = model_header(flat, guid)
+    binary = compile_binary(sources, flat.name, SOURCE_FILES, cc=cc)
+    entries = {f"sources/{name}": text.encode() for name, text in sources.items()}
+    entries[f"sources/{modelica_file.name}"] = flat.source_text.encode()
+    entries["modelDescription.xml"] = model_description(flat, guid, tool).encode()
+    entries[f"binaries/linux64/{flat.name}.so"] = binary
+    output = Path(output)
+    write_fmu(output, entries)
+    return ExportResult(output, guid, flat.name)

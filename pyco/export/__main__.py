@@ -1,0 +1,32 @@
+"""``python -m pyco.export MODEL.mo [-o OUT.fmu] [--model NAME]``: build an FMU from Modelica."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from . import ExportError, UnsupportedModelError, export_fmu
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m pyco.export", description=__doc__)
+    parser.add_argument("modelica_file", type=Path, nargs="+", help="one or more .mo files, one model each")
+    parser.add_argument("-o", "--output-dir", type=Path, default=Path("fmus"), help="where the .fmu files go")
+    parser.add_argument("--model", help="model name inside the file (default: the file's stem; one file only)")
+    args = parser.parse_args(argv)
+    if args.model and len(args.modelica_file) > 1:
+        parser.error("--model needs exactly one file")
+    for mo in args.modelica_file:
+        name = args.model or mo.stem
+        try:
+            result = export_fmu(mo, args.output_dir / f"{name}.fmu", model=name)
+        except (UnsupportedModelError, ExportError, FileNotFoundError) as exc:
+            print(f"error: {mo}: {exc}", file=sys.stderr)
+            return 1
+        print(f"{result.path}  {result.guid}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

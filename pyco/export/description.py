@@ -1,0 +1,112 @@
+"""modelDescription.xml for an FMU built by pyco.export (FMI 2.0, ME and CS in one archive)."""
+
+from __future__ import annotations
+
+from xml.sax.saxutils import quoteattr
+
+from .translate import FlatModel
+
+__all__ = ["SOURCE_FILES", "model_description"]
+
+# compiled in this order by `make fmu` and by fmpy's compile_platform_binary
+SOURCE_FILES = ("fmu.c", "model_functions.c")
+
+
+def _attrs(**kw) -> str:
+    return " ".join(f"{k}={quoteattr(str(v))}" for k, v in kw.items() if v is not None)
+
+
+def model_description(model: FlatModel, guid: str, generation_tool: str) -> str:
+    """Render the complete model description.
+
+    Parameters
+    ----------
+    model:
+        The translated model; its variables are listed in value-reference order.
+    guid:
+        The GUID, also compiled into the binary (fmi2Instantiate checks it).
+    generation_tool:
+        Text for the ``generationTool`` attribute, naming the exporter and its pinned versions.
+    """
+    variables = model.variables
+    index = {v.name: i + 1 for i, v in enumerate(variables)}  # FMI indices are 1-based
+    units = sorted({v.unit for v in variables if v.unit})
+    sources = "".join(f'\n      <File name="{name}"/>' for name in SOURCE_FILES)
+    exp = model.experiment
+
+    lines = [
+        '<?xml version="1.0" encoding="UTF-8"?>',
+        "<fmiModelDescription "
+        + _attrs(
+            fmiVersion="2.0",
+            modelName=model.name,
+            guid=guid,
+            description=model.description or None,
+            generationTool=generation_tool,
+            variableNamingConvention="structured",
+            numberOfEventIndicators=0,
+        )
+        + ">",
+        f'  <ModelExchange {_attrs(modelIdentifier=model.name, canGetAndSetFMUstate="true", canSerializeFMUstate="true", canNotUseMemoryManagementFunctions="true")}>',
+        f"    <SourceFiles>{sources}\n    </SourceFiles>",
+        "  </ModelExchange>",
+        f'  <CoSimulation {_attrs(modelIdentifier=model.name, canHandleVariableCommunicationStepSize="true", canGetAndSetFMUstate="true", canSerializeFMUstate="true", canNotUseMemoryManagementFunctions="true")}>',
+        f"    <SourceFiles>{sources}\n    </SourceFiles>",
+        "  </CoSimulation>",
+    ]
+    if units:
+        lines.append("  <UnitDefinitions>")
+        lines += [f"    <Unit name={quoteattr(u)}/>" for u in units]
+        lines.append("  </UnitDefinitions>")
+    lines += [
+        "  <LogCategories>",
+        '    <Category name="logStatusError" description="Errors, with the reason"/>',
+        "  </LogCategories>",
+        "  <DefaultExperiment "
+        + _attrs(startTime=repr(exp.start_time), stopTime=repr(exp.stop_time), tolerance=repr(exp.tolerance),
+                 stepSize=repr(exp.step_size) if exp.step_size else None)
+        + "/>",
+        "  <ModelVariables>",
+    ]
+    state_index = {f"der({v.name})": index[v.name] for v in model.states}
+    for vr, var in enumerate(variables):
+        if var.causality in ("parameter",):
+            initial = "exact"
+        elif var.causality == "input":
+            initial = None
+        else:
+            initial = "calculated"
+        attrs = _attrs(
+            name=var.name,
+            valueReference=vr,
+            description=var.description or None,
+            causality=var.causality,
+            variability=var.variability,
+            initial=initial,
+        )
+        real = _attrs(
+            unit=var.unit,
+            derivative=state_index.get(var.name),
+            start=repr(var.start) if var.start is not None and var.causality in ("parameter", "input") else None,
+        )
+        lines.append(f"    <!-- {vr + 1} -->")
+        lines.append(f"    <ScalarVariable {attrs}>")
+        lines.append(f"      <Real {real}/>" if real else "      <Real/>")
+        lines.append("    </ScalarVariable>")
+    lines.append("  </ModelVariables>")
+
+    outputs = [index[v.name] for v in variables if v.causality == "output"]
+    derivatives = [index[v.name] for v in model.derivatives]
+    initial_unknowns = sorted(
+        {*outputs, *derivatives, *(index[v.name] for v in model.derived),
+         *(index[v.name] for v in model.states)}
+    )
+    lines.append("  <ModelStructure>")
+    for tag, items in (("Outputs", outputs), ("Derivatives", derivatives), ("InitialUnknowns", initial_unknowns)):
+        if items:
+            lines.append(f"    <{tag}>")
+            lines += [f'      <Unknown index="{i}"/>' for i in items]
+            lines.append(f"    </{tag}>")
+    lines.append("  </ModelStructure>")
+    lines.append("</fmiModelDescription>")
+    return "\n".join(lines) + "\n"
