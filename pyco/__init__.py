@@ -1,0 +1,20 @@
+"""pyco: co-simulation of FMI 2.0 plant FMUs with Python blocks, and controller tuning studies.
+
+The public API, re-exported::
+
+    from pyco import Plant, Master, RunSettings, run_many
+"""
+
+from .blocks import Block, BlockContractError, Constant, Gain, Schedule, SineBurst, StateFeedback, Step
+from .fmi import FMUError, FMUFormatError, UnknownVariableError
+from .master import AlgebraicLoopError, Master, RunSettings, SettingsError, WiringError
+from .plant import Plant, PlantConfigError, PlantRoles
+from .result import Result, Status, plot_results
+
+__all__ = [
+    "Block", "BlockContractError", "Constant", "Gain", "Schedule", "SineBurst", "StateFeedback", "Step",
+    "FMUError", "FMUFormatError", "UnknownVariableError",
+    "AlgebraicLoopError", "Master", "RunSettings", "SettingsError", "WiringError",
+    "Plant", "PlantConfigError", "PlantRoles",
+    "Result", "Status", "plot_results",
+]

@@ -48,3 +48,28 @@ def pendulum_rhs(x, tau: float, p: dict) -> np.ndarray:
 
 
 PENDULUM_PARAMS = dict(m=0.5, l=0.3, b=0.02, g=9.81)
+
+
+def zoh_closed_loop(rhs, control, x0, step: float, n: int, params=lambda t: None, z0=()):
+    """Sampled closed loop written independently of pyco: at each t_k the controller sees x(t_k)
+    (and its own states z_k), its output is held over [t_k, t_k + step] while scipy integrates the
+    plant, and its states advance by one Euler step.
+
+    ``rhs(x, u, p)`` is the plant, ``control(t, x, z, p) -> (u, dz)``, ``params(t)`` the plant
+    parameters in force on the interval starting at ``t``.  Returns the states at t_0..t_n
+    (rows) and the controls u_0..u_n.
+    """
+    xs = [np.asarray(x0, float)]
+    us = []
+    z = np.asarray(z0, float)
+    for k in range(n + 1):
+        t = k * step
+        p = params(t)
+        u, dz = control(t, xs[-1], z, p)
+        us.append(u)
+        if k == n:
+            break
+        sol = solve_ivp(lambda _t, x: rhs(x, u, p), (t, t + step), xs[-1], method="DOP853", rtol=1e-12, atol=1e-14)
+        xs.append(sol.y[:, -1])
+        z = z + step * np.asarray(dz, float)
+    return np.array(xs), np.array(us)

@@ -1,0 +1,369 @@
+"""A thin FMI 2.0 Co-Simulation layer over fmpy: open, instantiate, reset, set/get, step.
+
+This is the only module that talks to fmpy and ctypes.  It maps one-to-one onto the FMI calls the
+master needs and adds two things fmpy leaves to the caller:
+
+* **checks with clear messages** when an FMU is opened: missing file, not a zip archive, no model
+  description, FMI 1.0 / 3.0, Model Exchange only, no binary for this platform (with the way out
+  when the FMU carries ``sources/``);
+* **a fast path** (:class:`Stepper`): the FMI functions bound once as raw ctypes pointers with
+  preallocated arrays, which is what makes a Python co-simulation loop cost little more than the
+  FMU itself (``../shared/design/PERF-NOTES.md``: declaring ``argtypes`` costs ~20 % per call).
+
+Every FMI error raises :class:`FMUError` carrying the messages the FMU logged.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import difflib
+import shutil
+import tempfile
+import zipfile
+from collections import deque
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import fmpy
+from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+
+__all__ = [
+    "FMUError",
+    "FMUFormatError",
+    "UnknownVariableError",
+    "Variable",
+    "FMU",
+    "Instance",
+    "Stepper",
+]
+
+_STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
+
+
+class FMUFormatError(ValueError):
+    """The file is not an FMU pyco can run (missing, corrupt, wrong FMI version or kind, no binary)."""
+
+
+class UnknownVariableError(KeyError):
+    """A variable name the FMU does not have; the message lists the ones it has."""
+
+    def __str__(self) -> str:  # KeyError would quote the whole message
+        return str(self.args[0])
+
+
+class FMUError(RuntimeError):
+    """An FMI call returned an error status; ``log`` holds the FMU's own messages."""
+
+    def __init__(self, call: str, status: int, log: Sequence[str] = ()):
+        self.call = call
+        self.status = status
+        self.log = list(log)
+        detail = ("; FMU log: " + " | ".join(self.log[-5:])) if self.log else ""
+        super().__init__(f"{call} returned {_STATUS.get(status, status)}{detail}")
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One scalar variable of the model description."""
+
+    name: str
+    value_reference: int
+    type: str
+    causality: str
+    variability: str
+    unit: str | None
+    start: float | str | None
+    description: str | None
+
+
+def _unknown(names: Sequence[str], known: Sequence[str], what: str, fmu: str) -> UnknownVariableError:
+    bad = ", ".join(repr(n) for n in names)
+    hints = []
+    for n in names:
+        close = difflib.get_close_matches(n, known, n=3)
+        if close:
+            hints.append(f"{n!r}: did you mean {', '.join(close)}?")
+    listing = ", ".join(known)
+    return UnknownVariableError(
+        f"{fmu} has no {what} named {bad}. " + (" ".join(hints) + " " if hints else "") + f"It has: {listing}"
+    )
+
+
+def _fmi_version(path: Path) -> str:
+    """The ``fmiVersion`` attribute, read before fmpy parses the rest (FMI 1.0 and 3.0 differ)."""
+    import xml.etree.ElementTree as ET
+
+    try:
+        if path.is_dir():
+            root = ET.parse(path / "modelDescription.xml").getroot()
+        else:
+            with zipfile.ZipFile(path) as zf, zf.open("modelDescription.xml") as f:
+                root = ET.parse(f).getroot()
+    except (ET.ParseError, KeyError, OSError) as exc:
+        raise FMUFormatError(f"{path}: cannot read modelDescription.xml: {exc}") from exc
+    return root.get("fmiVersion", "")
+
+
+class FMU:
+    """An FMI 2.0 Co-Simulation FMU on disk: checked, extracted once, its variables indexed.
+
+    Parameters
+    ----------
+    path:
+        The ``.fmu`` file (or a directory holding an extracted FMU).
+    compile_sources:
+        When the FMU has no binary for this platform but carries ``sources/``, build one with
+        fmpy's ``build_platform_binary`` (needs cmake and a C compiler) instead of failing.
+    """
+
+    def __init__(self, path: str | Path, compile_sources: bool = False):
+        self.path = Path(path)
+        if not self.path.exists():
+            raise FMUFormatError(f"{self.path}: no such file")
+        self._tmp: str | None = None
+        if self.path.is_dir():
+            self.unzip_dir = self.path
+        else:
+            if not zipfile.is_zipfile(self.path):
+                raise FMUFormatError(f"{self.path} is not an FMU: it is not a zip archive")
+            with zipfile.ZipFile(self.path) as zf:
+                names = set(zf.namelist())
+                bad = zf.testzip()
+            if bad is not None:
+                raise FMUFormatError(f"{self.path} is corrupt: {bad} fails its checksum")
+            if "modelDescription.xml" not in names:
+                raise FMUFormatError(f"{self.path} is not an FMU: it has no modelDescription.xml")
+        version = _fmi_version(self.path)
+        if version.startswith("1."):
+            raise FMUFormatError(
+                f"{self.path} is an FMI {version} FMU; pyco runs FMI 2.0 Co-Simulation FMUs: "
+                "re-export the model as FMI 2.0"
+            )
+        if version.startswith("3."):
+            raise FMUFormatError(
+                f"{self.path} is an FMI {version} FMU; pyco runs FMI 2.0 Co-Simulation FMUs "
+                "(FMI 3.0 is not supported yet): re-export the model as FMI 2.0 Co-Simulation"
+            )
+        try:
+            md = fmpy.read_model_description(str(self.path), validate=False)
+        except Exception as exc:  # fmpy raises plain Exceptions for malformed XML
+            raise FMUFormatError(f"{self.path}: cannot read modelDescription.xml: {exc}") from exc
+        if md.coSimulation is None:
+            raise FMUFormatError(
+                f"{self.path} is a Model Exchange FMU only; pyco needs Co-Simulation: re-export it "
+                "with a Co-Simulation interface (OpenModelica: fmuType=\"cs\" or \"me_cs\"; "
+                "pyco.export always writes both)"
+            )
+        self.model_description = md
+        self.model_identifier: str = md.coSimulation.modelIdentifier
+        self.guid: str = md.guid
+        platforms = fmpy.supported_platforms(str(self.path))
+        if fmpy.platform not in platforms:
+            if "c-code" in platforms and compile_sources:
+                self._extract()
+                from fmpy.build import build_platform_binary
+
+                build = Path(tempfile.mkdtemp(prefix="pyco-build-"))
+                try:
+                    build_platform_binary(self.unzip_dir, build_dir=build)
+                finally:
+                    shutil.rmtree(build, ignore_errors=True)
+            elif "c-code" in platforms:
+                raise FMUFormatError(
+                    f"{self.path} has no binary for {fmpy.platform} (it has: "
+                    f"{', '.join(p for p in platforms if p != 'c-code') or 'none'}), but it carries "
+                    "sources/: open it with compile_sources=True (CLI: --compile) to build one"
+                )
+            else:
+                raise FMUFormatError(
+                    f"{self.path} has no binary for {fmpy.platform} and no sources to build one "
+                    f"(it has: {', '.join(platforms) or 'none'})"
+                )
+        self.variables: dict[str, Variable] = {
+            v.name: Variable(v.name, v.valueReference, v.type, v.causality, v.variability,
+                             v.unit if hasattr(v, "unit") else None, v.start, v.description)
+            for v in md.modelVariables
+        }
+        if not self.path.is_dir() and self._tmp is None:
+            self._extract()
+
+    def _extract(self) -> None:
+        if self._tmp is None and not self.path.is_dir():
+            self._tmp = tempfile.mkdtemp(prefix=f"pyco-{self.path.stem}-")
+            fmpy.extract(str(self.path), unzipdir=self._tmp)
+            self.unzip_dir = Path(self._tmp)
+
+    # -- names ---------------------------------------------------------------------------------
+
+    def variable(self, name: str, *, causality: Sequence[str] | None = None, what: str = "variable") -> Variable:
+        """Look a variable up by name, optionally requiring one of ``causality``."""
+        return self.lookup([name], causality=causality, what=what)[0]
+
+    def lookup(self, names: Sequence[str], *, causality: Sequence[str] | None = None,
+               what: str = "variable") -> list[Variable]:
+        """Variables for ``names``; unknown names raise one error listing what the FMU has."""
+        pool = [v for v in self.variables.values() if causality is None or v.causality in causality]
+        known = {v.name: v for v in pool}
+        missing = [n for n in names if n not in known]
+        if missing:
+            raise _unknown(missing, list(known), what, self.path.name)
+        return [known[n] for n in names]
+
+    @property
+    def default_experiment(self):
+        return self.model_description.defaultExperiment
+
+    def instantiate(self, name: str = "pyco") -> "Instance":
+        """Load the binary and create one instance (reuse it across runs with :meth:`Instance.reset`)."""
+        return Instance(self, name)
+
+    def close(self) -> None:
+        if self._tmp is not None:
+            shutil.rmtree(self._tmp, ignore_errors=True)
+            self._tmp = None
+
+    def __enter__(self) -> "FMU":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        return f"FMU({str(self.path)!r}, model={self.model_description.modelName!r})"
+
+
+class Instance:
+    """One instantiated co-simulation slave; the FMI calls, each raising :class:`FMUError` on failure."""
+
+    def __init__(self, fmu: FMU, name: str = "pyco"):
+        self.fmu = fmu
+        self.log: deque[str] = deque(maxlen=200)
+        self._slave = FMU2Slave(guid=fmu.guid, unzipDirectory=str(fmu.unzip_dir),
+                                modelIdentifier=fmu.model_identifier, instanceName=name)
+        self._callbacks = fmi2CallbackFunctions()
+        # The message arrives unformatted when an FMU passes printf arguments (ctypes cannot read
+        # C varargs). fmpy's addLoggerProxy would format it, but it keeps one global slot for the
+        # Python logger, so with two instances alive it calls the wrong (or a freed) callback.
+        # pyco.export's FMUs pass the finished message.
+        self._callbacks.logger = fmi2CallbackLoggerTYPE(self._on_log)
+        try:
+            self._slave.instantiate(callbacks=self._callbacks)
+        except Exception as exc:
+            raise FMUError("fmi2Instantiate", 3, self.log) from exc
+        self._component = self._slave.component
+        self._lib = self._slave.dll
+
+    def _on_log(self, env, instance, status, category, message):
+        text = message.decode(errors="replace") if isinstance(message, bytes) else str(message)
+        cat = category.decode(errors="replace") if isinstance(category, bytes) else str(category)
+        self.log.append(f"[{_STATUS.get(status, status)}] {cat}: {text}")
+
+    def _check(self, call: str, status: int) -> None:
+        if status > 1:
+            raise FMUError(call, status, self.log)
+
+    def _call(self, name: str, fn, *args):
+        try:
+            return fn(*args)
+        except Exception as exc:  # fmpy raises on non-OK status
+            status = getattr(exc, "status", 3)
+            raise FMUError(name, status, self.log) from exc
+
+    def setup_experiment(self, start_time: float = 0.0, tolerance: float | None = None,
+                         stop_time: float | None = None) -> None:
+        self._call("fmi2SetupExperiment", self._slave.setupExperiment, tolerance, start_time, stop_time)
+
+    def enter_initialization_mode(self) -> None:
+        self._call("fmi2EnterInitializationMode", self._slave.enterInitializationMode)
+
+    def exit_initialization_mode(self) -> None:
+        self._call("fmi2ExitInitializationMode", self._slave.exitInitializationMode)
+
+    def reset(self) -> None:
+        self.log.clear()
+        self._call("fmi2Reset", self._slave.reset)
+
+    def set_real(self, vrs: Sequence[int], values: Sequence[float]) -> None:
+        self._call("fmi2SetReal", self._slave.setReal, list(vrs), [float(v) for v in values])
+
+    def get_real(self, vrs: Sequence[int]) -> list[float]:
+        return self._call("fmi2GetReal", self._slave.getReal, list(vrs))
+
+    def do_step(self, t: float, h: float) -> None:
+        self._call("fmi2DoStep", self._slave.doStep, t, h)
+
+    def get_state(self):
+        return self._call("fmi2GetFMUstate", self._slave.getFMUstate)
+
+    def set_state(self, state) -> None:
+        self._call("fmi2SetFMUstate", self._slave.setFMUstate, state)
+
+    def free_state(self, state) -> None:
+        self._call("fmi2FreeFMUstate", self._slave.freeFMUstate, state)
+
+    def stepper(self, inputs: Sequence[int], outputs: Sequence[int]) -> "Stepper":
+        """The fast path for one loop: set ``inputs``, step, get ``outputs``."""
+        return Stepper(self, inputs, outputs)
+
+    def terminate(self) -> None:
+        self._call("fmi2Terminate", self._slave.terminate)
+
+    def free(self) -> None:
+        if self._slave is not None:
+            self._slave.freeInstance()
+            self._slave = None
+
+
+class Stepper:
+    """Raw ctypes pointers and preallocated arrays for the per-step calls of one loop.
+
+    ``step(t, h, values)`` sets the inputs, calls ``fmi2DoStep`` and returns the outputs as a list
+    of floats; a failing call raises :class:`FMUError` with the FMU's log.
+    """
+
+    def __init__(self, instance: Instance, inputs: Sequence[int], outputs: Sequence[int]):
+        lib = instance._lib
+        self._instance = instance
+        self._comp = ctypes.c_void_p(instance._component)
+        # lib[name] gives a fresh pointer without fmpy's argtypes: the cheaper call form
+        self._set = lib["fmi2SetReal"]
+        self._get = lib["fmi2GetReal"]
+        self._step = lib["fmi2DoStep"]
+        for fn in (self._set, self._get, self._step):
+            fn.restype = ctypes.c_int
+        self.n_in = len(inputs)
+        self.n_out = len(outputs)
+        self._in_vr = (ctypes.c_uint * max(self.n_in, 1))(*inputs)
+        self._out_vr = (ctypes.c_uint * max(self.n_out, 1))(*outputs)
+        self._in_val = (ctypes.c_double * max(self.n_in, 1))()
+        self._out_val = (ctypes.c_double * max(self.n_out, 1))()
+        self._n_in = ctypes.c_size_t(self.n_in)
+        self._n_out = ctypes.c_size_t(self.n_out)
+        self._t = ctypes.c_double()
+        self._h = ctypes.c_double()
+        self._true = ctypes.c_int(1)
+
+    def read(self) -> list[float]:
+        status = self._get(self._comp, self._out_vr, self._n_out, self._out_val)
+        if status > 1:
+            raise FMUError("fmi2GetReal", status, self._instance.log)
+        return self._out_val[: self.n_out]
+
+    def step(self, t: float, h: float, values: Sequence[float]) -> list[float]:
+        buf = self._in_val
+        for i, v in enumerate(values):
+            buf[i] = v
+        if self.n_in:
+            status = self._set(self._comp, self._in_vr, self._n_in, buf)
+            if status > 1:
+                raise FMUError("fmi2SetReal", status, self._instance.log)
+        self._t.value = t
+        self._h.value = h
+        status = self._step(self._comp, self._t, self._h, self._true)
+        if status > 1:
+            raise FMUError("fmi2DoStep", status, self._instance.log)
+        status = self._get(self._comp, self._out_vr, self._n_out, self._out_val)
+        if status > 1:
+            raise FMUError("fmi2GetReal", status, self._instance.log)
+        return self._out_val[: self.n_out]

@@ -1,0 +1,54 @@
+"""Evaluation strategies for batches of runs, one module each, behind one interface.
+
+``run_many(specs, runner)`` takes a runner the way pymoo's problems take an evaluator: the study
+decides where runs happen, the master and the specifications stay the same.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+from ..result import Result
+from .base import PlantCache, Runner, RunSpec, execute
+from .processes import ProcessRunner
+from .serial import SerialRunner
+
+__all__ = ["RunSpec", "Runner", "SerialRunner", "ProcessRunner", "DaskRunner", "PlantCache", "execute",
+           "run_many", "make_runner"]
+
+
+def __getattr__(name: str):
+    if name == "DaskRunner":  # dask is an optional extra
+        from .dask import DaskRunner
+
+        return DaskRunner
+    raise AttributeError(name)
+
+
+def make_runner(workers: int = 1, scheduler: str | None = None) -> Runner:
+    """The runner a command line asks for: ``--scheduler`` (Dask), ``--workers N`` (processes), else serial."""
+    if scheduler:
+        from .dask import DaskRunner
+
+        return DaskRunner(address=scheduler)
+    if workers and workers > 1:
+        return ProcessRunner(workers=workers)
+    return SerialRunner()
+
+
+def run_many(specs: Sequence[RunSpec], runner: Runner | None = None, progress: bool | None = None) -> list[Result]:
+    """Run a batch of specifications; results in the same order.
+
+    Parameters
+    ----------
+    specs:
+        The runs.
+    runner:
+        Where to run them (default: a :class:`SerialRunner`, closed afterwards).
+    progress:
+        Show a progress bar (default: for batches of more than one run).
+    """
+    if runner is None:
+        with SerialRunner() as serial:
+            return serial.run(specs, progress)
+    return runner.run(specs, progress)

@@ -1,0 +1,115 @@
+"""What every runner shares: the run specification, the per-worker plant cache, one execution.
+
+A runner only decides *where* :func:`execute` runs (this process, local worker processes, a Dask
+cluster); results come back in the order of the specifications.
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import pandas as pd
+
+from ..blocks.base import Block
+from ..master import Master, RunSettings
+from ..plant import Plant
+from ..result import Result, Status
+
+__all__ = ["RunSpec", "PlantCache", "execute", "failed", "Runner", "progress_bar"]
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One closed-loop run, self-contained and picklable.
+
+    Parameters
+    ----------
+    plant:
+        Path of the plant's ``.fmu`` (roles from the ``.toml`` beside it) or ``.toml``.
+    blocks:
+        The blocks of this run (picklable objects: no lambdas).
+    settings:
+        :class:`~pyco.master.RunSettings`.
+    tag:
+        Returned unchanged in ``Result.tag`` (e.g. the index of an individual).
+    reduce:
+        A picklable function of the :class:`~pyco.result.Result`, applied where the run happens;
+        its value goes to ``Result.summary`` and the recorded data is dropped unless
+        ``keep_data``, so a study ships metrics back, not time series.
+    keep_data:
+        Keep ``Result.data`` even when ``reduce`` is given.
+    """
+
+    plant: str | Path
+    blocks: Sequence[Block] = ()
+    settings: RunSettings = field(default_factory=RunSettings)
+    tag: Any = None
+    reduce: Callable[[Result], Any] | None = None
+    keep_data: bool = False
+
+
+class PlantCache:
+    """Plants opened once per worker: the FMU is extracted and instantiated on first use only."""
+
+    def __init__(self) -> None:
+        self._plants: dict[str, Plant] = {}
+
+    def get(self, path: str | Path) -> Plant:
+        key = str(Path(path).resolve())
+        plant = self._plants.get(key)
+        if plant is None:
+            plant = self._plants[key] = Plant(key)
+        return plant
+
+    def close(self) -> None:
+        for plant in self._plants.values():
+            plant.close()
+        self._plants.clear()
+
+
+def execute(spec: RunSpec, cache: PlantCache) -> Result:
+    """Run one specification on a cached plant (configuration errors raise; failing runs do not)."""
+    master = Master(cache.get(spec.plant), spec.blocks)
+    result = master.run(spec.settings, tag=spec.tag)
+    if spec.reduce is not None:
+        result.summary = spec.reduce(result)
+        if not spec.keep_data:
+            result.data = result.data.iloc[0:0]
+    return result
+
+
+def failed(spec: RunSpec, message: str) -> Result:
+    """The result of a run that could not be carried out (its worker died, say)."""
+    result = Result(status=Status.FMU_ERROR, stop_time=spec.settings.start_time, data=pd.DataFrame({"time": []}),
+                    message=message, step=spec.settings.step, tag=spec.tag)
+    if spec.reduce is not None:
+        result.summary = spec.reduce(result)
+    return result
+
+
+def progress_bar(total: int, enabled: bool | None, desc: str):
+    """A tqdm bar on stderr; ``enabled=None`` shows it for batches of more than one run."""
+    from tqdm.auto import tqdm
+
+    show = (total > 1) if enabled is None else enabled
+    return tqdm(total=total, disable=not show, desc=desc, unit="run", leave=False, dynamic_ncols=True)
+
+
+class Runner(abc.ABC):
+    """Evaluates a batch of :class:`RunSpec`; results in the order of the specifications."""
+
+    @abc.abstractmethod
+    def run(self, specs: Sequence[RunSpec], progress: bool | None = None) -> list[Result]:
+        """Run every specification; a failing simulation gives a failed result, never an exception."""
+
+    def close(self) -> None:
+        """Release workers and plants."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -1,0 +1,248 @@
+"""The co-simulation master against independent references, and its refusals and stops."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from pyco import (AlgebraicLoopError, Block, Constant, Master, Plant, RunSettings, Schedule, SettingsError,
+                  StateFeedback, Status, WiringError)
+from pyco.fmi import UnknownVariableError
+from reference import DFJM_PARAMS, DFJM_X0, PENDULUM_PARAMS, dfjm_rhs, pendulum_rhs, zoh_closed_loop
+
+STATES = ["theta", "alpha", "theta_dot", "alpha_dot"]
+GAINS = [1.0, 2.0, 0.1, 0.05]
+
+
+@pytest.fixture(scope="module")
+def plant(dfjm_fmu):
+    p = Plant(dfjm_fmu)
+    yield p
+    p.close()
+
+
+def test_state_feedback_matches_scipy_zoh_reference(plant):
+    step, n = 2e-3, 1000
+    res = Master(plant, [StateFeedback(STATES, GAINS)]).run(RunSettings(stop_time=n * step, step=step))
+    assert res.ok, res.message
+    xs, us = zoh_closed_loop(lambda x, u, p: dfjm_rhs(x, u, 0.0, DFJM_PARAMS),
+                             lambda t, x, z, p: (-float(np.dot(GAINS, x)), ()), DFJM_X0, step, n)
+    assert np.abs(res.data[STATES].to_numpy() - xs).max() < 1e-6
+    assert np.abs(res.data["u"].to_numpy() - us).max() < 1e-6
+    assert res.data["time"].iloc[-1] == pytest.approx(2.0)
+    # the feedback changed the response compared to u = 0 (so the comparison means something)
+    open_loop = Master(plant, []).run(RunSettings(stop_time=n * step, step=step))
+    assert np.abs(open_loop.data["theta"].to_numpy() - xs[:, 0]).max() > 1e-3
+
+
+class IntegralAction(Block):
+    """u = -K x - ki z with z' = theta: a block with a state the master integrates."""
+
+    inputs = tuple(STATES)
+    outputs = ("u",)
+    states = ("z",)
+
+    def __init__(self, ki: float):
+        self.ki = ki
+
+    def initial_state(self):
+        return [0.01]
+
+    def _outputs(self, t, x, u):
+        return (-sum(k * v for k, v in zip(GAINS, u)) - self.ki * x[0],)
+
+    def _derivatives(self, t, x, u):
+        return (u[0],)
+
+
+def test_block_states_are_integrated_by_euler_at_the_step(plant):
+    step, n = 1e-3, 1500
+    res = Master(plant, [IntegralAction(5.0)]).run(RunSettings(stop_time=n * step, step=step))
+    assert res.ok, res.message
+
+    def control(t, x, z, p):
+        return -float(np.dot(GAINS, x)) - 5.0 * z[0], [x[0]]
+
+    xs, us = zoh_closed_loop(lambda x, u, p: dfjm_rhs(x, u, 0.0, DFJM_PARAMS), control, DFJM_X0, step, n, z0=[0.01])
+    assert np.abs(res.data[STATES].to_numpy() - xs).max() < 1e-6
+    assert np.abs(res.data["u"].to_numpy() - us).max() < 1e-6
+
+
+def test_parameter_schedule_changes_m_and_h_at_the_right_step(plant):
+    step, n = 1e-3, 1200
+    sched = Schedule({"m": [(0.0, 0.403), (0.5, 0.42315)], "h": [(0.0, 0.06), (0.5, 0.057)]})
+    res = Master(plant, [StateFeedback(STATES, GAINS), sched]).run(
+        RunSettings(stop_time=n * step, step=step, record=STATES + ["u", "m", "h", "N1"]))
+    assert res.ok, res.message
+
+    def params(t):
+        return dict(DFJM_PARAMS, m=0.42315, h=0.057) if t >= 0.5 - 1e-12 else DFJM_PARAMS
+
+    xs, _ = zoh_closed_loop(lambda x, u, p: dfjm_rhs(x, u, 0.0, p), lambda t, x, z, p: (-float(np.dot(GAINS, x)), ()),
+                            DFJM_X0, step, n, params=params)
+    assert np.abs(res.data[STATES].to_numpy() - xs).max() < 1e-8
+    m = res.data["m"].to_numpy()
+    assert m[499] == 0.403 and m[500] == 0.42315  # the change happens for the step starting at t = 0.5
+    # a change one step late is measurably different from the reference
+    late = zoh_closed_loop(lambda x, u, p: dfjm_rhs(x, u, 0.0, p), lambda t, x, z, p: (-float(np.dot(GAINS, x)), ()),
+                           DFJM_X0, step, n, params=lambda t: params(t - step))[0]
+    assert np.abs(late - xs).max() > 1e-9
+
+
+def test_plant_parameters_reach_blocks_and_follow_the_schedule(plant):
+    class Reader(Block):
+        inputs = ("m", "N3")
+        outputs = ("seen_m",)
+
+        def _outputs(self, t, x, u):
+            return (u[0],)
+
+    sched = Schedule({"m": [(0.0, 0.403), (0.2, 0.41)]})
+    res = Master(plant, [Reader(), sched]).run(RunSettings(stop_time=0.4, step=0.01, record=["seen_m", "N3"]))
+    assert res.data["seen_m"].iloc[0] == 0.403 and res.data["seen_m"].iloc[-1] == 0.41
+    assert res.data["N3"].iloc[0] == pytest.approx(49.3217, abs=1e-4)
+
+
+def test_second_plant_runs_through_the_same_api(pendulum_fmu):
+    step, n = 1e-3, 2000
+    with Master(pendulum_fmu, [StateFeedback(["phi", "omega"], [0.5, 0.05], output="tau")]) as master:
+        res = master.run(RunSettings(stop_time=n * step, step=step))
+    assert res.ok
+    xs, _ = zoh_closed_loop(lambda x, u, p: pendulum_rhs(x, u, PENDULUM_PARAMS),
+                            lambda t, x, z, p: (-0.5 * x[0] - 0.05 * x[1], ()), np.array([0.5, 0.0]), step, n)
+    assert np.abs(res.data[["phi", "omega"]].to_numpy() - xs).max() < 1e-6
+
+
+def test_runs_are_repeatable_after_reset(plant):
+    master = Master(plant, [StateFeedback(STATES, GAINS)])
+    a = master.run(RunSettings(stop_time=1.0))
+    b = master.run(RunSettings(stop_time=1.0, parameters={"m": 0.5}))
+    c = master.run(RunSettings(stop_time=1.0))
+    assert np.array_equal(a.data.to_numpy(), c.data.to_numpy())
+    assert not np.array_equal(a.data.to_numpy(), b.data.to_numpy())
+
+
+def test_initial_state_by_role(plant):
+    res = Master(plant, []).run(RunSettings(stop_time=0.01, initial_state={"theta": 0.2, "alpha": -0.1}))
+    assert res.data[["theta", "alpha"]].iloc[0].tolist() == [0.2, -0.1]
+    with pytest.raises(UnknownVariableError, match="initial-state role"):
+        Master(plant, []).run(RunSettings(stop_time=0.01, initial_state={"x": 1.0}))
+
+
+def test_decimation_and_record_selection(plant):
+    res = Master(plant, [StateFeedback(STATES, GAINS)]).run(
+        RunSettings(stop_time=1.0, step=1e-3, decimation=10, record=["theta", "u"]))
+    assert list(res.data.columns) == ["time", "theta", "u"]
+    assert len(res.data) == 101 and res.data["time"].iloc[-1] == pytest.approx(1.0)
+
+
+# -- stops -------------------------------------------------------------------------------------
+
+
+class NaNAt(Block):
+    outputs = ("u",)
+
+    def __init__(self, t_nan):
+        self.t_nan = t_nan
+
+    def _outputs(self, t, x, u):
+        return (math.nan if t >= self.t_nan else 0.0,)
+
+
+def test_nan_from_a_block_stops_the_run_and_names_it(plant):
+    res = Master(plant, [NaNAt(0.5)]).run(RunSettings(stop_time=1.0))
+    assert res.status is Status.DIVERGED
+    assert "NaNAt gave u = nan" in res.message and res.stop_time == pytest.approx(0.5)
+    assert len(res.data) == 501  # everything up to the stop is kept
+
+
+def test_output_bound_stops_a_diverging_run(plant):
+    # g = +9.81 with positive feedback: the link falls over
+    res = Master(plant, [StateFeedback(STATES, [-5, -5, 0, 0])]).run(
+        RunSettings(stop_time=15.0, parameters={"g": 9.81}, bound=10.0))
+    assert res.status is Status.DIVERGED and "left the bound" in res.message
+    assert 0 < res.stop_time < 15.0
+
+
+def test_fmu_error_carries_the_fmu_log(plant):
+    res = Master(plant, [Constant("u", 1.0)]).run(RunSettings(stop_time=1.0, parameters={"J_eq": 1e-300}))
+    assert res.status is Status.FMU_ERROR
+    assert "fmi2DoStep" in res.message and "non-finite" in res.message
+    # the plant recovers for the next run
+    assert Master(plant, []).run(RunSettings(stop_time=0.1)).ok
+
+
+def test_wall_clock_limit(plant):
+    res = Master(plant, []).run(RunSettings(stop_time=1000.0, wall_clock_limit=0.2))
+    assert res.status is Status.TIMEOUT and res.stop_time < 1000.0
+
+
+# -- refusals ----------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("settings, words", [
+    (RunSettings(step=0.0), "must be positive"),
+    (RunSettings(step=-1e-3), "must be positive"),
+    (RunSettings(stop_time=1.0005, step=1e-3), "not a whole number of steps"),
+    (RunSettings(stop_time=0.0), "must be after start"),
+])
+def test_bad_settings(plant, settings, words):
+    with pytest.raises(SettingsError, match=words):
+        Master(plant, []).run(settings)
+
+
+class Echo(Block):
+    def __init__(self, src, dst):
+        self.inputs, self.outputs = (src,), (dst,)
+
+    def _outputs(self, t, x, u):
+        return (u[0],)
+
+
+def test_algebraic_loop_names_the_blocks(plant):
+    with pytest.raises(AlgebraicLoopError, match=r"Echo\[0\] -> Echo\[1\] -> Echo\[0\]|Echo\[1\] -> Echo\[0\] -> Echo\[1\]"):
+        Master(plant, [Echo("a", "b"), Echo("b", "a")])
+
+
+def test_blocks_are_sorted_by_their_signals(plant):
+    # given in the wrong order, the gain block must still see this step's value of "v"
+    res = Master(plant, [Echo("v", "u"), Constant("v", 0.25)]).run(RunSettings(stop_time=0.01, record=["u"]))
+    assert (res.data["u"] == 0.25).all()
+
+
+def test_unknown_input_lists_signals(plant):
+    with pytest.raises(WiringError, match="'omega', which nothing provides.*theta_dot"):
+        Master(plant, [Echo("omega", "u")])
+
+
+def test_writing_a_plant_output_or_a_fixed_parameter_is_refused(plant):
+    with pytest.raises(WiringError, match="plant output"):
+        Master(plant, [Constant("theta", 1.0)])
+    with pytest.raises(WiringError, match="not tunable"):
+        Master(plant, [Constant("N1", 1.0)])
+    with pytest.raises(WiringError, match="two blocks"):
+        Master(plant, [Constant("u", 1.0), Constant("u", 2.0)])
+
+
+def test_unknown_role_in_toml_lists_the_fmu_names(dfjm_fmu, tmp_path):
+    import shutil
+
+    shutil.copy(dfjm_fmu, tmp_path / "DFJM.fmu")
+    (tmp_path / "DFJM.toml").write_text('[inputs]\nu = "voltage"\n[outputs]\ntheta = "theta"\n')
+    with pytest.raises(UnknownVariableError, match=r"\[inputs\].*no input variable named 'voltage'.*It has: u, d"):
+        Plant(tmp_path / "DFJM.fmu")
+
+
+def test_block_contract_is_checked(plant):
+    class Wrong(Block):
+        outputs = ("u", "v")
+
+        def _outputs(self, t, x, u):
+            return (1.0,)
+
+    from pyco import BlockContractError
+
+    with pytest.raises(BlockContractError, match="1 outputs where it declares 2"):
+        Master(plant, [Wrong()]).run(RunSettings(stop_time=0.01))
