@@ -298,8 +298,9 @@ class Master:
                 states[b] = xb
                 if len(xb) != len(blk.states):
                     raise WiringError(f"{blk.name}: initial_state() gives {len(xb)} values for states {list(blk.states)}")
+            constrain = blk._constrain if type(blk)._constrain is not Block._constrain else None
             plan.append((b, blk._outputs, blk._derivatives if blk.states else None, _getter(w.block_in[b]),
-                         w.block_out[b], xb))
+                         w.block_out[b], xb, constrain))
         in_get = _getter([s for s, _ in w.plant_inputs])
         rec_get = _getter(rec_slots)
         n_rec = n // dec + (1 if n % dec else 0) + 1
@@ -320,7 +321,7 @@ class Master:
                     status = Status.DIVERGED
                     message = self._diverged_message(t, y, bound)
                     break
-                for b, outputs, derivatives, get_in, out_slots, xb in plan:
+                for b, outputs, derivatives, get_in, out_slots, xb, constrain in plan:
                     u = get_in(sig)
                     out = outputs(t, xb, u)
                     if first:
@@ -331,6 +332,8 @@ class Master:
                         dx = derivatives(t, xb, u)
                         for i, d in enumerate(dx):
                             xb[i] += h * d
+                        if constrain is not None:
+                            xb[:] = constrain(xb)
                         s = sum(xb)
                         if s - s != 0:
                             status = Status.DIVERGED

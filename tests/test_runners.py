@@ -107,7 +107,7 @@ def test_dask_dying_worker_fails_its_run_only(dfjm_fmu, dask_client):
     from pyco.runners import DaskRunner
 
     specs = batch(dfjm_fmu, 3) + [RunSpec(str(dfjm_fmu), [Segfault()], RunSettings(stop_time=0.5), tag="crash")]
-    results = DaskRunner(client=dask_client).run(specs, progress=False)
+    results = DaskRunner(client=dask_client, retry_timeout=60).run(specs, progress=False)
     assert results[-1].status is Status.FMU_ERROR and "died" in results[-1].message
     assert all(r.ok for r in results[:-1])
 

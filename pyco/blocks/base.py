@@ -16,7 +16,9 @@ master, so write blocks with arithmetic and numpy functions that accept both.  `
 sequences in the declared order of ``states`` and ``inputs``; return sequences in the declared
 order of ``outputs`` and ``states``.
 
-Subclasses implement ``_outputs`` (and ``_derivatives`` when they have states).  The master
+Subclasses implement ``_outputs`` (and ``_derivatives`` when they have states).  A block whose
+states must stay in an admissible set (a boundary-layer width kept positive, say) overrides
+``_constrain(x)``; the master applies it after every Euler step.  The master
 always calls ``_outputs`` and then ``_derivatives`` with the same arguments, so a block may keep
 what they share from the first call for the second.  The public :meth:`Block.outputs` and
 :meth:`Block.derivatives` check the contract on each call, for use outside the master's loop.
@@ -26,7 +28,7 @@ from __future__ import annotations
 
 from typing import Sequence
 
-import numpy as np
+
 
 __all__ = ["Block", "BlockContractError"]
 
@@ -92,10 +94,11 @@ class Block:
     def _derivatives(self, t, x, u) -> Sequence:
         raise NotImplementedError(f"{self.name} declares states and must implement _derivatives(t, x, u)")
 
+    def _constrain(self, x: list) -> list:
+        """Project states onto their admissible set after each step (default: no constraint)."""
+        return x
+
     def __repr__(self) -> str:
         return f"{self.name}(inputs={list(self.inputs)}, outputs={list(self.outputs)}, states={list(self.states)})"
 
 
-def as_array(value) -> np.ndarray:
-    """``value`` as a float array (used by blocks that need array semantics)."""
-    return np.asarray(value, dtype=float)

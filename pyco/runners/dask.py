@@ -3,8 +3,9 @@
 The plant's files (FMU and role TOML) are sent to the workers once per batch as scattered bytes and
 unpacked into each worker's local cache keyed by their hash, so workers need no shared filesystem.
 Each worker opens each plant once and keeps it for later batches.  A run whose worker dies is
-retried by Dask on another worker up to ``distributed.scheduler.allowed-failures`` times and
-then fails alone (``fmu_error``); the batch goes on.
+retried by Dask on another worker up to ``distributed.scheduler.allowed-failures`` times, then
+once more alone (Dask also blames the runs that were queued on the dying worker); if it kills its
+worker again it fails alone (``fmu_error``) and the batch goes on.
 """
 
 from __future__ import annotations
@@ -19,6 +20,10 @@ from ..result import Result
 from .base import PlantCache, Runner, RunSpec, execute, failed, progress_bar
 
 __all__ = ["DaskRunner"]
+
+
+# how Dask reports a run lost with its worker: killed itself, or its scattered inputs gone
+_LOST = ("KilledWorker", "FutureCancelledError", "CancelledError")
 
 
 def _plant_files(path: Path) -> dict[str, bytes]:
@@ -62,9 +67,12 @@ class DaskRunner(Runner):
         The scheduler's address (``tcp://host:8786``); ignored when ``client`` is given.
     client:
         An existing ``distributed.Client`` (e.g. on a ``LocalCluster``).
+    retry_timeout:
+        Seconds to wait for the lone re-run of a run whose worker died before giving it up.
     """
 
-    def __init__(self, address: str | None = None, client=None):
+    def __init__(self, address: str | None = None, client=None, retry_timeout: float = 300.0):
+        self.retry_timeout = retry_timeout
         from distributed import Client
 
         if client is None and address is None:
@@ -81,25 +89,37 @@ class DaskRunner(Runner):
             if key not in blobs:
                 files = _plant_files(Path(key))
                 digest = hashlib.sha256(b"".join(files[n] for n in sorted(files))).hexdigest()[:16]
-                blobs[key] = (Path(key).name, digest, self.client.scatter(files, broadcast=True))
+                blobs[key] = (Path(key).name, digest, files, self.client.scatter(files, broadcast=True))
         futures = []
-        for i, spec in enumerate(specs):
-            entry, digest, files = blobs[str(Path(spec.plant).resolve())]
-            fut = self.client.submit(_run_on_worker, spec, entry, digest, files, pure=False)
-            fut.pyco_index = i
-            futures.append(fut)
+        for spec in specs:
+            entry, digest, _, scattered = blobs[str(Path(spec.plant).resolve())]
+            futures.append(self.client.submit(_run_on_worker, spec, entry, digest, scattered, pure=False))
         results: list[Result | None] = [None] * len(specs)
         index = {f.key: i for i, f in enumerate(futures)}
+        killed: list[int] = []
         with progress_bar(len(specs), progress, "runs (dask)") as bar:
             for fut in as_completed(futures):
                 i = index[fut.key]
                 try:
                     results[i] = fut.result()
+                    bar.update()
                 except Exception as exc:
-                    if type(exc).__name__ == "KilledWorker":
-                        results[i] = failed(specs[i], f"the Dask worker running this run died: {exc}")
-                    else:
+                    if type(exc).__name__ not in _LOST:
                         raise
+                    killed.append(i)
+            # Dask counts a worker's death against every task it held, so innocent runs can be
+            # marked killed beside the culprit: run each of them again, alone; a run that kills
+            # its worker again is the one that fails.
+            # The files go with the task itself here: scattered copies die with their workers.
+            for i in sorted(killed):
+                entry, digest, files, _ = blobs[str(Path(specs[i].plant).resolve())]
+                try:
+                    fut = self.client.submit(_run_on_worker, specs[i], entry, digest, files, pure=False)
+                    results[i] = fut.result(timeout=self.retry_timeout)
+                except Exception as exc:
+                    if type(exc).__name__ not in (*_LOST, "TimeoutError"):
+                        raise
+                    results[i] = failed(specs[i], f"the Dask worker running this run died: {exc}")
                 bar.update()
         return results  # type: ignore[return-value]
 

@@ -1,0 +1,118 @@
+"""Adaptive robust sliding mode on top of feedback linearisation (ARSMC-FBL, Sections 4-5).
+
+With ``sigma = z4 + 3 lam z3 + 3 lam^2 z2 + lam^3 z1`` and ``Lam = 3 lam z4 + 3 lam^2 z3 + lam^3 z2``,
+three readings of the paper's equations are selectable by name (``ERRATA.md``):
+
+``"errata"`` (default; the reading that is stable for the paper's points B and C)
+    ``u = (v - alpha)/beta - (Lam + K sat(sigma/phi))/beta``  (Eq. 50 with alpha cancelled once),
+    ``K' = gamma1 sigma sat(sigma/phi)``, ``phi' = gamma2 K dsat (sigma/phi)^2`` (Eqs. 60-61, b cancelled).
+``"eq49+65"`` (literal)
+    ``u = u_FBL + u_eq + K sat(sigma/phi)`` with ``u_eq = -(alpha + Lam)/beta`` and K in volts,
+    ``K' = -gamma1 sigma beta sat``, ``phi' = gamma2 K beta dsat (sigma/phi)^2`` (Eqs. 60-61 as printed).
+``"eq50-double-alpha"`` (literal)
+    ``u = u_FBL - (alpha + Lam + K sat)/beta`` (Eq. 65 + Eq. 50: alpha counted twice), Eqs. 60-61 as printed.
+
+K and phi are the block's states (``K(0) = K0``, ``phi(0) = phi0``); phi is kept at or above
+``phi_min`` so the boundary layer never closes or turns negative.
+"""
+
+from __future__ import annotations
+
+from ..blocks.base import Block
+from .fbl import STATE_ROLES
+from .lie import PLANT_PARAMETERS, linearise, ops_for
+
+__all__ = ["ARSMCController", "READINGS", "DESIGN_VARIABLES"]
+
+READINGS = ("errata", "eq49+65", "eq50-double-alpha")
+# the paper's design vector, in its order (Section 7)
+DESIGN_VARIABLES = ("k1", "k2", "k3", "k4", "gamma1", "gamma2", "lam", "K0", "phi0")
+
+
+class ARSMCController(Block):
+    """ARSMC-FBL controller of the DFJM.
+
+    Parameters
+    ----------
+    k1, k2, k3, k4:
+        FBL gains (Eq. 37).
+    lam:
+        Slope of the sliding surface (Eq. 39).
+    K0, phi0:
+        Initial switching gain and boundary-layer width.
+    gamma1, gamma2:
+        Adaptation rates of K and phi (Eqs. 60-61).
+    reading:
+        One of :data:`READINGS` (default ``"errata"``).
+    phi_min:
+        Floor of the boundary-layer width.
+
+    Inputs: state roles and plant parameters (as :class:`~pyco.control.fbl.FBLController`).
+    Outputs: ``u`` (V), ``v_cmd = beta * u``, ``sigma``. States: ``K``, ``phi``.
+    """
+
+    states = ("K", "phi")
+
+    def __init__(self, k1, k2, k3, k4, lam, K0, phi0, gamma1, gamma2, reading: str = "errata",
+                 phi_min: float = 1e-9, output: str = "u"):
+        if reading not in READINGS:
+            raise ValueError(f"unknown ARSMC reading {reading!r}; choose one of {', '.join(READINGS)}")
+        if not phi0 > 0:
+            raise ValueError(f"phi0 must be positive, got {phi0}")
+        self.k = (float(k1), float(k2), float(k3), float(k4))
+        self.lam, self.K0, self.phi0 = float(lam), float(K0), float(phi0)
+        self.gamma1, self.gamma2 = float(gamma1), float(gamma2)
+        self.reading = reading
+        self.phi_min = float(phi_min)
+        self.inputs = STATE_ROLES + PLANT_PARAMETERS
+        self.outputs = (output, "v_cmd", "sigma")
+        self._last = None
+
+    @classmethod
+    def from_vector(cls, x, **kw) -> "ARSMCController":
+        """From the paper's design vector ``[k1, k2, k3, k4, gamma1, gamma2, lam, K0, phi0]``."""
+        d = dict(zip(DESIGN_VARIABLES, map(float, x)))
+        return cls(d["k1"], d["k2"], d["k3"], d["k4"], d["lam"], d["K0"], d["phi0"], d["gamma1"], d["gamma2"], **kw)
+
+    def initial_state(self):
+        return [self.K0, self.phi0]
+
+    def _outputs(self, t, x, u):
+        ops = ops_for(u[0])
+        lin = linearise(*u, ops=ops)
+        K, phi = x
+        lam = self.lam
+        k1, k2, k3, k4 = self.k
+        sigma = lin.z4 + 3 * lam * lin.z3 + 3 * lam * lam * lin.z2 + lam ** 3 * lin.z1
+        big_lam = 3 * lam * lin.z4 + 3 * lam * lam * lin.z3 + lam ** 3 * lin.z2
+        ratio = sigma / phi
+        sat = ops.clip(ratio, -1.0, 1.0)
+        v = -(k1 * lin.z1 + k2 * lin.z2 + k3 * lin.z3 + k4 * lin.z4)
+        beta = lin.beta
+        u_fbl = (v - lin.alpha) / beta
+        if self.reading == "errata":
+            volts = u_fbl - (big_lam + K * sat) / beta
+        elif self.reading == "eq49+65":
+            volts = u_fbl - (lin.alpha + big_lam) / beta + K * sat
+        else:  # eq50-double-alpha
+            volts = u_fbl - (lin.alpha + big_lam + K * sat) / beta
+        self._last = (sigma, sat, ratio, beta)
+        return (volts, beta * volts, sigma)
+
+    def _derivatives(self, t, x, u):
+        sigma, sat, ratio, beta = self._last
+        K = x[0]
+        dsat = (ratio > -1.0) * (ratio < 1.0) if not isinstance(ratio, float) else (1.0 if -1.0 < ratio < 1.0 else 0.0)
+        if self.reading == "errata":
+            return (self.gamma1 * sigma * sat, self.gamma2 * K * dsat * ratio * ratio)
+        return (-self.gamma1 * sigma * beta * sat, self.gamma2 * K * beta * dsat * ratio * ratio)
+
+    def _constrain(self, x):
+        if isinstance(x[1], float):
+            if x[1] < self.phi_min:
+                x[1] = self.phi_min
+        else:
+            import numpy as np
+
+            x[1] = np.maximum(x[1], self.phi_min)
+        return x

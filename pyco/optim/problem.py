@@ -1,0 +1,90 @@
+"""Controller tuning as a pymoo problem; the evaluation strategy (a runner) is injected.
+
+Each population is evaluated as one batch through :func:`pyco.runners` — serial, local processes
+or Dask — so the optimiser knows nothing of FMUs and the master knows nothing of optimisers.  A run
+that does not finish (diverged, FMU error, timeout) gets the penalty objective values and a
+violated constraint, so NSGA-II ranks it behind every run that finished and the study goes on.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+from pymoo.core.problem import Problem
+
+from ..metrics import Metrics
+from ..runners import Runner, SerialRunner
+from ..scenario import Scenario
+
+__all__ = ["ControllerProblem"]
+
+
+class ControllerProblem(Problem):
+    """Minimise metrics of a :class:`~pyco.scenario.Scenario` over a controller's design variables.
+
+    Parameters
+    ----------
+    scenario:
+        The closed loop to evaluate.
+    variables:
+        Names of the design variables, in the order of a decision vector.
+    lower, upper:
+        Their bounds.
+    objectives:
+        Names of :class:`~pyco.metrics.Metrics` fields to minimise (e.g. ``("f1", "f2")``).
+    runner:
+        Where the runs happen (default: in this process).
+    """
+
+    def __init__(self, scenario: Scenario, variables: Sequence[str], lower: Sequence[float], upper: Sequence[float],
+                 objectives: Sequence[str] = ("f1", "f2"), runner: Runner | None = None):
+        super().__init__(n_var=len(variables), n_obj=len(objectives), n_ieq_constr=1,
+                         xl=np.asarray(lower, float), xu=np.asarray(upper, float))
+        self.scenario = scenario
+        self.variables = tuple(variables)
+        self.objectives = tuple(objectives)
+        self.runner = runner or SerialRunner()
+        self.n_evaluated = 0
+        self.n_failed = 0
+        # every evaluation, so the reported front is the best of the whole search
+        self.archive_X: list[np.ndarray] = []
+        self.archive_F: list[np.ndarray] = []
+        self.archive_ok: list[bool] = []
+
+    def __getstate__(self):
+        # a checkpoint holds the optimiser's state, not the worker processes or cluster client
+        state = self.__dict__.copy()
+        state["runner"] = None
+        return state
+
+    def evaluate_vectors(self, X: np.ndarray) -> list[Metrics]:
+        """Metrics of each row of ``X`` (one batch through the runner)."""
+        specs = [self.scenario.spec(dict(zip(self.variables, map(float, x))), tag=i) for i, x in enumerate(X)]
+        results = self.runner.run(specs, progress=False)
+        return [r.summary for r in results]
+
+    def _evaluate(self, X, out, *args, **kwargs):
+        ms = self.evaluate_vectors(np.atleast_2d(X))
+        out["F"] = np.array([[getattr(m, o) for o in self.objectives] for m in ms], dtype=float)
+        out["G"] = np.array([[0.0 if not m.penalised else 1.0] for m in ms])
+        self.n_evaluated += len(ms)
+        self.n_failed += sum(m.penalised for m in ms)
+        self.archive_X.extend(np.atleast_2d(X).copy())
+        self.archive_F.extend(out["F"].copy())
+        self.archive_ok.extend(not m.penalised for m in ms)
+
+    def front(self) -> tuple[np.ndarray, np.ndarray]:
+        """The non-dominated finished evaluations of the whole search: (X, F), sorted by the first objective."""
+        from pymoo.util.nds.non_dominated_sorting import NonDominatedSorting
+
+        ok = np.array(self.archive_ok, bool)
+        if not ok.any():
+            return np.empty((0, self.n_var)), np.empty((0, self.n_obj))
+        X, F = np.array(self.archive_X)[ok], np.array(self.archive_F)[ok]
+        F_unique, idx = np.unique(F, axis=0, return_index=True)
+        X = X[idx]
+        nd = NonDominatedSorting().do(F_unique, only_non_dominated_front=True)
+        X, F = X[nd], F_unique[nd]
+        order = np.argsort(F[:, 0])
+        return X[order], F[order]

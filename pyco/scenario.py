@@ -1,0 +1,103 @@
+"""One closed-loop scenario of the DFJM studies: plant, controller by name, disturbance, horizon.
+
+A :class:`Scenario` turns a controller's design values into a :class:`~pyco.runners.RunSpec`
+whose ``reduce`` computes :func:`~pyco.metrics.metrics` where the run happens, which is all an
+optimiser needs to see.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Mapping, Sequence
+
+from .blocks import Block, Schedule, SineBurst
+from .control import DESIGN_VARIABLES, ARSMCController, FBLController
+from .master import RunSettings
+from .metrics import metrics
+from .runners import RunSpec
+
+__all__ = ["CONTROLLERS", "DEFAULT_PLANT", "Scenario", "make_controller", "controller_variables"]
+
+CONTROLLERS = ("fbl", "arsmc-fbl", "none")
+DEFAULT_PLANT = Path(__file__).resolve().parents[1] / "fmus" / "DFJM.fmu"
+_FBL_VARS = ("k1", "k2", "k3", "k4")
+
+
+def controller_variables(name: str) -> tuple[str, ...]:
+    """The design variables of a controller, in the paper's order."""
+    return {"fbl": _FBL_VARS, "arsmc-fbl": DESIGN_VARIABLES, "none": ()}[name]
+
+
+def make_controller(name: str, values: Mapping[str, float], reading: str = "errata") -> list[Block]:
+    """The blocks of a controller by name (``none``: no block, the plant keeps u = 0)."""
+    if name not in CONTROLLERS:
+        raise ValueError(f"unknown controller {name!r}; choose one of {', '.join(CONTROLLERS)}")
+    needed = controller_variables(name)
+    missing = [v for v in needed if v not in values]
+    extra = [v for v in values if v not in needed]
+    if missing or extra:
+        raise ValueError(f"controller {name} takes {', '.join(needed) or 'no variables'}; "
+                         + (f"missing {missing}" if missing else "") + (f" unknown {extra}" if extra else ""))
+    if name == "fbl":
+        return [FBLController(*(values[k] for k in _FBL_VARS))]
+    if name == "arsmc-fbl":
+        return [ARSMCController.from_vector([values[k] for k in DESIGN_VARIABLES], reading=reading)]
+    return []
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Everything about a run except the controller's design values.
+
+    Parameters
+    ----------
+    controller:
+        ``fbl``, ``arsmc-fbl`` or ``none``.
+    plant:
+        The plant FMU (roles from its TOML).
+    stop_time, step:
+        Horizon and communication step (the paper: 15 s; 1 ms here, see the README).
+    disturbance:
+        ``None`` or ``"eq75"`` (the push on the link at 8 s).
+    parameters:
+        Plant parameters set before the run (e.g. ``{"m": 0.41}``).
+    schedule:
+        Piecewise-constant plant parameters during the run, as :class:`~pyco.blocks.Schedule` takes.
+    reading:
+        The ARSMC reading (see :mod:`pyco.control.arsmc`).
+    bound:
+        Plant outputs beyond this stop the run as diverged.
+    """
+
+    controller: str = "arsmc-fbl"
+    plant: str = str(DEFAULT_PLANT)
+    stop_time: float = 15.0
+    step: float = 1e-3
+    disturbance: str | None = None
+    parameters: Mapping[str, float] = field(default_factory=dict)
+    schedule: Mapping[str, Sequence[tuple[float, float]]] | None = None
+    reading: str = "errata"
+    bound: float = 100.0
+    wall_clock_limit: float | None = 120.0
+
+    def blocks(self, values: Mapping[str, float]) -> list[Block]:
+        blocks = make_controller(self.controller, values, self.reading)
+        if self.disturbance == "eq75":
+            blocks.append(SineBurst("d"))
+        elif self.disturbance is not None:
+            raise ValueError(f"unknown disturbance {self.disturbance!r}; the one defined is 'eq75'")
+        if self.schedule:
+            blocks.append(Schedule(self.schedule))
+        return blocks
+
+    def settings(self, record: Sequence[str] | None = None) -> RunSettings:
+        return RunSettings(stop_time=self.stop_time, step=self.step, parameters=dict(self.parameters), bound=self.bound,
+                           record=record, wall_clock_limit=self.wall_clock_limit)
+
+    def spec(self, values: Mapping[str, float], tag=None, keep_data: bool = False) -> RunSpec:
+        """A run specification whose result carries :class:`~pyco.metrics.Metrics` as its summary."""
+        return RunSpec(self.plant, self.blocks(values), self.settings(), tag=tag, reduce=metrics, keep_data=keep_data)
+
+    def with_(self, **changes) -> "Scenario":
+        return replace(self, **changes)
