@@ -86,9 +86,9 @@ def optimise(controller: str, budget: Budget, runner, out: Path, seed: int, resu
     bar = tqdm(total=budget.gens, desc=f"NSGA-II {controller}", unit="gen", dynamic_ncols=True)
     t0 = time.time()
 
-    def report(alg):
+    def report(alg, done):
         p = alg.problem
-        bar.n = alg.n_gen - 1
+        bar.n = done
         bar.set_postfix(evals=p.n_evaluated, failed=p.n_failed, s=f"{time.time() - t0:.0f}")
         bar.refresh()
 
@@ -130,8 +130,13 @@ def main(argv=None) -> int:
     parser.add_argument("--resume", action="store_true", help="continue from the checkpoints in --out")
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "table2")
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--generations", type=int, help="override the budget's number of generations")
+    parser.add_argument("--population", type=int, help="override the budget's population size")
     args = parser.parse_args(argv)
     budget = BUDGETS[args.budget]
+    if args.generations or args.population:
+        budget = Budget(pop=args.population or budget.pop, gens=args.generations or budget.gens,
+                        note=f"{args.budget} budget with overrides")
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.time()

@@ -73,3 +73,30 @@ def test_failing_run_still_writes_its_data(dfjm_fmu, tmp_path):
                "--output-file", csv)
     assert out.returncode == 1 and "non-finite" in out.stderr
     assert csv.exists()
+
+
+def test_evaluate_prints_the_metrics_as_json():
+    import json
+
+    args = ["evaluate", "--controller", "arsmc-fbl", "--json"]
+    for k, v in dict(k1=315.7167, k2=558.7352, k3=34.8271, k4=13.0941, lam=9.4526, K0=4678.4326, phi0=49.6325,
+                     gamma1=275.2667, gamma2=42.5641).items():
+        args += ["--set", f"{k}={v}"]
+    out = pyco(*args)
+    assert out.returncode == 0, out.stderr
+    d = json.loads(out.stdout)
+    assert set(d) >= {"f1", "f2", "f2_volts", "f3", "settling_time_theta", "settling_time_alpha", "overshoot_theta",
+                      "overshoot_alpha", "status"}
+    assert d["status"] == "ok" and d["f3"] == pytest.approx(d["f1"] + d["f2"])
+    # a plant parameter set the same way changes the result
+    heavier = json.loads(pyco(*args, "--set", "m=0.42315").stdout)
+    assert heavier["f1"] != d["f1"]
+
+
+def test_evaluate_uncontrolled_baseline_and_bad_names():
+    import json
+
+    d = json.loads(pyco("evaluate", "--controller", "none", "--json").stdout)
+    assert d["f2"] == 0 and 1.0 < d["settling_time_theta"] < 1.4  # the hanging link settles by itself
+    out = pyco("evaluate", "--controller", "fbl", "--set", "k1=1", "--json")
+    assert out.returncode == 2 and "missing" in out.stderr

@@ -19,16 +19,20 @@ from pymoo.core.problem import Problem
 __all__ = ["run_checkpointed"]
 
 
-def _save(path: Path, algorithm: Algorithm) -> None:
+def _save(path: Path, algorithm: Algorithm, done: int) -> None:
     tmp = path.with_suffix(path.suffix + ".tmp")
     with open(tmp, "wb") as f:
-        pickle.dump(algorithm, f)
+        pickle.dump({"algorithm": algorithm, "generations_done": done}, f)
     os.replace(tmp, path)
 
 
 def run_checkpointed(algorithm: Algorithm, problem: Problem, n_gen: int, path: str | Path, seed: int,
-                     resume: bool = False, on_generation: Callable[[Algorithm], None] | None = None) -> Algorithm:
+                     resume: bool = False, on_generation: Callable[[Algorithm, int], None] | None = None) -> Algorithm:
     """Run ``algorithm`` on ``problem`` for ``n_gen`` generations with a checkpoint at ``path``.
+
+    A generation is one ``algorithm.next()`` (the first evaluates the initial population). The
+    count of completed generations is stored beside the algorithm: pymoo's own ``n_gen`` runs one
+    ahead of it and its termination caches its progress, so neither is trusted on resume.
 
     Parameters
     ----------
@@ -45,20 +49,22 @@ def run_checkpointed(algorithm: Algorithm, problem: Problem, n_gen: int, path: s
     resume:
         Continue from ``path`` if it exists (else start fresh).
     on_generation:
-        Called after every generation (progress reporting).
+        Called as ``on_generation(algorithm, generations_done)`` after every generation.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    done = 0
     if resume and path.exists():
         with open(path, "rb") as f:
-            algorithm = pickle.load(f)
+            state = pickle.load(f)
+        algorithm, done = state["algorithm"], state["generations_done"]
         algorithm.problem.runner = problem.runner
-        algorithm.termination.n_max_gen = n_gen
     else:
-        algorithm.setup(problem, termination=("n_gen", n_gen), seed=seed, verbose=False)
-    while algorithm.has_next():
+        algorithm.setup(problem, termination=("n_gen", 10**9), seed=seed, verbose=False)
+    while done < n_gen:
         algorithm.next()
-        _save(path, algorithm)
+        done += 1
+        _save(path, algorithm, done)
         if on_generation is not None:
-            on_generation(algorithm)
+            on_generation(algorithm, done)
     return algorithm

@@ -1,0 +1,59 @@
+"""Metrics against analytic values on synthetic results."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from pyco.metrics import PENALTY, DEFAULT_BAND, effort, iae, metrics, overshoot, settling_time
+from pyco.result import Result, Status
+
+
+def _result(t, **signals):
+    return Result(status=Status.OK, stop_time=float(t[-1]), data=pd.DataFrame({"time": t, **signals}), step=t[1] - t[0])
+
+
+T = np.linspace(0, 15, 15001)
+
+
+def test_iae_of_an_exponential():
+    r = _result(T, theta=-0.1 * np.exp(-2 * T), alpha=0.0 * T)
+    assert iae(r.data, "theta") == pytest.approx(0.05 * (1 - math.exp(-30)), rel=1e-6)
+
+
+def test_effort_is_exact_for_a_held_input():
+    u = np.where(T < 1.0, 2.0, 0.0)  # 2 held over [0, 1)
+    r = _result(T, u=u)
+    assert effort(r.data, "u", 1e-3) == pytest.approx(2.0 * 1.0 + 2.0, rel=1e-12)
+
+
+def test_settling_time_and_overshoot():
+    theta = -math.pi / 180 * np.exp(-3 * T) * np.cos(10 * T)
+    r = _result(T, theta=theta)
+    ts = settling_time(r.data, "theta")
+    # the envelope pi/180 e^{-3t} crosses the 2 % band at t = ln(50)/3
+    assert ts <= math.log(50) / 3 + 1e-3 and ts > math.log(50) / 3 - 0.2
+    assert abs(theta[T >= ts]).max() <= DEFAULT_BAND
+    assert overshoot(r.data, "theta") == pytest.approx(np.max(theta), rel=1e-12)  # past zero, upwards
+    alpha = 0.003 * np.sin(T) * np.exp(-T)
+    assert overshoot(_result(T, alpha=alpha).data, "alpha") == pytest.approx(np.abs(alpha).max())
+
+
+def test_objectives_combine_as_eqs_72_to_74():
+    r = _result(T, theta=-0.01 * np.exp(-T), alpha=0.02 * np.exp(-2 * T), u=np.full_like(T, 0.5),
+                v_cmd=np.full_like(T, 100.0))
+    m = metrics(r)
+    assert m.f1 == pytest.approx(0.01 + 0.01, rel=1e-5)
+    assert m.f2 == pytest.approx(100 * 15 + 100, rel=1e-9)
+    assert m.f2_volts == pytest.approx(0.5 * 15 + 0.5, rel=1e-9)
+    assert m.f3 == pytest.approx(m.f1 + m.f2)
+
+
+def test_unfinished_runs_are_penalised():
+    r = _result(T[:10], theta=T[:10], alpha=T[:10])
+    r.status = Status.DIVERGED
+    m = metrics(r)
+    assert m.penalised and m.f1 == m.f2 == m.f3 == PENALTY and math.isnan(m.settling_time_theta)
