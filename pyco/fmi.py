@@ -17,7 +17,10 @@ from __future__ import annotations
 
 import ctypes
 import difflib
+import hashlib
+import os
 import shutil
+import subprocess
 import tempfile
 import zipfile
 from collections import deque
@@ -26,9 +29,11 @@ from pathlib import Path
 from typing import Sequence
 
 import fmpy
+import numpy as np
 from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
 
 __all__ = [
+    "BatchStepper",
     "FMUError",
     "FMUFormatError",
     "UnknownVariableError",
@@ -367,3 +372,125 @@ class Stepper:
         if status > 1:
             raise FMUError("fmi2GetReal", status, self._instance.log)
         return self._out_val[: self.n_out]
+
+
+# -- batches ---------------------------------------------------------------------------------------
+
+
+def _batch_helper() -> ctypes.CDLL | None:
+    """The compiled batch loop (``pyco/c/step_batch.c``), built once per source version and cached.
+
+    Returns ``None`` when no C compiler is available; :class:`BatchStepper` then loops in Python.
+    """
+    src = Path(__file__).with_name("c") / "step_batch.c"
+    code = src.read_bytes()
+    digest = hashlib.sha256(code).hexdigest()[:16]
+    cache = Path(os.environ.get("PYCO_CACHE_DIR") or Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "pyco")
+    lib = cache / f"step_batch-{digest}.so"
+    if not lib.exists():
+        cc = os.environ.get("CC", "gcc")
+        if shutil.which(cc) is None:
+            return None
+        cache.mkdir(parents=True, exist_ok=True)
+        tmp = cache / f".step_batch-{digest}-{os.getpid()}.so"
+        proc = subprocess.run([cc, "-O2", "-shared", "-fPIC", "-o", str(tmp), str(src)], capture_output=True, text=True)
+        if proc.returncode != 0:
+            return None
+        os.replace(tmp, lib)
+    return ctypes.CDLL(str(lib))
+
+
+class BatchStepper:
+    """Set inputs, step and get outputs for N instances of one FMU in one call per step.
+
+    ``u`` is an ``(N, n_in)`` array, the outputs come back as an ``(N, n_out)`` array, and
+    ``status`` holds each instance's last FMI status; an instance whose call fails is reported
+    there and left out of later steps (``active``), the others go on.
+
+    Parameters
+    ----------
+    instances:
+        The instances (all of the same FMU).
+    inputs, outputs:
+        Value references written before and read after each step.
+    compiled:
+        Use the compiled helper (default: when a C compiler is available); else a Python loop
+        over pre-bound ctypes calls.
+    """
+
+    def __init__(self, instances: Sequence[Instance], inputs: Sequence[int], outputs: Sequence[int],
+                 compiled: bool | None = None):
+        self.instances = list(instances)
+        n = len(self.instances)
+        self.n = n
+        self.n_in, self.n_out = len(inputs), len(outputs)
+        self.u = np.zeros((n, max(self.n_in, 1)))
+        self.y = np.zeros((n, max(self.n_out, 1)))
+        self.status = np.zeros(n, dtype=np.intc)
+        self.active = np.ones(n, dtype=np.intc)
+        self.failures = 0  # instances whose last step failed
+        self._in_vr = np.asarray(inputs, dtype=np.uintc) if self.n_in else np.zeros(1, np.uintc)
+        self._out_vr = np.asarray(outputs, dtype=np.uintc) if self.n_out else np.zeros(1, np.uintc)
+        lib = self.instances[0]._lib
+        self._fns = [ctypes.cast(lib[name], ctypes.c_void_p) for name in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")]
+        self._comps = (ctypes.c_void_p * n)(*[inst._component for inst in self.instances])
+        helper = _batch_helper() if compiled is not False else None
+        if compiled and helper is None:
+            raise RuntimeError("the compiled batch helper is not available (no C compiler?)")
+        self.compiled = helper is not None
+        if helper is not None:
+            self._step = helper.pyco_step_batch
+            self._get = helper.pyco_get_batch
+            for fn in (self._step, self._get):
+                fn.restype = ctypes.c_int
+            p = ctypes.c_void_p
+            self._args = [self._fns[0], self._fns[1], self._fns[2], self._comps, p(self.active.ctypes.data),
+                          ctypes.c_int(n), p(self._in_vr.ctypes.data), ctypes.c_size_t(self.n_in),
+                          p(self.u.ctypes.data)]
+            self._tail = [p(self._out_vr.ctypes.data), ctypes.c_size_t(self.n_out), p(self.y.ctypes.data),
+                          p(self.status.ctypes.data)]
+            self._t, self._h = ctypes.c_double(), ctypes.c_double()
+        else:
+            self._steppers = [inst.stepper(list(inputs), list(outputs)) for inst in self.instances]
+
+    def read(self) -> np.ndarray:
+        """Outputs of every instance (after initialization)."""
+        if self.compiled:
+            self._get(self._fns[2], self._comps, ctypes.c_int(self.n), ctypes.c_void_p(self._out_vr.ctypes.data),
+                      ctypes.c_size_t(self.n_out), ctypes.c_void_p(self.y.ctypes.data),
+                      ctypes.c_void_p(self.status.ctypes.data))
+        else:
+            for i, s in enumerate(self._steppers):
+                try:
+                    self.y[i, : self.n_out] = s.read()
+                    self.status[i] = 0
+                except FMUError as exc:
+                    self.status[i] = exc.status
+        self._deactivate_failed()
+        return self.y
+
+    def step(self, t: float, h: float) -> np.ndarray:
+        """Step every active instance with the inputs in ``self.u``; returns ``self.y``."""
+        if self.compiled:
+            self._t.value, self._h.value = t, h
+            self.failures = self._step(*self._args, self._t, self._h, *self._tail)
+            if self.failures:
+                self._deactivate_failed()
+        else:
+            for i, s in enumerate(self._steppers):
+                if self.active[i]:
+                    try:
+                        self.y[i, : self.n_out] = s.step(t, h, self.u[i, : self.n_in].tolist())
+                        self.status[i] = 0
+                    except FMUError as exc:
+                        self.status[i] = exc.status
+            self.failures = int((self.status > 1).sum())
+            self._deactivate_failed()
+        return self.y
+
+    def _deactivate_failed(self) -> None:
+        self.active[self.status > 1] = 0
+
+    def error(self, i: int) -> FMUError:
+        """The error of instance ``i`` (after its status went above Warning), with its FMU's log."""
+        return FMUError("fmi2SetReal/fmi2DoStep/fmi2GetReal", int(self.status[i]), self.instances[i].log)

@@ -29,7 +29,7 @@ import numpy as np
 import pandas as pd
 
 from .blocks.base import Block
-from .fmi import FMUError, UnknownVariableError
+from .fmi import FMUError, Instance, UnknownVariableError
 from .plant import Plant
 from .result import Result, Status
 
@@ -126,6 +126,113 @@ class _Wiring:
     n_out: int
 
 
+def wire(plant: Plant, blocks: Sequence[Block]) -> _Wiring:
+    """Signals, evaluation order and FMU value references of plant + blocks (checked)."""
+    roles = plant.roles
+    signals = list(roles.outputs) + list(roles.parameters)
+    slot = {name: i for i, name in enumerate(signals)}
+    producer: dict[str, int] = {}
+    for b, blk in enumerate(blocks):
+        if len(set(blk.outputs)) != len(blk.outputs):
+            raise WiringError(f"block {b} ({blk.name}) declares an output twice: {list(blk.outputs)}")
+        for out in blk.outputs:
+            if out in roles.outputs:
+                raise WiringError(f"block {b} ({blk.name}) writes {out!r}, which is a plant output")
+            if out in producer:
+                other = blocks[producer[out]]
+                raise WiringError(f"signal {out!r} is written by two blocks: {other.name} and {blk.name}")
+            if out in roles.parameters and not plant.is_tunable(out):
+                v = plant.variable(out)
+                raise WiringError(
+                    f"block {blk.name} writes plant parameter {out!r} ({v.name}), which is not tunable "
+                    f"(causality={v.causality}, variability={v.variability})"
+                )
+            producer[out] = b
+            if out not in slot:
+                slot[out] = len(signals)
+                signals.append(out)
+    for b, blk in enumerate(blocks):
+        missing = [i for i in blk.inputs if i not in slot]
+        if missing:
+            raise WiringError(
+                f"block {blk.name} reads {', '.join(map(repr, missing))}, which nothing provides. "
+                f"Signals: {', '.join(signals)}"
+            )
+    order = _sort(blocks, producer)
+    plant_inputs = [(slot[r], plant.variable(r).value_reference) for r in roles.inputs if r in producer]
+    param_writes = [(slot[r], plant.variable(r).value_reference) for r in roles.parameters if r in producer]
+    param_reads = [(slot[r], plant.variable(r).value_reference) for r in roles.parameters if r not in producer]
+    return _Wiring(
+        signals=signals,
+        order=order,
+        block_in=[[slot[i] for i in blk.inputs] for blk in blocks],
+        block_out=[[slot[o] for o in blk.outputs] for blk in blocks],
+        plant_inputs=plant_inputs,
+        param_writes=param_writes,
+        param_reads=param_reads,
+        n_out=len(roles.outputs),
+    )
+
+
+def _sort(blocks: Sequence[Block], producer: Mapping[str, int]) -> list[int]:
+    deps = {b: {producer[i] for i in blk.inputs if i in producer} for b, blk in enumerate(blocks)}
+    order: list[int] = []
+    done: set[int] = set()
+    visiting: list[int] = []
+
+    def visit(b: int) -> None:
+        if b in done:
+            return
+        if b in visiting:
+            cycle = visiting[visiting.index(b):] + [b]
+            names = " -> ".join(f"{blocks[c].name}[{c}]" for c in cycle)
+            raise AlgebraicLoopError(f"algebraic loop between blocks: {names}")
+        visiting.append(b)
+        for d in sorted(deps[b]):
+            visit(d)
+        visiting.pop()
+        done.add(b)
+        order.append(b)
+
+    for b in range(len(blocks)):
+        visit(b)
+    return order
+
+
+
+def record_slots(w: _Wiring, settings: RunSettings) -> list[int]:
+    """Signal slots to record: ``settings.record`` or all plant and block outputs."""
+    if settings.record is None:
+        produced = {j for outs in w.block_out for j in outs}
+        return [i for i in range(len(w.signals)) if i < w.n_out or i in produced]
+    slot = {s: i for i, s in enumerate(w.signals)}
+    missing = [s for s in settings.record if s not in slot]
+    if missing:
+        raise UnknownVariableError(f"cannot record {missing}: signals are {', '.join(w.signals)}")
+    return [slot[s] for s in settings.record]
+
+
+def start_instance(plant: Plant, inst: Instance, settings: RunSettings) -> None:
+    """Reset, set parameters and initial state, initialise."""
+    inst.reset()
+    inst.setup_experiment(start_time=settings.start_time, tolerance=settings.tolerance, stop_time=settings.stop_time)
+    vrs, vals = [], []
+    for name, value in settings.parameters.items():
+        vrs.append(plant.variable(name).value_reference)
+        vals.append(value)
+    for role, value in settings.initial_state.items():
+        if role not in plant.roles.initial_state:
+            raise UnknownVariableError(
+                f"no initial-state role {role!r}; the plant has: {', '.join(plant.roles.initial_state) or 'none'}"
+            )
+        vrs.append(plant.variable(plant.roles.initial_state[role]).value_reference)
+        vals.append(value)
+    if vrs:
+        inst.set_real(vrs, vals)
+    inst.enter_initialization_mode()
+    inst.exit_initialization_mode()
+
+
 class Master:
     """Runs one plant with a fixed set of blocks, as often as asked.
 
@@ -141,112 +248,9 @@ class Master:
         self._owns_plant = not isinstance(plant, Plant)
         self.plant = plant if isinstance(plant, Plant) else Plant(plant)
         self.blocks = list(blocks)
-        self.wiring = self._wire()
-
-    # -- wiring ------------------------------------------------------------------------------
-
-    def _wire(self) -> _Wiring:
-        roles = self.plant.roles
-        signals = list(roles.outputs) + list(roles.parameters)
-        slot = {name: i for i, name in enumerate(signals)}
-        producer: dict[str, int] = {}
-        for b, blk in enumerate(self.blocks):
-            if len(set(blk.outputs)) != len(blk.outputs):
-                raise WiringError(f"block {b} ({blk.name}) declares an output twice: {list(blk.outputs)}")
-            for out in blk.outputs:
-                if out in roles.outputs:
-                    raise WiringError(f"block {b} ({blk.name}) writes {out!r}, which is a plant output")
-                if out in producer:
-                    other = self.blocks[producer[out]]
-                    raise WiringError(f"signal {out!r} is written by two blocks: {other.name} and {blk.name}")
-                if out in roles.parameters and not self.plant.is_tunable(out):
-                    v = self.plant.variable(out)
-                    raise WiringError(
-                        f"block {blk.name} writes plant parameter {out!r} ({v.name}), which is not tunable "
-                        f"(causality={v.causality}, variability={v.variability})"
-                    )
-                producer[out] = b
-                if out not in slot:
-                    slot[out] = len(signals)
-                    signals.append(out)
-        for b, blk in enumerate(self.blocks):
-            missing = [i for i in blk.inputs if i not in slot]
-            if missing:
-                raise WiringError(
-                    f"block {blk.name} reads {', '.join(map(repr, missing))}, which nothing provides. "
-                    f"Signals: {', '.join(signals)}"
-                )
-        order = self._sort(producer)
-        plant_inputs = [(slot[r], self.plant.variable(r).value_reference) for r in roles.inputs if r in producer]
-        param_writes = [(slot[r], self.plant.variable(r).value_reference) for r in roles.parameters if r in producer]
-        param_reads = [(slot[r], self.plant.variable(r).value_reference) for r in roles.parameters if r not in producer]
-        return _Wiring(
-            signals=signals,
-            order=order,
-            block_in=[[slot[i] for i in blk.inputs] for blk in self.blocks],
-            block_out=[[slot[o] for o in blk.outputs] for blk in self.blocks],
-            plant_inputs=plant_inputs,
-            param_writes=param_writes,
-            param_reads=param_reads,
-            n_out=len(roles.outputs),
-        )
-
-    def _sort(self, producer: Mapping[str, int]) -> list[int]:
-        deps = {b: {producer[i] for i in blk.inputs if i in producer} for b, blk in enumerate(self.blocks)}
-        order: list[int] = []
-        done: set[int] = set()
-        visiting: list[int] = []
-
-        def visit(b: int) -> None:
-            if b in done:
-                return
-            if b in visiting:
-                cycle = visiting[visiting.index(b):] + [b]
-                names = " -> ".join(f"{self.blocks[c].name}[{c}]" for c in cycle)
-                raise AlgebraicLoopError(f"algebraic loop between blocks: {names}")
-            visiting.append(b)
-            for d in sorted(deps[b]):
-                visit(d)
-            visiting.pop()
-            done.add(b)
-            order.append(b)
-
-        for b in range(len(self.blocks)):
-            visit(b)
-        return order
+        self.wiring = wire(self.plant, self.blocks)
 
     # -- running -------------------------------------------------------------------------------
-
-    def _record_slots(self, settings: RunSettings) -> list[int]:
-        w = self.wiring
-        if settings.record is None:
-            produced = {j for outs in w.block_out for j in outs}
-            return [i for i in range(len(w.signals)) if i < w.n_out or i in produced]
-        slot = {s: i for i, s in enumerate(w.signals)}
-        missing = [s for s in settings.record if s not in slot]
-        if missing:
-            raise UnknownVariableError(f"cannot record {missing}: signals are {', '.join(w.signals)}")
-        return [slot[s] for s in settings.record]
-
-    def _start(self, inst: Instance, settings: RunSettings) -> None:
-        """Reset, set parameters and initial state, initialise."""
-        inst.reset()
-        inst.setup_experiment(start_time=settings.start_time, tolerance=settings.tolerance, stop_time=settings.stop_time)
-        vrs, vals = [], []
-        for name, value in settings.parameters.items():
-            vrs.append(self.plant.variable(name).value_reference)
-            vals.append(value)
-        for role, value in settings.initial_state.items():
-            if role not in self.plant.roles.initial_state:
-                raise UnknownVariableError(
-                    f"no initial-state role {role!r}; the plant has: {', '.join(self.plant.roles.initial_state) or 'none'}"
-                )
-            vrs.append(self.plant.variable(self.plant.roles.initial_state[role]).value_reference)
-            vals.append(value)
-        if vrs:
-            inst.set_real(vrs, vals)
-        inst.enter_initialization_mode()
-        inst.exit_initialization_mode()
 
     def run(self, settings: RunSettings | None = None, tag: object = None) -> Result:
         """Run once from the plant's initial state; never raises for a failing simulation.
@@ -260,7 +264,7 @@ class Master:
         """
         settings = settings or RunSettings()
         n = settings.n_steps()
-        rec_slots = self._record_slots(settings)
+        rec_slots = record_slots(self.wiring, settings)
         w = self.wiring
         blocks = self.blocks
         h = settings.step
@@ -272,7 +276,7 @@ class Master:
 
         inst = self.plant.instance
         try:
-            self._start(inst, settings)
+            start_instance(self.plant, inst, settings)
         except FMUError as exc:
             return self._result(Status.FMU_ERROR, t0, np.empty((0, len(rec_slots))), [], rec_slots, h,
                                 f"initialization failed: {exc}", {}, wall0, tag)

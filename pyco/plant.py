@@ -158,6 +158,16 @@ class Plant:
                 if v.type != "Real":
                     raise PlantConfigError(f"[{section}]{where}: {v.name} is {v.type}; roles must be Real variables")
 
+    def instances(self, n: int) -> list[Instance]:
+        """``n`` instances of the FMU for a lockstep batch: the plant's own first, more created as needed."""
+        if n > 1 and self.fmu.model_description.coSimulation.canBeInstantiatedOnlyOncePerProcess:
+            raise FMUFormatError(f"{self.fmu.path.name} can be instantiated only once per process: no batches")
+        extra = getattr(self, "_extra", [])
+        while len(extra) < n - 1:
+            extra.append(self.fmu.instantiate(f"{self.name}#{len(extra) + 1}"))
+        self._extra = extra
+        return [self.instance, *extra[: n - 1]]
+
     def variable(self, role_or_name: str) -> Variable:
         """The FMU variable behind a role name (or an FMU variable name itself)."""
         for section in _SECTIONS:
@@ -175,6 +185,9 @@ class Plant:
         return v.causality == "parameter" and v.variability == "tunable"
 
     def close(self) -> None:
+        for inst in getattr(self, "_extra", []):
+            inst.free()
+        self._extra = []
         if self._instance is not None:
             try:
                 self._instance.terminate()

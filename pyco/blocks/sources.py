@@ -31,7 +31,9 @@ class Step(Block):
         self.time, self.after, self.before = float(time), float(after), float(before)
 
     def _outputs(self, t, x, u):
-        return (self.after if t >= self.time - 1e-12 else self.before,)
+        if isinstance(self.time, float):
+            return (self.after if t >= self.time - 1e-12 else self.before,)
+        return (np.where(t >= self.time - 1e-12, self.after, self.before),)  # a stacked batch
 
 
 class SineBurst(Block):
@@ -47,9 +49,12 @@ class SineBurst(Block):
         self.half_period, self.duration = float(half_period), float(duration)
 
     def _outputs(self, t, x, u):
-        if self.start < t < self.start + self.duration:
-            return (self.amplitude * math.sin((t - self.start) * math.pi / self.half_period),)
-        return (0.0,)
+        if isinstance(self.start, float):
+            if self.start < t < self.start + self.duration:
+                return (self.amplitude * math.sin((t - self.start) * math.pi / self.half_period),)
+            return (0.0,)
+        on = (self.start < t) & (t < self.start + self.duration)  # a stacked batch
+        return (np.where(on, self.amplitude * np.sin((t - self.start) * math.pi / self.half_period), 0.0),)
 
 
 class Schedule(Block):

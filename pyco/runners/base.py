@@ -18,7 +18,10 @@ from ..master import Master, RunSettings
 from ..plant import Plant
 from ..result import Result, Status
 
-__all__ = ["RunSpec", "PlantCache", "execute", "failed", "Runner", "progress_bar"]
+__all__ = ["RunSpec", "PlantCache", "execute", "execute_many", "chunks", "failed", "Runner", "progress_bar",
+           "DEFAULT_BATCH"]
+
+DEFAULT_BATCH = 100  # instances stepped in lockstep per batch (see pyco.batch)
 
 
 @dataclass(frozen=True)
@@ -73,12 +76,54 @@ class PlantCache:
 def execute(spec: RunSpec, cache: PlantCache) -> Result:
     """Run one specification on a cached plant (configuration errors raise; failing runs do not)."""
     master = Master(cache.get(spec.plant), spec.blocks)
-    result = master.run(spec.settings, tag=spec.tag)
+    return _finish(spec, master.run(spec.settings, tag=spec.tag))
+
+
+def _finish(spec: RunSpec, result: Result) -> Result:
     if spec.reduce is not None:
         result.summary = spec.reduce(result)
         if not spec.keep_data:
             result.data = result.data.iloc[0:0]
     return result
+
+
+def _batch_key(spec: RunSpec) -> tuple:
+    from ..blocks.stack import batch_signature
+
+    s = spec.settings
+    return (str(Path(spec.plant).resolve()), s.stop_time, s.step, s.start_time,
+            tuple(s.record) if s.record is not None else None, s.decimation, s.bound, s.wall_clock_limit, s.tolerance,
+            tuple(batch_signature(b) for b in spec.blocks))
+
+
+def chunks(specs: Sequence[RunSpec], batch_size: int) -> list[list[int]]:
+    """Indices of ``specs`` in groups that can run in lockstep, each at most ``batch_size`` long."""
+    groups: dict[tuple, list[int]] = {}
+    for i, spec in enumerate(specs):
+        groups.setdefault(_batch_key(spec) if batch_size > 1 else (i,), []).append(i)
+    out = []
+    for idx in groups.values():
+        out += [idx[j:j + batch_size] for j in range(0, len(idx), batch_size)]
+    return out
+
+
+def execute_many(specs: Sequence[RunSpec], cache: PlantCache, batch_size: int = DEFAULT_BATCH) -> list[Result]:
+    """Run specifications, in lockstep batches where they fit together (scalar where alone).
+
+    Results are identical to :func:`execute` one by one (``pyco.batch`` is held to that).
+    """
+    from ..batch import BatchMaster
+
+    results: list[Result | None] = [None] * len(specs)
+    for idx in chunks(specs, batch_size):
+        if len(idx) == 1:
+            results[idx[0]] = execute(specs[idx[0]], cache)
+            continue
+        group = [specs[i] for i in idx]
+        master = BatchMaster(cache.get(group[0].plant), [s.blocks for s in group])
+        for i, spec, res in zip(idx, group, master.run([s.settings for s in group], [s.tag for s in group])):
+            results[i] = _finish(spec, res)
+    return results  # type: ignore[return-value]
 
 
 def failed(spec: RunSpec, message: str) -> Result:

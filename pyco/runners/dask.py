@@ -1,7 +1,8 @@
 """Runs on a Dask cluster (``dask.distributed``): point pyco at a scheduler and go wide.
 
-The plant's files (FMU and role TOML) are sent to the workers once per batch as scattered bytes and
-unpacked into each worker's local cache keyed by their hash, so workers need no shared filesystem.
+The plant's files (FMU and role TOML) travel inside each task (one task per lockstep chunk of runs)
+and are unpacked into each worker's local cache keyed by their hash, so workers need no shared
+filesystem.
 Each worker opens each plant once and keeps it for later batches.  A run whose worker dies is
 retried by Dask on another worker up to ``distributed.scheduler.allowed-failures`` times, then
 once more alone (Dask also blames the runs that were queued on the dying worker); if it kills its
@@ -11,13 +12,14 @@ worker again it fails alone (``fmu_error``) and the batch goes on.
 from __future__ import annotations
 
 import hashlib
+import os
 import tempfile
 from dataclasses import replace
 from pathlib import Path
 from typing import Sequence
 
 from ..result import Result
-from .base import PlantCache, Runner, RunSpec, execute, failed, progress_bar
+from .base import DEFAULT_BATCH, PlantCache, Runner, RunSpec, chunks, execute_many, failed, progress_bar
 
 __all__ = ["DaskRunner"]
 
@@ -42,7 +44,7 @@ def _plant_files(path: Path) -> dict[str, bytes]:
     return files
 
 
-def _run_on_worker(spec: RunSpec, entry: str, digest: str, files: dict[str, bytes]) -> Result:
+def _run_on_worker(specs: list[RunSpec], entry: str, digest: str, files: dict[str, bytes]) -> list[Result]:
     from distributed import get_worker
 
     worker = get_worker()
@@ -52,10 +54,10 @@ def _run_on_worker(spec: RunSpec, entry: str, digest: str, files: dict[str, byte
     if not (folder / entry).exists():
         folder.mkdir(parents=True, exist_ok=True)
         for name, data in files.items():
-            tmp = folder / (name + ".part")
+            tmp = folder / f"{name}.{os.getpid()}.part"
             tmp.write_bytes(data)
             tmp.replace(folder / name)
-    return execute(replace(spec, plant=str(folder / entry)), cache)
+    return execute_many([replace(spec, plant=str(folder / entry)) for spec in specs], cache)
 
 
 class DaskRunner(Runner):
@@ -69,10 +71,14 @@ class DaskRunner(Runner):
         An existing ``distributed.Client`` (e.g. on a ``LocalCluster``).
     retry_timeout:
         Seconds to wait for the lone re-run of a run whose worker died before giving it up.
+    batch_size:
+        Largest lockstep chunk sent to one worker as one task.
     """
 
-    def __init__(self, address: str | None = None, client=None, retry_timeout: float = 300.0):
+    def __init__(self, address: str | None = None, client=None, retry_timeout: float = 300.0,
+                 batch_size: int = DEFAULT_BATCH):
         self.retry_timeout = retry_timeout
+        self.batch_size = batch_size
         from distributed import Client
 
         if client is None and address is None:
@@ -89,33 +95,39 @@ class DaskRunner(Runner):
             if key not in blobs:
                 files = _plant_files(Path(key))
                 digest = hashlib.sha256(b"".join(files[n] for n in sorted(files))).hexdigest()[:16]
-                blobs[key] = (Path(key).name, digest, files, self.client.scatter(files, broadcast=True))
-        futures = []
-        for spec in specs:
-            entry, digest, _, scattered = blobs[str(Path(spec.plant).resolve())]
-            futures.append(self.client.submit(_run_on_worker, spec, entry, digest, scattered, pure=False))
+                blobs[key] = (Path(key).name, digest, files)
+
+        def submit(idx: Sequence[int]):
+            entry, digest, files = blobs[str(Path(specs[idx[0]].plant).resolve())]
+            return self.client.submit(_run_on_worker, [specs[i] for i in idx], entry, digest, files, pure=False)
+
+        # one task per lockstep chunk; the plant's files travel inside the task (no scatter: its
+        # copies die with their workers, and broadcasting was seen to hang under load)
+        n_workers = max(1, len(self.client.scheduler_info().get("workers", {})))
+        size = max(1, min(self.batch_size, -(-len(specs) // n_workers)))
+        jobs, futures = {}, {}
+        for idx in chunks(specs, size):
+            fut = submit(idx)
+            jobs[fut.key], futures[fut.key] = idx, fut
         results: list[Result | None] = [None] * len(specs)
-        index = {f.key: i for i, f in enumerate(futures)}
-        killed: list[int] = []
+        lost: list[int] = []
         with progress_bar(len(specs), progress, "runs (dask)") as bar:
-            for fut in as_completed(futures):
-                i = index[fut.key]
+            for fut in as_completed(list(futures.values())):
+                idx = jobs[fut.key]
                 try:
-                    results[i] = fut.result()
-                    bar.update()
+                    for i, res in zip(idx, fut.result()):
+                        results[i] = res
+                    bar.update(len(idx))
                 except Exception as exc:
                     if type(exc).__name__ not in _LOST:
                         raise
-                    killed.append(i)
+                    lost.extend(idx)
             # Dask counts a worker's death against every task it held, so innocent runs can be
-            # marked killed beside the culprit: run each of them again, alone; a run that kills
-            # its worker again is the one that fails.
-            # The files go with the task itself here: scattered copies die with their workers.
-            for i in sorted(killed):
-                entry, digest, files, _ = blobs[str(Path(specs[i].plant).resolve())]
+            # lost beside the culprit: run each of them again, alone; a run that kills its worker
+            # again is the one that fails.
+            for i in sorted(lost):
                 try:
-                    fut = self.client.submit(_run_on_worker, specs[i], entry, digest, files, pure=False)
-                    results[i] = fut.result(timeout=self.retry_timeout)
+                    results[i] = submit([i]).result(timeout=self.retry_timeout)[0]
                 except Exception as exc:
                     if type(exc).__name__ not in (*_LOST, "TimeoutError"):
                         raise

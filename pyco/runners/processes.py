@@ -16,7 +16,7 @@ from multiprocessing.connection import wait
 from typing import Sequence
 
 from ..result import Result
-from .base import PlantCache, Runner, RunSpec, execute, failed, progress_bar
+from .base import DEFAULT_BATCH, PlantCache, Runner, RunSpec, chunks, execute_many, failed, progress_bar
 
 __all__ = ["ProcessRunner"]
 
@@ -28,9 +28,9 @@ def _worker(conn) -> None:
             job = conn.recv()
             if job is None:
                 break
-            index, spec = job
+            index, specs = job
             try:
-                conn.send((index, True, execute(spec, cache)))
+                conn.send((index, True, execute_many(specs, cache)))
             except Exception as exc:  # configuration errors travel back and are raised there
                 conn.send((index, False, (exc, traceback.format_exc())))
     except (EOFError, OSError, KeyboardInterrupt):
@@ -45,7 +45,7 @@ class _Worker:
         self.process = ctx.Process(target=_worker, args=(child,), daemon=True)
         self.process.start()
         child.close()
-        self.job: int | None = None
+        self.job: tuple[int, ...] | None = None
 
 
 def _death(exitcode: int | None) -> str:
@@ -70,8 +70,9 @@ class ProcessRunner(Runner):
         a ProcessRunner needs the ``if __name__ == "__main__":`` guard).
     """
 
-    def __init__(self, workers: int | None = None, start_method: str = "forkserver"):
+    def __init__(self, workers: int | None = None, start_method: str = "forkserver", batch_size: int = DEFAULT_BATCH):
         self.n_workers = max(1, workers or os.cpu_count() or 1)
+        self.batch_size = batch_size
         self._ctx = mp.get_context(start_method)
         self._workers: list[_Worker] = []
 
@@ -83,13 +84,15 @@ class ProcessRunner(Runner):
     def run(self, specs: Sequence[RunSpec], progress: bool | None = None) -> list[Result]:
         self._ensure()
         results: list[Result | None] = [None] * len(specs)
-        pending = list(range(len(specs)))[::-1]
+        # lockstep chunks, small enough that every worker gets work
+        size = max(1, min(self.batch_size, -(-len(specs) // self.n_workers)))
+        pending: list[tuple[int, ...]] = [tuple(c) for c in chunks(specs, size)][::-1]
         error: tuple[Exception, str] | None = None
         with progress_bar(len(specs), progress, f"runs ({self.n_workers} processes)") as bar:
             def dispatch(w: _Worker) -> None:
                 if pending and error is None:
                     w.job = pending.pop()
-                    w.conn.send((w.job, specs[w.job]))
+                    w.conn.send((w.job, [specs[i] for i in w.job]))
 
             for w in self._workers:
                 dispatch(w)
@@ -99,25 +102,29 @@ class ProcessRunner(Runner):
                 for w in busy:
                     if w.conn in ready:
                         try:
-                            index, ok, payload = w.conn.recv()
+                            job, ok, payload = w.conn.recv()
                         except (EOFError, OSError):  # the worker is gone: its sentinel says how
                             ready.append(w.process.sentinel)
                         else:
                             w.job = None
                             if ok:
-                                results[index] = payload
+                                for i, res in zip(job, payload):
+                                    results[i] = res
                             elif error is None:
                                 error = payload
-                            bar.update()
+                            bar.update(len(job))
                             dispatch(w)
                             continue
                     if w.process.sentinel in ready and w.job is not None:
                         w.process.join()
-                        index = w.job
-                        results[index] = failed(
-                            specs[index], f"the worker process running this run died ({_death(w.process.exitcode)})"
-                        )
-                        bar.update()
+                        job = w.job
+                        if len(job) > 1:  # which run killed it? run them one by one
+                            pending.extend((i,) for i in reversed(job))
+                        else:
+                            results[job[0]] = failed(
+                                specs[job[0]], f"the worker process running this run died ({_death(w.process.exitcode)})"
+                            )
+                            bar.update()
                         self._workers.remove(w)
                         fresh = _Worker(self._ctx)
                         self._workers.append(fresh)

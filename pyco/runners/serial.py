@@ -5,24 +5,32 @@ from __future__ import annotations
 from typing import Sequence
 
 from ..result import Result
-from .base import PlantCache, Runner, RunSpec, execute, progress_bar
+from .base import DEFAULT_BATCH, PlantCache, Runner, RunSpec, chunks, execute_many, progress_bar
 
 __all__ = ["SerialRunner"]
 
 
 class SerialRunner(Runner):
-    """The default runner: no processes, no pickling; plants stay open between batches."""
+    """The default runner: no processes, no pickling; plants stay open between batches.
 
-    def __init__(self) -> None:
+    Parameters
+    ----------
+    batch_size:
+        Runs that fit together are stepped in lockstep batches of up to this many (1: one by one).
+    """
+
+    def __init__(self, batch_size: int = DEFAULT_BATCH) -> None:
         self._cache = PlantCache()
+        self.batch_size = batch_size
 
     def run(self, specs: Sequence[RunSpec], progress: bool | None = None) -> list[Result]:
-        results = []
+        results: list[Result | None] = [None] * len(specs)
         with progress_bar(len(specs), progress, "runs") as bar:
-            for spec in specs:
-                results.append(execute(spec, self._cache))
-                bar.update()
-        return results
+            for idx in chunks(specs, self.batch_size):
+                for i, res in zip(idx, execute_many([specs[i] for i in idx], self._cache, self.batch_size)):
+                    results[i] = res
+                bar.update(len(idx))
+        return results  # type: ignore[return-value]
 
     def close(self) -> None:
         self._cache.close()

@@ -1,0 +1,203 @@
+"""The lockstep batch master: N instances of one plant FMU stepped side by side.
+
+Same semantics as :class:`pyco.master.Master`, run by run: each instance has its own blocks (one
+NSGA-II individual each), parameters and initial state, and its own status, so one diverging
+instance stops only itself. What changes is the cost: the N scalar blocks at each position are
+stacked into one block computing on arrays of shape ``(N,)`` (:mod:`pyco.blocks.stack`), and the FMI
+calls for all instances are made by one compiled call per step (:class:`pyco.fmi.BatchStepper`).
+
+The order of checks within a step is the scalar master's, so both paths stop at the same row and
+agree on every recorded value (a test holds them to 1e-12).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Sequence
+
+import numpy as np
+import pandas as pd
+
+from .blocks.base import Block
+from .blocks.stack import stack_blocks
+from .fmi import BatchStepper, FMUError
+from .master import RunSettings, _getter, record_slots, start_instance, wire
+from .plant import Plant
+from .result import Result, Status
+
+__all__ = ["BatchMaster"]
+
+
+class BatchMaster:
+    """Runs N closed loops of one plant in lockstep.
+
+    Parameters
+    ----------
+    plant:
+        The plant (its FMU is instantiated N times, once, and reused).
+    blocks:
+        One list of blocks per instance; position ``j`` of every list must hold blocks of the same
+        kind (same class, signals and non-numeric settings), which are stacked into one.
+    """
+
+    def __init__(self, plant: Plant, blocks: Sequence[Sequence[Block]]):
+        self.plant = plant
+        self.n = len(blocks)
+        if self.n == 0:
+            raise ValueError("a batch needs at least one run")
+        width = {len(b) for b in blocks}
+        if len(width) != 1:
+            raise ValueError("every run of a batch needs the same blocks")
+        self.blocks = [stack_blocks([run[j] for run in blocks]) for j in range(width.pop())]
+        self.wiring = wire(plant, self.blocks)
+
+    def run(self, settings: Sequence[RunSettings], tags: Sequence[object] | None = None,
+            compiled: bool | None = None) -> list[Result]:
+        """Run all instances; ``settings[i]`` may differ in parameters and initial state only."""
+        if len(settings) != self.n:
+            raise ValueError(f"{len(settings)} settings for a batch of {self.n}")
+        s0 = settings[0]
+        for s in settings[1:]:
+            if (s.stop_time, s.step, s.start_time, s.record, s.decimation, s.bound, s.wall_clock_limit, s.tolerance) != (
+                    s0.stop_time, s0.step, s0.start_time, s0.record, s0.decimation, s0.bound, s0.wall_clock_limit,
+                    s0.tolerance):
+                raise ValueError("runs of a batch must share horizon, step, recording, bound and limits")
+        tags = list(tags) if tags is not None else [None] * self.n
+        n_steps = s0.n_steps()
+        w = self.wiring
+        rec_slots = record_slots(w, s0)
+        h, t0, bound, dec, limit = s0.step, s0.start_time, s0.bound, s0.decimation, s0.wall_clock_limit
+        wall0 = time.perf_counter()
+        N = self.n
+        shape = (N,)
+
+        status = [Status.OK] * N
+        message = [""] * N
+        stop_t = np.full(N, np.nan)
+        rows = np.full(N, -1)  # recorded rows of each stopped instance
+
+        insts = self.plant.instances(N)
+        alive = np.ones(N, bool)
+        states: dict[int, list] = {}
+        frozen: dict[int, dict[int, list[float]]] = {}  # block states of each stopped instance, as it stopped
+        for i, (inst, s) in enumerate(zip(insts, settings)):
+            try:
+                start_instance(self.plant, inst, s)
+            except FMUError as exc:
+                status[i], message[i], stop_t[i], rows[i] = Status.FMU_ERROR, f"initialization failed: {exc}", t0, 0
+                frozen[i] = {}
+                alive[i] = False
+
+        out_vrs = [self.plant.variable(r).value_reference for r in self.plant.roles.outputs]
+        stepper = BatchStepper(insts, [vr for _, vr in w.plant_inputs], out_vrs, compiled=compiled)
+        stepper.active[:] = alive
+        n_out = w.n_out
+        sig: list = [np.zeros(N) for _ in w.signals]
+
+        def refresh_params(which: np.ndarray) -> None:
+            if not w.param_reads:
+                return
+            vrs = [vr for _, vr in w.param_reads]
+            for i in np.nonzero(which)[0]:
+                for (slot, _), v in zip(w.param_reads, insts[i].get_real(vrs)):
+                    sig[slot][i] = v
+
+        refresh_params(alive)
+        last_param = [np.full(N, np.nan) for _ in w.param_writes]
+        plan = []
+        for b in w.order:
+            blk = self.blocks[b]
+            xb = None
+            if blk.states:
+                xb = [np.array(np.broadcast_to(np.asarray(v, float), (N,))) for v in blk.initial_state()]
+                states[b] = xb
+            constrain = blk._constrain if type(blk)._constrain is not Block._constrain else None
+            plan.append((blk._outputs, blk._derivatives if blk.states else None, _getter(w.block_in[b]),
+                         w.block_out[b], xb, constrain))
+        in_slots = [s for s, _ in w.plant_inputs]
+        n_rec = n_steps // dec + (1 if n_steps % dec else 0) + 1
+        rec = np.empty((n_rec, len(rec_slots), N))
+        times = np.empty(n_rec)
+        r = 0
+
+        def stop(mask: np.ndarray, st: Status, t: float, text, row: int) -> None:
+            for i in np.nonzero(mask & alive)[0]:
+                status[i], stop_t[i], rows[i] = st, t, row
+                message[i] = text(i) if callable(text) else text
+                frozen[i] = {b: [float(x[i]) for x in xb] for b, xb in states.items()}
+            alive[mask] = False
+
+        with np.errstate(all="ignore"):
+            Y = stepper.read()
+            failed = alive & (stepper.status > 1)
+            stop(failed, Status.FMU_ERROR, t0, lambda i: f"at t = {t0:.6g}: {stepper.error(i)}", 0)
+            for k in range(n_steps + 1):
+                t = t0 + k * h
+                for j in range(n_out):
+                    sig[j] = Y[:, j]  # views: read within this step only (recording copies)
+                ok_rows = (np.abs(Y[:, :n_out]) <= bound).all(axis=1)  # False for NaN too
+                if not ok_rows[alive].all():
+                    bad = alive & ~ok_rows
+                    stop(bad, Status.DIVERGED, t, lambda i: self._diverged_message(t, Y[i, :n_out], bound), r)
+                for outputs, derivatives, get_in, out_slots, xb, constrain in plan:
+                    u = get_in(sig)
+                    out = outputs(t, xb, u)
+                    for j, v in zip(out_slots, out):
+                        sig[j] = v if type(v) is np.ndarray and v.shape == shape else np.full(N, v, dtype=float)
+                    if derivatives is not None:
+                        dx = derivatives(t, xb, u)
+                        for i, d in enumerate(dx):
+                            xb[i] = xb[i] + h * d
+                        if constrain is not None:
+                            xb[:] = constrain(xb)
+                        finite = np.isfinite(sum(xb))  # NaN or inf in any state shows in the sum
+                        if not finite[alive].all():
+                            bad = alive & ~finite
+                            stop(bad, Status.DIVERGED, t, f"a block state became non-finite at t = {t:.6g}", r)
+                if k % dec == 0 or k == n_steps:
+                    times[r] = t
+                    for c, slot in enumerate(rec_slots):
+                        rec[r, c] = sig[slot]
+                    r += 1
+                if k == n_steps or not alive.any():
+                    break
+                for p, (slot, vr) in enumerate(w.param_writes):
+                    v = sig[slot]
+                    changed = alive & (v != last_param[p])
+                    if changed.any():
+                        for i in np.nonzero(changed)[0]:
+                            insts[i].set_real([vr], [float(v[i])])
+                        last_param[p] = np.where(changed, v, last_param[p])
+                        refresh_params(changed)
+                for c, slot in enumerate(in_slots):
+                    stepper.u[:, c] = sig[slot]
+                finite = np.isfinite(stepper.u[:, : len(in_slots)].sum(axis=1))
+                if not finite[alive].all():
+                    bad = alive & ~finite
+                    stop(bad, Status.DIVERGED, t, lambda i: f"non-finite plant input at t = {t:.6g}", r)
+                stepper.active[:] = alive
+                Y = stepper.step(t, h)
+                if stepper.failures:
+                    failed = alive & (stepper.status > 1)
+                    stop(failed, Status.FMU_ERROR, t, lambda i: f"at t = {t:.6g}: {stepper.error(i)}", r)
+                if limit is not None and (k & 1023) == 0 and time.perf_counter() - wall0 > limit:
+                    stop(alive.copy(), Status.TIMEOUT, t + h, f"wall-clock limit of {limit} s reached at t = {t + h:.6g}", r)
+                    break
+        end_t = t0 + n_steps * h
+        wall = time.perf_counter() - wall0
+        names = [w.signals[i] for i in rec_slots]
+        results = []
+        for i in range(N):
+            n_i = r if rows[i] < 0 else int(rows[i])
+            data = pd.DataFrame(rec[:n_i, :, i], columns=names)
+            data.insert(0, "time", times[:n_i].copy())
+            results.append(Result(status=status[i], stop_time=float(end_t if status[i] is Status.OK else stop_t[i]),
+                                  data=data, message=message[i], step=h,
+                                  block_states=frozen[i] if i in frozen else {b: [float(x[i]) for x in xb] for b, xb in states.items()},
+                                  wall_time=wall / N, tag=tags[i]))
+        return results
+
+    def _diverged_message(self, t: float, y, bound: float) -> str:
+        bad = [f"{name} = {v:.6g}" for name, v in zip(self.plant.roles.outputs, y)
+               if not np.isfinite(v) or abs(v) > bound]
+        return f"plant output left the bound +/-{bound:g} at t = {t:.6g}: {', '.join(bad)}"

@@ -1,0 +1,57 @@
+"""Turn N blocks of the same kind into one block whose numbers are arrays of shape (N,).
+
+The batched master evaluates one stacked block per position instead of N scalar ones, so a
+population of controllers costs a handful of numpy operations per step.  Stacking is generic:
+numeric attributes (and tuples of numbers) become arrays, everything else must be the same across
+the batch; :func:`batch_signature` says which blocks can share a batch.
+"""
+
+from __future__ import annotations
+
+import copy
+import numbers
+import pickle
+from typing import Sequence
+
+import numpy as np
+
+from .base import Block
+
+__all__ = ["StackError", "stack_blocks", "batch_signature"]
+
+
+class StackError(ValueError):
+    """The blocks differ in something that cannot become an array."""
+
+
+def _numeric(v) -> bool:
+    return isinstance(v, numbers.Real) and not isinstance(v, bool)
+
+
+def _numeric_seq(v) -> bool:
+    return isinstance(v, (tuple, list)) and len(v) > 0 and all(_numeric(e) for e in v)
+
+
+def batch_signature(block: Block) -> bytes:
+    """What must be equal for blocks to be stacked: class, signals, and every non-numeric attribute."""
+    fixed = {k: v for k, v in vars(block).items() if not (_numeric(v) or _numeric_seq(v))}
+    return pickle.dumps((type(block).__module__, type(block).__qualname__, tuple(block.inputs), tuple(block.outputs),
+                         tuple(block.states), sorted(fixed.items())))
+
+
+def stack_blocks(blocks: Sequence[Block]) -> Block:
+    """One block computing all of ``blocks`` at once (numbers as arrays, one entry per block)."""
+    first = blocks[0]
+    sig = batch_signature(first)
+    for b in blocks[1:]:
+        if batch_signature(b) != sig:
+            raise StackError(f"{type(b).__name__} differs from {type(first).__name__} in a non-numeric attribute "
+                             "or its signals; run them in separate batches")
+    stacked = copy.copy(first)
+    for name, value in vars(first).items():
+        values = [vars(b)[name] for b in blocks]
+        if _numeric(value):
+            setattr(stacked, name, np.array(values, dtype=float))
+        elif _numeric_seq(value):
+            setattr(stacked, name, type(value)(np.array(col, dtype=float) for col in zip(*values)))
+    return stacked
