@@ -7,7 +7,7 @@ BUDGET ?= default
 MODELS := $(wildcard modelica/*.mo)
 FMUS   := $(patsubst modelica/%.mo,fmus/%.fmu,$(MODELS))
 
-.PHONY: venv test fmu fmu-omc study-table2 bench clean
+.PHONY: venv test fmu fmu-omc study-table2 study-table4 study-table3 bench clean
 
 venv: $(STAMP)
 
@@ -31,8 +31,16 @@ fmu-omc:
 	cd modelica && omc build_omc.mos
 
 study-table2: $(STAMP)
-	@if [ -f studies/table2.py ]; then $(BIN)/python studies/table2.py --budget $(BUDGET); \
-	 else echo "study-table2: not built yet (see the Table 2 issue)"; fi
+	$(BIN)/python studies/table2.py --budget $(BUDGET) $(STUDY_ARGS)
+
+# optimal samples, Figs. 4-6, the three estimators, Table 4
+study-table4: $(STAMP)
+	$(BIN)/python studies/table4.py --budget $(BUDGET) $(STUDY_ARGS)
+
+# online estimation in the loop, Table 3, Figs. 13-17 (needs Table 4's estimators: built if missing)
+study-table3: $(STAMP)
+	test -f results/table4/estimators.pkl || $(MAKE) study-table4
+	$(BIN)/python studies/table3.py --budget $(BUDGET)
 
 bench: $(STAMP)
 	$(BIN)/python studies/bench.py --budget $(BUDGET)

@@ -1,11 +1,19 @@
-"""Cost per communication step of the ways to drive the DFJM FMU, measured side by side in one run.
+"""What a closed-loop DFJM run costs, by way of driving it, measured side by side in one run.
 
     python studies/bench.py [--budget smoke|default] [--out results/bench]
 
-Each method runs the same closed loop (u = -k * theta, 1 ms steps) except ``simulate_fmu`` and
-``raw_dostep``, which run open loop. Methods are interleaved over repeats and the median is kept, so
-the ratios compare like with like on a machine whose speed drifts. Writes ``bench.json`` and
-``bench.md`` (with ratios to ``raw_dostep``).
+Every method runs the ARSMC-FBL closed loop at the paper's point B (1 ms communication step), except
+``raw_dostep`` (the FMU's own ``fmi2DoStep``, open loop, one pre-bound ctypes call per step: the floor
+for any master that calls the FMU from Python once per step and instance). Methods are interleaved
+over repeats and the median kept, so the ratios compare like with like on a machine whose speed
+drifts. Writes ``bench.json`` (``per_step_us`` and ``per_run_ms``, per instance) and ``bench.md``.
+
+* ``fmpy_loop``: fmpy's FMU2Slave setReal / doStep / getReal with the controller in between;
+* ``master_scalar``: :class:`pyco.Master`, one run;
+* ``batched_N``: :class:`pyco.batch.BatchMaster`, N runs in lockstep (cost per instance);
+* ``numpy_lockstep``: the same closed loop for 100 instances in pure numpy, plant by classic RK4 with
+  10 substeps per 1 ms (no FMU: the floor for Python);
+* ``scipy_lsoda``: one run as one continuous ODE (plant + K + phi) with ``solve_ivp(method="LSODA")``.
 """
 
 from __future__ import annotations
@@ -19,114 +27,196 @@ import sys
 import time
 from pathlib import Path
 
-import fmpy
+import numpy as np
 from fmpy.fmi2 import FMU2Slave
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from pyco import Gain, Master, Plant, RunSettings  # noqa: E402
+from pyco import Master, Plant, RunSettings  # noqa: E402
+from pyco.batch import BatchMaster  # noqa: E402
+from pyco.blocks.stack import stack_blocks  # noqa: E402
+from pyco.control import PLANT_PARAMETERS, ARSMCController  # noqa: E402
 
 FMU_PATH = ROOT / "fmus" / "DFJM.fmu"
 H = 1e-3
-K = 2.0
+POINT_B = dict(k1=315.7167, k2=558.7352, k3=34.8271, k4=13.0941, lam=9.4526, K0=4678.4326, phi0=49.6325,
+               gamma1=275.2667, gamma2=42.5641)
+KEYS = ["raw_dostep", "fmpy_loop", "master_scalar", "batched_1", "batched_10", "batched_100", "numpy_lockstep",
+        "scipy_lsoda"]
+# measured too, to justify the choice of the compiled helper; reported apart from the fixed keys
+ALTERNATIVES = ["batched_100_python_loop"]
 
 
-def _slave(plant: Plant) -> FMU2Slave:
-    md = plant.fmu.model_description
-    s = FMU2Slave(guid=md.guid, unzipDirectory=str(plant.fmu.unzip_dir), modelIdentifier=md.coSimulation.modelIdentifier,
-                  instanceName="bench")
-    s.instantiate()
-    return s
+def controller() -> ARSMCController:
+    return ARSMCController(**POINT_B)
 
 
-def _init(s: FMU2Slave) -> None:
-    s.reset()
-    s.setupExperiment(startTime=0.0)
-    s.enterInitializationMode()
-    s.exitInitializationMode()
+def _params(plant: Plant) -> list[float]:
+    inst = plant.instance
+    inst.reset()
+    inst.setup_experiment()
+    inst.enter_initialization_mode()
+    inst.exit_initialization_mode()
+    return inst.get_real([plant.variable(r).value_reference for r in PLANT_PARAMETERS])
 
 
-def raw_dostep(plant: Plant, slave: FMU2Slave, n: int) -> float:
-    """fmi2DoStep alone, one pre-bound ctypes call per step: the FMU's own cost plus one call."""
-    _init(slave)
-    fn = slave.dll["fmi2DoStep"]
-    fn.restype = ctypes.c_int
-    comp = ctypes.c_void_p(slave.component)
-    t, h, true = ctypes.c_double(), ctypes.c_double(H), ctypes.c_int(1)
-    t0 = time.perf_counter()
-    for k in range(n):
-        t.value = k * H
-        fn(comp, t, h, true)
-    return time.perf_counter() - t0
+class Bench:
+    def __init__(self, n_steps: int):
+        self.n = n_steps
+        self.plant = Plant(FMU_PATH)
+        self.params = _params(self.plant)
+        md = self.plant.fmu.model_description
+        self.slave = FMU2Slave(guid=md.guid, unzipDirectory=str(self.plant.fmu.unzip_dir),
+                               modelIdentifier=md.coSimulation.modelIdentifier, instanceName="bench")
+        self.slave.instantiate()
+        self.masters = {n: BatchMaster(self.plant, [[controller()] for _ in range(n)]) for n in (1, 10, 100)}
+        self.masters[100].run([RunSettings(stop_time=10 * H, step=H)] * 100)  # instantiate all 100 once
 
+    def _init_slave(self) -> None:
+        s = self.slave
+        s.reset()
+        s.setupExperiment(startTime=0.0)
+        s.enterInitializationMode()
+        s.exitInitializationMode()
 
-def fmpy_loop(plant: Plant, slave: FMU2Slave, n: int) -> float:
-    """fmpy's FMU2Slave high-level calls: setReal(u), doStep, getReal(outputs)."""
-    _init(slave)
-    vr_u = [plant.variable("u").value_reference]
-    vr_y = [plant.variable(r).value_reference for r in plant.roles.outputs]
-    t0 = time.perf_counter()
-    y = slave.getReal(vr_y)
-    for k in range(n):
-        slave.setReal(vr_u, [-K * y[0]])
-        slave.doStep(k * H, H)
-        y = slave.getReal(vr_y)
-    return time.perf_counter() - t0
+    # each returns seconds per instance-step
+    def raw_dostep(self) -> float:
+        self._init_slave()
+        fn = self.slave.dll["fmi2DoStep"]
+        fn.restype = ctypes.c_int
+        comp = ctypes.c_void_p(self.slave.component)
+        t, h, true = ctypes.c_double(), ctypes.c_double(H), ctypes.c_int(1)
+        t0 = time.perf_counter()
+        for k in range(self.n):
+            t.value = k * H
+            fn(comp, t, h, true)
+        return (time.perf_counter() - t0) / self.n
 
+    def fmpy_loop(self) -> float:
+        self._init_slave()
+        s, p = self.slave, self.plant
+        vr_u = [p.variable("u").value_reference]
+        vr_y = [p.variable(r).value_reference for r in ("theta", "alpha", "theta_dot", "alpha_dot")]
+        ctrl = controller()
+        x = [float(v) for v in ctrl.initial_state()]
+        t0 = time.perf_counter()
+        y = s.getReal(vr_y)
+        for k in range(self.n):
+            inputs = (*y, *self.params)
+            u = ctrl._outputs(k * H, x, inputs)[0]
+            dx = ctrl._derivatives(k * H, x, inputs)
+            x = ctrl._constrain([x[0] + H * dx[0], x[1] + H * dx[1]])
+            s.setReal(vr_u, [u])
+            s.doStep(k * H, H)
+            y = s.getReal(vr_y)
+        return (time.perf_counter() - t0) / self.n
 
-def master_scalar(plant: Plant, slave: FMU2Slave, n: int) -> float:
-    """pyco's master with a proportional controller block, recording every step."""
-    master = Master(plant, [Gain("theta", "u", -K)])
-    res = master.run(RunSettings(stop_time=n * H, step=H))
-    assert res.ok, res.message
-    return res.wall_time
+    def master_scalar(self) -> float:
+        res = Master(self.plant, [controller()]).run(RunSettings(stop_time=self.n * H, step=H))
+        assert res.ok, res.message
+        return res.wall_time / self.n
 
+    def batched(self, n: int, compiled: bool | None = None) -> float:
+        t0 = time.perf_counter()
+        results = self.masters[n].run([RunSettings(stop_time=self.n * H, step=H)] * n, compiled=compiled)
+        assert all(r.ok for r in results)
+        return (time.perf_counter() - t0) / self.n / n
 
-def simulate_fmu(plant: Plant, slave: FMU2Slave, n: int) -> float:
-    """fmpy.simulate_fmu, open loop, output every step (it extracts and instantiates per call)."""
-    t0 = time.perf_counter()
-    fmpy.simulate_fmu(str(FMU_PATH), stop_time=n * H, step_size=H, output_interval=H)
-    return time.perf_counter() - t0
+    def numpy_lockstep(self, n: int = 100, sub: int = 10) -> float:
+        """Plant in numpy (RK4, ``sub`` substeps per communication step), controller stacked."""
+        m, g, hh, J_l, K_s, N1, N2, N3 = self.params
+        J_eq = 0.0026
+        ctrl = stack_blocks([controller() for _ in range(n)])
+        x = np.tile(np.array([-np.pi / 180, 0.0, 0.0, 0.0])[:, None], (1, n))
+        xb = [np.array(v, float) for v in ctrl.initial_state()]
+        par = [np.full(n, v) for v in self.params]
+        c = m * g * hh / J_l
 
+        def f(x, u):
+            return np.array([x[2], x[3], K_s / J_eq * x[1] - N2 * x[2] + N3 * u,
+                             N1 * x[1] + N2 * x[2] + c * np.sin(x[0] + x[1]) - N3 * u])
 
-METHODS = {"raw_dostep": raw_dostep, "fmpy_loop": fmpy_loop, "master_scalar": master_scalar,
-           "simulate_fmu": simulate_fmu}
+        dt = H / sub
+        t0 = time.perf_counter()
+        for k in range(self.n):
+            inputs = (*x, *par)
+            u = ctrl._outputs(k * H, xb, inputs)[0]
+            dx = ctrl._derivatives(k * H, xb, inputs)
+            xb = ctrl._constrain([xb[0] + H * dx[0], xb[1] + H * dx[1]])
+            for _ in range(sub):
+                k1 = f(x, u)
+                k2 = f(x + dt / 2 * k1, u)
+                k3 = f(x + dt / 2 * k2, u)
+                k4 = f(x + dt * k3, u)
+                x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return (time.perf_counter() - t0) / self.n / n
+
+    def scipy_lsoda(self) -> float:
+        from scipy.integrate import solve_ivp
+
+        ctrl = controller()
+        par = self.params
+
+        def rhs(t, y):
+            inputs = (*y[:4], *par)
+            xb = [y[4], y[5]]
+            u = ctrl._outputs(t, xb, inputs)[0]
+            dK, dphi = ctrl._derivatives(t, xb, inputs)
+            m, g, hh, J_l, K_s, N1, N2, N3 = par
+            return [y[2], y[3], K_s / 0.0026 * y[1] - N2 * y[2] + N3 * u,
+                    N1 * y[1] + N2 * y[2] + m * g * hh / J_l * np.sin(y[0] + y[1]) - N3 * u, dK, dphi]
+
+        y0 = [-np.pi / 180, 0.0, 0.0, 0.0, POINT_B["K0"], POINT_B["phi0"]]
+        t0 = time.perf_counter()
+        sol = solve_ivp(rhs, (0.0, self.n * H), y0, method="LSODA", rtol=1e-8, atol=1e-10,
+                        t_eval=np.arange(self.n + 1) * H)
+        assert sol.success
+        return (time.perf_counter() - t0) / self.n
+
+    def methods(self):
+        return {"raw_dostep": self.raw_dostep, "fmpy_loop": self.fmpy_loop, "master_scalar": self.master_scalar,
+                "batched_1": lambda: self.batched(1), "batched_10": lambda: self.batched(10),
+                "batched_100": lambda: self.batched(100), "numpy_lockstep": self.numpy_lockstep,
+                "batched_100_python_loop": lambda: self.batched(100, compiled=False),
+                "scipy_lsoda": self.scipy_lsoda}
+
+    def close(self) -> None:
+        self.slave.freeInstance()
+        self.plant.close()
 
 
 def measure(n_steps: int, repeats: int) -> dict[str, float]:
-    plant = Plant(FMU_PATH)
-    slave = _slave(plant)
-    times: dict[str, list[float]] = {m: [] for m in METHODS}
-    for fn in METHODS.values():  # warm-up: imports, page faults, first extraction
-        fn(plant, slave, 200)
+    bench = Bench(n_steps)
+    times: dict[str, list[float]] = {k: [] for k in KEYS + ALTERNATIVES}
+    methods = bench.methods()
     for _ in range(repeats):
-        for name, fn in METHODS.items():
-            times[name].append(fn(plant, slave, n_steps))
-    slave.freeInstance()
-    plant.close()
-    return {name: statistics.median(ts) / n_steps * 1e6 for name, ts in times.items()}
+        for key in KEYS + ALTERNATIVES:
+            times[key].append(methods[key]())
+    bench.close()
+    return {k: statistics.median(v) * 1e6 for k, v in times.items()}
 
 
 def write(per_step_us: dict[str, float], n_steps: int, repeats: int, out: Path) -> None:
     out.mkdir(parents=True, exist_ok=True)
-    base = per_step_us["raw_dostep"]
-    meta = {"steps_per_run": n_steps, "repeats": repeats, "step_s": H, "python": platform.python_version(),
-            "fmpy": fmpy.__version__, "machine": platform.machine(), "when": time.strftime("%Y-%m-%d %H:%M:%S")}
+    alternatives = {k: per_step_us.pop(k) for k in ALTERNATIVES}
     per_run_ms = {k: v * 15000 / 1000 for k, v in per_step_us.items()}  # a 15 s run at 1 ms
-    (out / "bench.json").write_text(json.dumps({"per_step_us": per_step_us, "per_run_ms": per_run_ms, "meta": meta},
-                                               indent=2) + "\n")
-    lines = ["| method | us per step | ms per 15 s run | ratio to raw_dostep | ratio to fmpy_loop |",
-             "|---|---:|---:|---:|---:|"]
-    for name, us in per_step_us.items():
-        lines.append(f"| `{name}` | {us:.2f} | {per_run_ms[name]:.1f} | {us / base:.2f} | "
-                     f"{us / per_step_us['fmpy_loop']:.2f} |")
-    text = "\n".join(lines) + "\n"
+    meta = {"steps_per_measurement": n_steps, "repeats": repeats, "step_s": H, "python": platform.python_version(),
+            "numpy": np.__version__, "machine": platform.machine(), "when": time.strftime("%Y-%m-%d %H:%M:%S")}
+    (out / "bench.json").write_text(json.dumps({"per_step_us": per_step_us, "per_run_ms": per_run_ms,
+                                                "alternatives_per_step_us": alternatives, "meta": meta}, indent=2) + "\n")
+    base = per_step_us["raw_dostep"]
+    lines = ["| method | us per instance-step | ms per 15 s run | ratio to raw_dostep |", "|---|---:|---:|---:|"]
+    for k in KEYS:
+        lines.append(f"| `{k}` | {per_step_us[k]:.2f} | {per_run_ms[k]:.1f} | {per_step_us[k] / base:.2f} |")
+    for k, v in alternatives.items():
+        lines.append(f"| ({k}) | {v:.2f} | {v * 15:.1f} | {v / base:.2f} |")
+    table = "\n".join(lines) + "\n"
     (out / "bench.md").write_text(
-        f"# Cost per communication step (DFJM FMU, 1 ms)\n\n{text}\n"
-        f"Median of {repeats} interleaved repeats of {n_steps} steps; {meta['when']}, Python {meta['python']}, "
-        f"fmpy {meta['fmpy']}.\n")
-    print(text)
+        "# Cost of a closed-loop DFJM run (ARSMC-FBL at point B, 1 ms)\n\n" + table +
+        f"\nMedian of {repeats} interleaved repeats of {n_steps} steps; {meta['when']}, Python {meta['python']}, "
+        f"numpy {meta['numpy']}. ms per run = us per step x 15000 / 1000.\n")
+    print(table)
 
 
 def main(argv=None) -> int:
@@ -134,7 +224,7 @@ def main(argv=None) -> int:
     parser.add_argument("--budget", choices=["smoke", "default"], default="default")
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "bench")
     args = parser.parse_args(argv)
-    n_steps, repeats = (2000, 3) if args.budget == "smoke" else (15000, 7)
+    n_steps, repeats = (500, 1) if args.budget == "smoke" else (5000, 5)
     write(measure(n_steps, repeats), n_steps, repeats, args.out)
     return 0
 

@@ -71,8 +71,9 @@ class Budget:
 
 BUDGETS = {
     "smoke": Budget(pop=12, gens=3, note="a quick check of the whole pipeline (under 3 minutes)"),
-    "default": Budget(pop=60, gens=40, note="the largest scale that fits in about 30 minutes on 2 cores"),
-    "paper": Budget(pop=100, gens=100, note="the paper's scale (100 generations)"),
+    # the paper's scale: about 7 minutes for both controllers on 2 cores with the batched master
+    "default": Budget(pop=100, gens=100, note="the paper's scale: 100 generations of 100"),
+    "paper": Budget(pop=100, gens=100, note="the paper's scale: 100 generations of 100"),
 }
 
 

@@ -3,7 +3,8 @@
 The batched master evaluates one stacked block per position instead of N scalar ones, so a
 population of controllers costs a handful of numpy operations per step.  Stacking is generic:
 numeric attributes (and tuples of numbers) become arrays, everything else must be the same across
-the batch; :func:`batch_signature` says which blocks can share a batch.
+the batch (underscore attributes are scratch and ignored); :func:`batch_signature` says which
+blocks can share a batch.
 """
 
 from __future__ import annotations
@@ -34,7 +35,9 @@ def _numeric_seq(v) -> bool:
 
 def batch_signature(block: Block) -> bytes:
     """What must be equal for blocks to be stacked: class, signals, and every non-numeric attribute."""
-    fixed = {k: v for k, v in vars(block).items() if not (_numeric(v) or _numeric_seq(v))}
+    # underscore attributes are per-run scratch (caches), not configuration
+    fixed = {k: v for k, v in vars(block).items()
+             if not (_numeric(v) or _numeric_seq(v) or k.startswith("_"))}
     return pickle.dumps((type(block).__module__, type(block).__qualname__, tuple(block.inputs), tuple(block.outputs),
                          tuple(block.states), sorted(fixed.items())))
 

@@ -22,11 +22,14 @@ from ..blocks.base import Block
 from .fbl import STATE_ROLES
 from .lie import PLANT_PARAMETERS, linearise, ops_for
 
-__all__ = ["ARSMCController", "READINGS", "DESIGN_VARIABLES"]
+__all__ = ["ARSMCController", "READINGS", "DESIGN_VARIABLES", "ONLINE_COEFFICIENTS"]
 
 READINGS = ("errata", "eq49+65", "eq50-double-alpha")
 # the paper's design vector, in its order (Section 7)
 DESIGN_VARIABLES = ("k1", "k2", "k3", "k4", "gamma1", "gamma2", "lam", "K0", "phi0")
+# what an online controller reads each step (K0 and phi0 only start the states)
+ONLINE_COEFFICIENTS = ("k1", "k2", "k3", "k4", "lam", "gamma1", "gamma2")
+_N_FIXED = 12  # state roles + plant parameters, before the online coefficients
 
 
 class ARSMCController(Block):
@@ -46,6 +49,10 @@ class ARSMCController(Block):
         One of :data:`READINGS` (default ``"errata"``).
     phi_min:
         Floor of the boundary-layer width.
+    online:
+        Read ``k1..k4, lam, gamma1, gamma2`` as input signals each step (from an estimator block)
+        instead of the constructor's values; K and phi carry on undisturbed when they change (K0
+        and phi0 set only the initial state).
 
     Inputs: state roles and plant parameters (as :class:`~pyco.control.fbl.FBLController`).
     Outputs: ``u`` (V), ``v_cmd = beta * u``, ``sigma``. States: ``K``, ``phi``.
@@ -54,7 +61,7 @@ class ARSMCController(Block):
     states = ("K", "phi")
 
     def __init__(self, k1, k2, k3, k4, lam, K0, phi0, gamma1, gamma2, reading: str = "errata",
-                 phi_min: float = 1e-9, output: str = "u"):
+                 phi_min: float = 1e-9, output: str = "u", online: bool = False):
         if reading not in READINGS:
             raise ValueError(f"unknown ARSMC reading {reading!r}; choose one of {', '.join(READINGS)}")
         if not phi0 > 0:
@@ -64,9 +71,12 @@ class ARSMCController(Block):
         self.gamma1, self.gamma2 = float(gamma1), float(gamma2)
         self.reading = reading
         self.phi_min = float(phi_min)
-        self.inputs = STATE_ROLES + PLANT_PARAMETERS
+        self.online = bool(online)
+        self.inputs = STATE_ROLES + PLANT_PARAMETERS + (ONLINE_COEFFICIENTS if self.online else ())
         self.outputs = (output, "v_cmd", "sigma")
         self._last = None
+        # the sliding surface's coefficients, once (arrays when stacked into a batch)
+        self._c1, self._c2, self._c3 = 3 * self.lam, 3 * self.lam ** 2, self.lam ** 3
 
     @classmethod
     def from_vector(cls, x, **kw) -> "ARSMCController":
@@ -79,12 +89,17 @@ class ARSMCController(Block):
 
     def _outputs(self, t, x, u):
         ops = ops_for(u[0])
-        lin = linearise(*u, ops=ops)
+        lin = linearise(*u[:_N_FIXED], ops=ops)
         K, phi = x
-        lam = self.lam
-        k1, k2, k3, k4 = self.k
-        sigma = lin.z4 + 3 * lam * lin.z3 + 3 * lam * lam * lin.z2 + lam ** 3 * lin.z1
-        big_lam = 3 * lam * lin.z4 + 3 * lam * lam * lin.z3 + lam ** 3 * lin.z2
+        if self.online:
+            k1, k2, k3, k4, lam, g1, g2 = u[_N_FIXED:]
+            c1, c2, c3 = 3 * lam, 3 * lam ** 2, lam ** 3
+            self._gammas = (g1, g2)
+        else:
+            c1, c2, c3 = self._c1, self._c2, self._c3
+            k1, k2, k3, k4 = self.k
+        big_lam = c1 * lin.z4 + c2 * lin.z3 + c3 * lin.z2
+        sigma = lin.z4 + c1 * lin.z3 + c2 * lin.z2 + c3 * lin.z1
         ratio = sigma / phi
         sat = ops.clip(ratio, -1.0, 1.0)
         v = -(k1 * lin.z1 + k2 * lin.z2 + k3 * lin.z3 + k4 * lin.z4)
@@ -103,9 +118,10 @@ class ARSMCController(Block):
         sigma, sat, ratio, beta = self._last
         K = x[0]
         dsat = (ratio > -1.0) * (ratio < 1.0) if not isinstance(ratio, float) else (1.0 if -1.0 < ratio < 1.0 else 0.0)
+        g1, g2 = self._gammas if self.online else (self.gamma1, self.gamma2)
         if self.reading == "errata":
-            return (self.gamma1 * sigma * sat, self.gamma2 * K * dsat * ratio * ratio)
-        return (-self.gamma1 * sigma * beta * sat, self.gamma2 * K * beta * dsat * ratio * ratio)
+            return (g1 * sigma * sat, g2 * K * dsat * ratio * ratio)
+        return (-g1 * sigma * beta * sat, g2 * K * beta * dsat * ratio * ratio)
 
     def _constrain(self, x):
         if isinstance(x[1], float):

@@ -1,0 +1,173 @@
+"""Table 3 and Figs. 13-17: online coefficient estimation under drifting m and h.
+
+    python studies/table3.py [--budget smoke|default] [--estimators results/table4/estimators.pkl]
+                             [--out results/table3]
+
+The plant's m and h change in steps during a 15 s run (SCHEDULE, within +/-5 %), without and with
+the Eq. 75 push at 8 s. Rows:
+
+* ANFIS-PSO, ANNF, W.F.: an :class:`~pyco.blocks.EstimatorBlock` reads the current (m, h) and feeds
+  the online ARSMC-FBL its coefficients every step (K and phi carry on across changes; K0 and phi0
+  are the estimate at the initial (m, h));
+* ARSMC-FBL with the constant coefficients of the paper's point B;
+* u = 0.
+
+Columns as the paper's (settling time and overshoot of link position and deflection, f3), the
+paper's values beside. Figs. 13-15: position, deflection, control effort; 16-17: phi(t), K(t)
+(with the disturbance). Needs the estimators of ``studies/table4.py``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import pickle
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from pyco.blocks import EstimatorBlock, Schedule, SineBurst  # noqa: E402
+from pyco.control import DESIGN_VARIABLES, ARSMCController  # noqa: E402
+from pyco.metrics import metrics  # noqa: E402
+from pyco.result import plot_results  # noqa: E402
+from pyco.runners import RunSpec, run_many  # noqa: E402
+from pyco.scenario import Scenario  # noqa: E402
+from table2 import PAPER  # noqa: E402
+
+# m and h in steps within the paper's +/-5 % (none during the 8.0-8.2 s push)
+SCHEDULE = {"m": [(0.0, 0.403), (2.0, 0.42315), (5.0, 0.38285), (11.0, 0.41)],
+            "h": [(0.0, 0.06), (3.0, 0.063), (6.5, 0.057), (12.0, 0.0615)]}
+PAPER_TABLE3 = {  # settling theta, settling alpha, overshoot theta, overshoot alpha, f3; without | with push
+    "ANFIS-PSO": [(1.237, 1.143, 0.00018, 0.0023, 949.4), (9.406, 9.651, 0.00156, 0.000124, 1045.5)],
+    "ANNF": [(1.244, 1.085, 0.00017, 0.0022, 946.7), (9.499, 9.696, 0.00298, 0.000259, 1246.9)],
+    "W.F.": [(1.270, 1.153, 0.00014, 0.0020, 975.0), (9.573, 9.733, 0.00413, 0.000374, 1598.9)],
+    "ARSMC-FBL (point B)": [(1.420, 1.308, 0.00010, 0.0016, 1050.9), (9.843, 9.938, 0.00512, 0.000471, 1890.4)],
+}
+COLUMNS = ["settling_time_theta", "settling_time_alpha", "overshoot_theta", "overshoot_alpha", "f3"]
+POINT_B = {k: v for k, v in PAPER["B"].items() if k in DESIGN_VARIABLES}
+
+
+def cases(estimators: dict, names: list[str]) -> dict[str, list]:
+    """Blocks of each row (the schedule and disturbance are added per condition)."""
+    out = {}
+    for label, est in estimators.items():
+        start = dict(zip(names, est.predict(np.array([[SCHEDULE["m"][0][1], SCHEDULE["h"][0][1]]]))[0]))
+        start["phi0"] = max(start["phi0"], 1e-3)  # an estimate must not close the boundary layer
+        out[label] = [EstimatorBlock(est, names),
+                      ARSMCController.from_vector([start[v] for v in DESIGN_VARIABLES], online=True)]
+    out["ARSMC-FBL (point B)"] = [ARSMCController.from_vector([POINT_B[v] for v in DESIGN_VARIABLES])]
+    out["u = 0"] = []
+    return out
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--budget", choices=["smoke", "default"], default="default")
+    parser.add_argument("--estimators", type=Path, default=ROOT / "results" / "table4" / "estimators.pkl")
+    parser.add_argument("--out", type=Path, default=ROOT / "results" / "table3")
+    args = parser.parse_args(argv)
+    if not args.estimators.exists():
+        print(f"error: {args.estimators} not found: run `make study-table4` (or studies/table4.py) first",
+              file=sys.stderr)
+        return 2
+    with open(args.estimators, "rb") as f:
+        saved = pickle.load(f)
+    out = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    rows = cases(saved["estimators"], saved["names"])
+    scenario = Scenario(controller="none")
+    specs = []
+    for disturbed in (False, True):
+        for label, blocks in rows.items():
+            extra = [Schedule(SCHEDULE)] + ([SineBurst("d")] if disturbed else [])
+            specs.append(RunSpec(scenario.plant, [*blocks, *extra], scenario.settings(), tag=(label, disturbed)))
+    results = {r.tag: r for r in run_many(specs, progress=True)}
+
+    table = []
+    for label in rows:
+        row = {"method": label}
+        for disturbed in (False, True):
+            m = metrics(results[(label, disturbed)])
+            cond = "with push" if disturbed else "without push"
+            paper = PAPER_TABLE3.get(label, [None, None])[int(disturbed)]
+            for i, c in enumerate(COLUMNS):
+                row[f"{c} ({cond})"] = getattr(m, c)
+                row[f"{c} ({cond}, paper)"] = paper[i] if paper else np.nan
+            row[f"status ({cond})"] = m.status
+        table.append(row)
+    df = pd.DataFrame(table)
+    df.to_csv(out / "table3.csv", index=False, float_format="%.6g")
+    lines = []
+    for cond in ("without push", "with push"):
+        lines += [f"\n### {cond.capitalize()} (Eq. 75 at 8 s)" if cond == "with push" else f"\n### {cond.capitalize()}",
+                  "", "| method | " + " | ".join(f"{c} (ours / paper)" for c in COLUMNS) + " | status |",
+                  "|---|" + "---:|" * len(COLUMNS) + "---|"]
+        for _, r in df.iterrows():
+            cells = []
+            for c in COLUMNS:
+                ours, paper = r[f"{c} ({cond})"], r[f"{c} ({cond}, paper)"]
+                cells.append(f"{ours:.4g} / {'-' if pd.isna(paper) else f'{paper:.4g}'}")
+            lines.append(f"| {r['method']} | " + " | ".join(cells) + f" | {r[f'status ({cond})']} |")
+    sched = "; ".join(f"{k}: " + ", ".join(f"{v} from {t:g} s" for t, v in pts) for k, pts in SCHEDULE.items())
+    (out / "table3.md").write_text(
+        "# Table 3: settling time, overshoot and f3 under drifting m and h\n\n"
+        f"Schedule: {sched}. Settling band 2 % of pi/180 rad; f3 on beta*u.\n" + "\n".join(lines) + "\n")
+
+    labels = list(rows)
+    runs = [results[(label, True)] for label in labels]
+    units = {"theta": "rad", "alpha": "rad", "u": "V", "phi": "", "K": ""}
+    for name, sig, title in (("fig13_theta", "theta", "Fig. 13: link position"),
+                             ("fig14_alpha", "alpha", "Fig. 14: link deflection"),
+                             ("fig15_control", "u", "Fig. 15: control effort")):
+        fig = plot_results(runs, [sig], labels=labels, title=f"{title}, drifting m and h, push at 8 s", units=units)
+        fig.savefig(out / f"{name}.png", dpi=120)
+    # phi(t) and K(t) are block states; re-run the controlled cases recording them through sigma
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    for name, index, title in (("fig16_phi", 1, "Fig. 16: boundary layer phi(t)"), ("fig17_K", 0, "Fig. 17: K(t)")):
+        fig, ax = plt.subplots(figsize=(8, 3.2))
+        for label in labels[:-1]:
+            ax.plot(*state_trace(rows[label], index), label=label)
+        ax.set_xlabel("time [s]")
+        ax.set_title(title + " (with the push)")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(out / f"{name}.png", dpi=120)
+        plt.close(fig)
+    print((out / "table3.md").read_text())
+    return 0
+
+
+class _StateProbe(ARSMCController):
+    """ARSMC that also outputs its states (K, phi), so they are recorded like any signal."""
+
+    def _outputs(self, t, x, u):
+        return (*super()._outputs(t, x, u), x[0], x[1])
+
+
+def state_trace(blocks, index: int):
+    from pyco import Master, Plant, RunSettings
+
+    probe = []
+    for b in blocks:
+        if isinstance(b, ARSMCController):
+            p = _StateProbe.__new__(_StateProbe)
+            p.__dict__.update(b.__dict__)
+            p.outputs = (*b.outputs, "K", "phi")
+            b = p
+        probe.append(b)
+    with Plant(Scenario().plant) as plant:
+        res = Master(plant, [*probe, Schedule(SCHEDULE), SineBurst("d")]).run(RunSettings(stop_time=15.0, bound=100.0))
+    return res.data["time"], res.data["K" if index == 0 else "phi"]
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,197 @@
+"""Optimal samples (GA-PSO), Figs. 4-6, the three estimators and Table 4.
+
+    python studies/table4.py [--budget smoke|default] [--workers N] [--scheduler ADDRESS] [--resume]
+                             [--out results/table4] [--seed 1]
+
+1. For each (m, h) of a uniform grid over m in [0.38285, 0.42315], h in [0.057, 0.063] (10 x 6 = 60
+   points at the default budget), GA-PSO minimises f3 (Eq. 74) of ARSMC-FBL over its 9 coefficients
+   (the Table 2 bounds). All 60 searches advance in lockstep, their candidates simulated as one
+   batch per iteration; the searches are checkpointed after every iteration (``--resume``).
+   Writes ``samples.csv`` and ``fig4_k.png``, ``fig5_lam_K0_phi0.png``, ``fig6_gamma.png``.
+2. Fits the weighting function (Eq. 68, GA), ANNF (10 tanh neurons, Levenberg-Marquardt) and
+   ANFIS-PSO (first-order Takagi-Sugeno, 2 Gaussian MFs per input) from (m, h) to the 9
+   coefficients, and writes ``table4.md`` / ``table4.csv``: the RMSE (Eq. 67) per coefficient and
+   method on the training samples (the paper's measure, its values beside) and by 5-fold
+   cross-validation (what a reader needs to trust an estimator). The fitted estimators go to
+   ``estimators.pkl`` for the Table 3 study.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pickle
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from pyco.control import DESIGN_VARIABLES  # noqa: E402
+from pyco.estimate import ANFISPSO, ANNF, WeightingFunction, rmse  # noqa: E402
+from pyco.optim.samples import optimise_samples  # noqa: E402
+from pyco.runners import make_runner  # noqa: E402
+from pyco.scenario import Scenario  # noqa: E402
+from table2 import BOUNDS  # noqa: E402
+
+M_RANGE = (0.38285, 0.42315)
+H_RANGE = (0.057, 0.063)
+PAPER_TABLE4 = {  # Table 4 of the paper, training RMSE
+    "ANFIS-PSO": dict(lam=0.03309, K0=3.5757, phi0=0.7408, gamma1=1.009, gamma2=1.8885, k1=1.6673, k2=1.3705,
+                      k3=0.08715, k4=0.00247),
+    "ANNF": dict(lam=0.0933, K0=1.5530, phi0=0.3276, gamma1=1.0372, gamma2=1.9048, k1=1.8787, k2=1.5546,
+                 k3=0.1506, k4=0.0013),
+    "W.F.": dict(lam=0.0696, K0=5.1214, phi0=1.0128, gamma1=2.7424, gamma2=1.5641, k1=2.2173, k2=2.3184,
+                 k3=0.6063, k4=0.0049),
+}
+ORDER = ["lam", "K0", "phi0", "gamma1", "gamma2", "k1", "k2", "k3", "k4"]  # the paper's column order
+
+
+@dataclass(frozen=True)
+class Budget:
+    grid: tuple[int, int]
+    pop: int
+    ga: int
+    pso: int
+    estimator_effort: float  # scales the estimators' own GA/PSO/LM iterations
+    note: str
+
+
+BUDGETS = {
+    "smoke": Budget((3, 2), pop=6, ga=2, pso=2, estimator_effort=0.25, note="a quick check (under 3 minutes)"),
+    "default": Budget((10, 6), pop=20, ga=15, pso=15, estimator_effort=1.0,
+                      note="60 samples, GA-PSO of 20 x (1 + 15 + 15): about 37000 runs"),
+}
+
+
+def grid(shape: tuple[int, int]) -> np.ndarray:
+    m = np.linspace(*M_RANGE, shape[0])
+    h = np.linspace(*H_RANGE, shape[1])
+    return np.array([(a, b) for a in m for b in h])
+
+
+def estimators(effort: float, seed: int) -> dict:
+    return {
+        "ANFIS-PSO": ANFISPSO(pop=max(8, int(30 * effort)), iterations=max(10, int(60 * effort)), seed=seed),
+        "ANNF": ANNF(hidden=10, seed=seed, max_nfev=max(200, int(2000 * effort))),
+        "W.F.": WeightingFunction(pop=max(10, int(40 * effort)), generations=max(10, int(60 * effort)), seed=seed),
+    }
+
+
+def cross_validated_rmse(make, X, Y, folds: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    order = rng.permutation(len(X))
+    pred = np.empty_like(Y)
+    for k in range(folds):
+        test = order[k::folds]
+        train = np.setdiff1d(order, test)
+        pred[test] = make().fit(X[train], Y[train]).predict(X[test])
+    return rmse(Y, pred)
+
+
+def figures(samples: pd.DataFrame, out: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    for name, cols, title in (("fig4_k", ["k1", "k2", "k3", "k4"], "Fig. 4: k1..k4 over (m, h) by GA-PSO"),
+                              ("fig5_lam_K0_phi0", ["lam", "K0", "phi0"], "Fig. 5: lambda, K0, phi0 over (m, h)"),
+                              ("fig6_gamma", ["gamma1", "gamma2"], "Fig. 6: gamma1, gamma2 over (m, h)")):
+        fig, axes = plt.subplots(1, len(cols), figsize=(4.2 * len(cols), 3.6), squeeze=False)
+        for ax, c in zip(axes[0], cols):
+            sc = ax.scatter(samples["m"], samples["h"], c=samples[c], cmap="viridis", s=60)
+            fig.colorbar(sc, ax=ax)
+            ax.set_title(c)
+            ax.set_xlabel("m [kg]")
+            ax.set_ylabel("h [m]")
+        fig.suptitle(title)
+        fig.tight_layout()
+        fig.savefig(out / f"{name}.png", dpi=110)
+        plt.close(fig)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--budget", choices=list(BUDGETS), default="default")
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--scheduler")
+    parser.add_argument("--resume", action="store_true")
+    parser.add_argument("--out", type=Path, default=ROOT / "results" / "table4")
+    parser.add_argument("--seed", type=int, default=1)
+    args = parser.parse_args(argv)
+    budget = BUDGETS[args.budget]
+    out = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.time()
+    points = grid(budget.grid)
+    print(f"Table 4 study, budget {args.budget}: {len(points)} samples ({budget.note})")
+
+    from tqdm.auto import tqdm
+
+    lo, hi = zip(*(BOUNDS[v] for v in DESIGN_VARIABLES))
+    bar = tqdm(total=1 + budget.ga + budget.pso, desc="GA-PSO (all samples in lockstep)", unit="iter")
+
+    def report(step, total, searches):
+        bar.n = step
+        bar.set_postfix(median_best_f3=f"{np.median([s.best[1] for s in searches]):.4g}")
+        bar.refresh()
+
+    runner = make_runner(args.workers, args.scheduler)
+    try:
+        searches = optimise_samples(points, Scenario(controller="arsmc-fbl"), DESIGN_VARIABLES, lo, hi, runner,
+                                    out / "checkpoint_samples.pkl", budget.pop, budget.ga, budget.pso, seed=args.seed,
+                                    resume=args.resume, on_iteration=report)
+    finally:
+        runner.close()
+        bar.close()
+    rows = []
+    for (m, h), s in zip(points, searches):
+        x, f3 = s.best
+        rows.append({"m": m, "h": h, **dict(zip(DESIGN_VARIABLES, x)), "f3": f3})
+    samples = pd.DataFrame(rows)
+    samples.to_csv(out / "samples.csv", index=False, float_format="%.10g")
+    figures(samples, out)
+
+    X = samples[["m", "h"]].to_numpy()
+    Y = samples[list(DESIGN_VARIABLES)].to_numpy()
+    fitted, table = {}, []
+    folds = min(5, len(X))
+    for name, est in estimators(budget.estimator_effort, args.seed).items():
+        est.fit(X, Y)
+        fitted[name] = est
+        train = dict(zip(DESIGN_VARIABLES, rmse(Y, est.predict(X))))
+        cv = dict(zip(DESIGN_VARIABLES, cross_validated_rmse(
+            lambda n=name: estimators(budget.estimator_effort, args.seed)[n], X, Y, folds, args.seed)))
+        table += [{"method": name, "measure": "training RMSE (ours)", **train},
+                  {"method": name, "measure": "training RMSE (paper)", **PAPER_TABLE4[name]},
+                  {"method": name, "measure": f"{folds}-fold cross-validated RMSE (ours)", **cv}]
+        print(f"fitted {name}")
+    with open(out / "estimators.pkl", "wb") as f:
+        pickle.dump({"names": list(DESIGN_VARIABLES), "estimators": fitted}, f)
+    t4 = pd.DataFrame(table)[["method", "measure", *ORDER]]
+    t4.to_csv(out / "table4.csv", index=False, float_format="%.6g")
+    spread = dict(zip(DESIGN_VARIABLES, Y.std(axis=0)))
+    lines = ["| method | measure | " + " | ".join(ORDER) + " |", "|---|---|" + "---:|" * len(ORDER)]
+    for _, r in t4.iterrows():
+        lines.append(f"| {r['method']} | {r['measure']} | " + " | ".join(f"{r[c]:.4g}" for c in ORDER) + " |")
+    lines.append("| (samples) | standard deviation of the coefficient | "
+                 + " | ".join(f"{spread[c]:.4g}" for c in ORDER) + " |")
+    (out / "table4.md").write_text(
+        "# Table 4: RMSE (Eq. 67) of the three estimators per coefficient\n\n"
+        f"{len(X)} GA-PSO samples over m in {M_RANGE}, h in {H_RANGE}. An RMSE near the coefficient's own "
+        "spread (last row) means the estimator explains little of it.\n\n" + "\n".join(lines) + "\n")
+    (out / "summary.json").write_text(json.dumps({"budget": args.budget, "samples": len(X),
+                                                  "runs": int(len(X) * budget.pop * (1 + budget.ga + budget.pso)),
+                                                  "seconds": round(time.time() - t0, 1)}, indent=2) + "\n")
+    print(f"done in {time.time() - t0:.1f} s; results in {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
