@@ -2,7 +2,7 @@
 
 The public API, re-exported::
 
-    from pyco import Plant, Master, RunSettings, run_many
+    from pyco import Plant, Master, RunSettings, run_many, RunSpec, BatchMaster
 """
 
 from .blocks import Block, BlockContractError, Constant, Gain, Schedule, SineBurst, StateFeedback, Step
@@ -10,6 +10,8 @@ from .fmi import FMUError, FMUFormatError, UnknownVariableError
 from .master import AlgebraicLoopError, Master, RunSettings, SettingsError, WiringError
 from .plant import Plant, PlantConfigError, PlantRoles
 from .result import Result, Status, plot_results
+from .batch import BatchMaster  # noqa: E402  (after the master it builds on)
+from .runners import ProcessRunner, RunSpec, SerialRunner, run_many  # noqa: E402
 
 __all__ = [
     "Block", "BlockContractError", "Constant", "Gain", "Schedule", "SineBurst", "StateFeedback", "Step",
@@ -17,4 +19,5 @@ __all__ = [
     "AlgebraicLoopError", "Master", "RunSettings", "SettingsError", "WiringError",
     "Plant", "PlantConfigError", "PlantRoles",
     "Result", "Status", "plot_results",
+    "BatchMaster", "RunSpec", "SerialRunner", "ProcessRunner", "run_many",
 ]

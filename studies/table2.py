@@ -280,7 +280,7 @@ def write_figures(out: Path, fronts: dict, ours: dict, results: dict) -> None:
         for ax in fig.axes:
             ax.set_xlim(0, 3)
         fig.savefig(out / f"{name}.png", dpi=120)
-        plt.close(fig)
+        plt.close(fig)  # plot_results leaves a figure it did not save open
 
 
 if __name__ == "__main__":

@@ -58,8 +58,10 @@ def cases(estimators: dict, names: list[str]) -> dict[str, list]:
         start = dict(zip(names, est.predict(np.array([[SCHEDULE["m"][0][1], SCHEDULE["h"][0][1]]]))[0]))
         start["phi0"] = max(start["phi0"], 1e-3)  # an estimate must not close the boundary layer
         out[label] = [EstimatorBlock(est, names),
-                      ARSMCController.from_vector([start[v] for v in DESIGN_VARIABLES], online=True)]
-    out["ARSMC-FBL (point B)"] = [ARSMCController.from_vector([POINT_B[v] for v in DESIGN_VARIABLES])]
+                      ARSMCController.from_vector([start[v] for v in DESIGN_VARIABLES], online=True,
+                                                  expose_states=True)]
+    out["ARSMC-FBL (point B)"] = [ARSMCController.from_vector([POINT_B[v] for v in DESIGN_VARIABLES],
+                                                              expose_states=True)]
     out["u = 0"] = []
     return out
 
@@ -119,54 +121,18 @@ def main(argv=None) -> int:
 
     labels = list(rows)
     runs = [results[(label, True)] for label in labels]
-    units = {"theta": "rad", "alpha": "rad", "u": "V", "phi": "", "K": ""}
+    units = {"theta": "rad", "alpha": "rad", "u": "V"}
     for name, sig, title in (("fig13_theta", "theta", "Fig. 13: link position"),
                              ("fig14_alpha", "alpha", "Fig. 14: link deflection"),
                              ("fig15_control", "u", "Fig. 15: control effort")):
-        fig = plot_results(runs, [sig], labels=labels, title=f"{title}, drifting m and h, push at 8 s", units=units)
-        fig.savefig(out / f"{name}.png", dpi=120)
-    # phi(t) and K(t) are block states; re-run the controlled cases recording them through sigma
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    for name, index, title in (("fig16_phi", 1, "Fig. 16: boundary layer phi(t)"), ("fig17_K", 0, "Fig. 17: K(t)")):
-        fig, ax = plt.subplots(figsize=(8, 3.2))
-        for label in labels[:-1]:
-            ax.plot(*state_trace(rows[label], index), label=label)
-        ax.set_xlabel("time [s]")
-        ax.set_title(title + " (with the push)")
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=8)
-        fig.tight_layout()
-        fig.savefig(out / f"{name}.png", dpi=120)
-        plt.close(fig)
+        plot_results(runs, [sig], labels=labels, title=f"{title}, drifting m and h, push at 8 s", units=units,
+                     path=out / f"{name}.png")
+    for name, sig, title in (("fig16_phi", "phi", "Fig. 16: boundary layer phi(t)"),
+                             ("fig17_K", "K", "Fig. 17: switching gain K(t)")):
+        plot_results(runs[:-1], [sig], labels=labels[:-1], title=f"{title}, drifting m and h, push at 8 s",
+                     path=out / f"{name}.png")
     print((out / "table3.md").read_text())
     return 0
-
-
-class _StateProbe(ARSMCController):
-    """ARSMC that also outputs its states (K, phi), so they are recorded like any signal."""
-
-    def _outputs(self, t, x, u):
-        return (*super()._outputs(t, x, u), x[0], x[1])
-
-
-def state_trace(blocks, index: int):
-    from pyco import Master, Plant, RunSettings
-
-    probe = []
-    for b in blocks:
-        if isinstance(b, ARSMCController):
-            p = _StateProbe.__new__(_StateProbe)
-            p.__dict__.update(b.__dict__)
-            p.outputs = (*b.outputs, "K", "phi")
-            b = p
-        probe.append(b)
-    with Plant(Scenario().plant) as plant:
-        res = Master(plant, [*probe, Schedule(SCHEDULE), SineBurst("d")]).run(RunSettings(stop_time=15.0, bound=100.0))
-    return res.data["time"], res.data["K" if index == 0 else "phi"]
 
 
 if __name__ == "__main__":

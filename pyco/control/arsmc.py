@@ -49,6 +49,8 @@ class ARSMCController(Block):
         One of :data:`READINGS` (default ``"errata"``).
     phi_min:
         Floor of the boundary-layer width.
+    expose_states:
+        Also output ``K`` and ``phi`` as signals, so they are recorded (Figs. 16-17).
     online:
         Read ``k1..k4, lam, gamma1, gamma2`` as input signals each step (from an estimator block)
         instead of the constructor's values; K and phi carry on undisturbed when they change (K0
@@ -61,7 +63,7 @@ class ARSMCController(Block):
     states = ("K", "phi")
 
     def __init__(self, k1, k2, k3, k4, lam, K0, phi0, gamma1, gamma2, reading: str = "errata",
-                 phi_min: float = 1e-9, output: str = "u", online: bool = False):
+                 phi_min: float = 1e-9, output: str = "u", online: bool = False, expose_states: bool = False):
         if reading not in READINGS:
             raise ValueError(f"unknown ARSMC reading {reading!r}; choose one of {', '.join(READINGS)}")
         if not phi0 > 0:
@@ -73,7 +75,8 @@ class ARSMCController(Block):
         self.phi_min = float(phi_min)
         self.online = bool(online)
         self.inputs = STATE_ROLES + PLANT_PARAMETERS + (ONLINE_COEFFICIENTS if self.online else ())
-        self.outputs = (output, "v_cmd", "sigma")
+        self.expose_states = bool(expose_states)
+        self.outputs = (output, "v_cmd", "sigma") + (("K", "phi") if self.expose_states else ())
         self._last = None
         # the sliding surface's coefficients, once (arrays when stacked into a batch)
         self._c1, self._c2, self._c3 = 3 * self.lam, 3 * self.lam ** 2, self.lam ** 3
@@ -112,6 +115,8 @@ class ARSMCController(Block):
         else:  # eq50-double-alpha
             volts = u_fbl - (lin.alpha + big_lam + K * sat) / beta
         self._last = (sigma, sat, ratio, beta)
+        if self.expose_states:
+            return (volts, beta * volts, sigma, K, phi)
         return (volts, beta * volts, sigma)
 
     def _derivatives(self, t, x, u):
