@@ -10,6 +10,9 @@ the Eq. 75 push at 8 s. Rows:
   the online ARSMC-FBL its coefficients every step (K and phi carry on across changes; K0 and phi0
   are the estimate at the initial (m, h));
 * ARSMC-FBL with the constant coefficients of the paper's point B;
+* ARSMC-FBL with the constant coefficients of the GA-PSO sample nearest the nominal (m, h): tuned
+  for f3 like the estimators' samples, so it separates the gain of *adapting* from the gain of
+  being tuned for f3 (which the comparison with point B mixes);
 * u = 0.
 
 Columns as the paper's (settling time and overshoot of link position and deflection, f3), the
@@ -51,7 +54,7 @@ COLUMNS = ["settling_time_theta", "settling_time_alpha", "overshoot_theta", "ove
 POINT_B = {k: v for k, v in PAPER["B"].items() if k in DESIGN_VARIABLES}
 
 
-def cases(estimators: dict, names: list[str]) -> dict[str, list]:
+def cases(estimators: dict, names: list[str], nominal_sample: dict | None) -> dict[str, list]:
     """Blocks of each row (the schedule and disturbance are added per condition)."""
     out = {}
     for label, est in estimators.items():
@@ -62,6 +65,9 @@ def cases(estimators: dict, names: list[str]) -> dict[str, list]:
                                                   expose_states=True)]
     out["ARSMC-FBL (point B)"] = [ARSMCController.from_vector([POINT_B[v] for v in DESIGN_VARIABLES],
                                                               expose_states=True)]
+    if nominal_sample is not None:
+        out["ARSMC-FBL (constant, sample at nominal m, h)"] = [ARSMCController.from_vector(
+            [nominal_sample[v] for v in DESIGN_VARIABLES], expose_states=True)]
     out["u = 0"] = []
     return out
 
@@ -80,7 +86,13 @@ def main(argv=None) -> int:
         saved = pickle.load(f)
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
-    rows = cases(saved["estimators"], saved["names"])
+    samples_csv = args.estimators.with_name("samples.csv")
+    nominal = None
+    if samples_csv.exists():
+        s = pd.read_csv(samples_csv)
+        d = ((s["m"] - 0.403) / 0.403) ** 2 + ((s["h"] - 0.06) / 0.06) ** 2
+        nominal = s.loc[d.idxmin()].to_dict()
+    rows = cases(saved["estimators"], saved["names"], nominal)
     scenario = Scenario(controller="none")
     specs = []
     for disturbed in (False, True):

@@ -52,7 +52,8 @@ def test_table3_runs_on_the_estimators(table4, tmp_path):
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     t = pd.read_csv(tmp_path / "table3.csv")
-    assert list(t["method"]) == ["ANFIS-PSO", "ANNF", "W.F.", "ARSMC-FBL (point B)", "u = 0"]
+    assert list(t["method"]) == ["ANFIS-PSO", "ANNF", "W.F.", "ARSMC-FBL (point B)",
+                                 "ARSMC-FBL (constant, sample at nominal m, h)", "u = 0"]
     assert t.loc[3, "f3 (without push, paper)"] == 1050.9
     for name in ["fig13_theta.png", "fig14_alpha.png", "fig15_control.png", "fig16_phi.png", "fig17_K.png"]:
         assert (tmp_path / name).stat().st_size > 0
