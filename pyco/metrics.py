@@ -40,7 +40,7 @@ def iae(data: pd.DataFrame, signal: str) -> float:
     return _trapz(np.abs(data[signal].to_numpy()), data["time"].to_numpy())
 
 
-def effort(data: pd.DataFrame, signal: str, step: float) -> float:
+def effort(data: pd.DataFrame, signal: str) -> float:
     """Eq. 73 on one signal: integral of ``|signal|`` (held over each step) plus its peak."""
     u = np.abs(data[signal].to_numpy())
     t = data["time"].to_numpy()
@@ -106,8 +106,8 @@ def metrics(result: Result, band: float = DEFAULT_BAND, command: str = "v_cmd", 
         nan = float("nan")
         return Metrics(PENALTY, PENALTY, PENALTY, PENALTY, nan, nan, nan, nan, result.status.value, result.stop_time)
     f1 = iae(data, "theta") + iae(data, "alpha")
-    f2 = effort(data, command, result.step) if command in data else 0.0
-    f2v = effort(data, voltage, result.step) if voltage in data else 0.0
+    f2 = effort(data, command) if command in data else 0.0
+    f2v = effort(data, voltage) if voltage in data else 0.0
     return Metrics(
         f1=f1, f2=f2, f2_volts=f2v, f3=f1 + f2,
         settling_time_theta=settling_time(data, "theta", band),

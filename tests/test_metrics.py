@@ -27,7 +27,7 @@ def test_iae_of_an_exponential():
 def test_effort_is_exact_for_a_held_input():
     u = np.where(T < 1.0, 2.0, 0.0)  # 2 held over [0, 1)
     r = _result(T, u=u)
-    assert effort(r.data, "u", 1e-3) == pytest.approx(2.0 * 1.0 + 2.0, rel=1e-12)
+    assert effort(r.data, "u") == pytest.approx(2.0 * 1.0 + 2.0, rel=1e-12)
 
 
 def test_settling_time_and_overshoot():
