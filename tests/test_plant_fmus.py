@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
 
 import fmpy
 import numpy as np
 import pytest
+from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 from fmpy.validation import validate_fmu
 
@@ -181,7 +181,7 @@ def test_non_finite_state_fails_the_step_with_a_logged_reason(dfjm_fmu, tmp_path
     fmu.enterInitializationMode()
     fmu.exitInitializationMode()
     fmu.setReal([vr["J_eq"], vr["u"]], [1e-300, 1.0])
-    with pytest.raises(Exception):
+    with pytest.raises(FMICallException):
         for k in range(100):
             fmu.doStep(k * 1e-3, 1e-3)
     assert any("non-finite" in m for m in messages), messages
@@ -189,5 +189,5 @@ def test_non_finite_state_fails_the_step_with_a_logged_reason(dfjm_fmu, tmp_path
 
 
 def test_fixed_parameter_cannot_change_after_initialization(dfjm):
-    with pytest.raises(Exception):
+    with pytest.raises(FMICallException):
         dfjm.set(theta0=0.3)
