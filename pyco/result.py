@@ -83,7 +83,9 @@ def plot_results(results: Sequence[Result] | Result, signals: Sequence[str], lab
     if isinstance(results, Result):
         results = [results]
     labels = list(labels) if labels is not None else [str(r.tag or i) for i, r in enumerate(results)]
-    fig, axes = plt.subplots(len(signals), 1, figsize=(8, 2.4 * len(signals)), sharex=True, squeeze=False)
+    outside = len(results) > 3  # many lines: keep the legend off the curves
+    fig, axes = plt.subplots(len(signals), 1, figsize=(10.5 if outside else 8, 2.6 * len(signals)), sharex=True,
+                             squeeze=False)
     for ax, sig in zip(axes[:, 0], signals):
         for res, lab in zip(results, labels):
             if sig in res.data:
@@ -91,7 +93,10 @@ def plot_results(results: Sequence[Result] | Result, signals: Sequence[str], lab
         unit = (units or {}).get(sig)
         ax.set_ylabel(f"{sig} [{unit}]" if unit else sig)
         ax.grid(True, alpha=0.3)
-    axes[0, 0].legend(loc="best", fontsize=8)
+    if outside:
+        axes[0, 0].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
+    else:
+        axes[0, 0].legend(loc="best", fontsize=8)
     axes[-1, 0].set_xlabel("time [s]")
     if title:
         fig.suptitle(title)
