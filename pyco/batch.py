@@ -21,7 +21,7 @@ import pandas as pd
 from .blocks.base import Block
 from .blocks.stack import stack_blocks
 from .fmi import BatchStepper, FMUError
-from .master import RunSettings, _getter, record_slots, start_instance, wire
+from .master import RunSettings, _getter, diverged_message, record_slots, start_instance, wire
 from .plant import Plant
 from .result import Result, Status
 
@@ -88,8 +88,7 @@ class BatchMaster:
                 frozen[i] = {}
                 alive[i] = False
 
-        out_vrs = [self.plant.variable(r).value_reference for r in self.plant.roles.outputs]
-        stepper = BatchStepper(insts, [vr for _, vr in w.plant_inputs], out_vrs, compiled=compiled)
+        stepper = BatchStepper(insts, [vr for _, vr in w.plant_inputs], w.output_vrs, compiled=compiled)
         stepper.active[:] = alive
         n_out = w.n_out
         sig: list = [np.zeros(N) for _ in w.signals]
@@ -138,7 +137,7 @@ class BatchMaster:
                 ok_rows = (np.abs(Y[:, :n_out]) <= bound).all(axis=1)  # False for NaN too
                 if not ok_rows[alive].all():
                     bad = alive & ~ok_rows
-                    stop(bad, Status.DIVERGED, t, lambda i: self._diverged_message(t, Y[i, :n_out], bound), r)
+                    stop(bad, Status.DIVERGED, t, lambda i: diverged_message(self.plant, t, Y[i, :n_out], bound), r)
                 for outputs, derivatives, get_in, out_slots, xb, constrain in plan:
                     u = get_in(sig)
                     out = outputs(t, xb, u)
@@ -196,8 +195,3 @@ class BatchMaster:
                                   block_states=frozen[i] if i in frozen else {b: [float(x[i]) for x in xb] for b, xb in states.items()},
                                   wall_time=wall / N, tag=tags[i]))
         return results
-
-    def _diverged_message(self, t: float, y, bound: float) -> str:
-        bad = [f"{name} = {v:.6g}" for name, v in zip(self.plant.roles.outputs, y)
-               if not np.isfinite(v) or abs(v) > bound]
-        return f"plant output left the bound +/-{bound:g} at t = {t:.6g}: {', '.join(bad)}"

@@ -109,8 +109,7 @@ def _cmd_simulate(args) -> int:
 def _cmd_evaluate(args) -> int:
     import json
 
-    from .metrics import metrics
-    from .runners import execute, PlantCache
+    from .runners import PlantCache, execute
     from .scenario import DEFAULT_PLANT, Scenario, controller_variables
 
     values = _pairs(args.set, "--set")
@@ -124,7 +123,7 @@ def _cmd_evaluate(args) -> int:
         result = execute(scenario.spec(design, keep_data=True), cache)
     finally:
         cache.close()
-    m = metrics(result)
+    m = result.summary  # the spec's reduce computed the metrics
     out = {k: getattr(m, k) for k in ("f1", "f2", "f2_volts", "f3", "settling_time_theta", "settling_time_alpha",
                                       "overshoot_theta", "overshoot_alpha", "status")}
     out["stop_time"] = result.stop_time

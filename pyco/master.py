@@ -124,6 +124,7 @@ class _Wiring:
     param_writes: list[tuple[int, int]]
     param_reads: list[tuple[int, int]]
     n_out: int
+    output_vrs: list[int]  # value references of the plant outputs, in role order (signal slots 0..n_out-1)
 
 
 def wire(plant: Plant, blocks: Sequence[Block]) -> _Wiring:
@@ -171,6 +172,7 @@ def wire(plant: Plant, blocks: Sequence[Block]) -> _Wiring:
         param_writes=param_writes,
         param_reads=param_reads,
         n_out=len(roles.outputs),
+        output_vrs=[plant.variable(r).value_reference for r in roles.outputs],
     )
 
 
@@ -198,6 +200,11 @@ def _sort(blocks: Sequence[Block], producer: Mapping[str, int]) -> list[int]:
         visit(b)
     return order
 
+
+def diverged_message(plant: Plant, t: float, y: Sequence[float], bound: float) -> str:
+    """Which plant outputs left ``bound`` (or became non-finite) at ``t``."""
+    bad = [f"{name} = {v:.6g}" for name, v in zip(plant.roles.outputs, y) if not math.isfinite(v) or abs(v) > bound]
+    return f"plant output left the bound +/-{bound:g} at t = {t:.6g}: {', '.join(bad)}"
 
 
 def record_slots(w: _Wiring, settings: RunSettings) -> list[int]:
@@ -280,8 +287,7 @@ class Master:
         except FMUError as exc:
             return self._result(Status.FMU_ERROR, t0, np.empty((0, len(rec_slots))), [], rec_slots, h,
                                 f"initialization failed: {exc}", {}, wall0, tag)
-        stepper = inst.stepper([vr for _, vr in w.plant_inputs], [self.plant.variable(r).value_reference
-                                                                  for r in self.plant.roles.outputs])
+        stepper = inst.stepper([vr for _, vr in w.plant_inputs], w.output_vrs)
         sig: list = [0.0] * len(w.signals)
         read_vrs = [vr for _, vr in w.param_reads]
         read_slots = [s for s, _ in w.param_reads]
@@ -323,7 +329,7 @@ class Master:
                 s = sum(y)
                 if s - s != 0 or (n_out and (max(y) > bound or min(y) < -bound)):
                     status = Status.DIVERGED
-                    message = self._diverged_message(t, y, bound)
+                    message = diverged_message(self.plant, t, y, bound)
                     break
                 for b, outputs, derivatives, get_in, out_slots, xb, constrain in plan:
                     u = get_in(sig)
@@ -385,11 +391,6 @@ class Master:
         return Result(status=status, stop_time=float(t), data=data, message=message, step=h,
                       block_states={b: list(x) for b, x in states.items()}, wall_time=time.perf_counter() - wall0,
                       tag=tag)
-
-    def _diverged_message(self, t: float, y: Sequence[float], bound: float) -> str:
-        bad = [f"{name} = {v:.6g}" for name, v in zip(self.plant.roles.outputs, y)
-               if not math.isfinite(v) or abs(v) > bound]
-        return f"plant output left the bound +/-{bound:g} at t = {t:.6g}: {', '.join(bad)}"
 
     def _nonfinite_input_message(self, t: float, sig: list) -> str:
         bad = []

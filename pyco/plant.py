@@ -26,7 +26,7 @@ from typing import Mapping
 
 from .fmi import FMU, FMUFormatError, Instance, UnknownVariableError, Variable
 
-__all__ = ["PlantRoles", "Plant", "PlantConfigError"]
+__all__ = ["PlantRoles", "Plant", "PlantConfigError", "FMUFormatError"]
 
 
 class PlantConfigError(ValueError):
@@ -126,6 +126,7 @@ class Plant:
         self.roles = roles if roles is not None else PlantRoles.default_for(self.fmu)
         self.role_file = toml_path
         self._instance: Instance | None = None
+        self._extra: list[Instance] = []  # more instances for lockstep batches
         self._validate()
 
     @property
@@ -162,11 +163,9 @@ class Plant:
         """``n`` instances of the FMU for a lockstep batch: the plant's own first, more created as needed."""
         if n > 1 and self.fmu.model_description.coSimulation.canBeInstantiatedOnlyOncePerProcess:
             raise FMUFormatError(f"{self.fmu.path.name} can be instantiated only once per process: no batches")
-        extra = getattr(self, "_extra", [])
-        while len(extra) < n - 1:
-            extra.append(self.fmu.instantiate(f"{self.name}#{len(extra) + 1}"))
-        self._extra = extra
-        return [self.instance, *extra[: n - 1]]
+        while len(self._extra) < n - 1:
+            self._extra.append(self.fmu.instantiate(f"{self.name}#{len(self._extra) + 1}"))
+        return [self.instance, *self._extra[: n - 1]]
 
     def variable(self, role_or_name: str) -> Variable:
         """The FMU variable behind a role name (or an FMU variable name itself)."""
@@ -185,7 +184,7 @@ class Plant:
         return v.causality == "parameter" and v.variability == "tunable"
 
     def close(self) -> None:
-        for inst in getattr(self, "_extra", []):
+        for inst in self._extra:
             inst.free()
         self._extra = []
         if self._instance is not None:
@@ -206,5 +205,3 @@ class Plant:
     def __repr__(self) -> str:
         return f"Plant({self.name!r}, inputs={list(self.roles.inputs)}, outputs={list(self.roles.outputs)})"
 
-
-__all__ += ["FMUFormatError"]

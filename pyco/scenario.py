@@ -7,7 +7,7 @@ optimiser needs to see.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping, Sequence
 
@@ -98,6 +98,3 @@ class Scenario:
     def spec(self, values: Mapping[str, float], tag=None, keep_data: bool = False) -> RunSpec:
         """A run specification whose result carries :class:`~pyco.metrics.Metrics` as its summary."""
         return RunSpec(self.plant, self.blocks(values), self.settings(), tag=tag, reduce=metrics, keep_data=keep_data)
-
-    def with_(self, **changes) -> "Scenario":
-        return replace(self, **changes)

@@ -33,7 +33,6 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from pyco.control import DESIGN_VARIABLES  # noqa: E402
-from pyco.metrics import metrics  # noqa: E402
 from pyco.optim import ControllerProblem, run_checkpointed  # noqa: E402
 from pyco.result import plot_results  # noqa: E402
 from pyco.runners import make_runner, run_many  # noqa: E402
@@ -206,10 +205,10 @@ def write_table(out: Path, ours: dict, results: dict) -> None:
             if label.endswith("(paper)"):
                 col = {k: PAPER[n].get(k) for k in ROWS}
             elif values is not None:
-                m = metrics(results[label])
+                m = results[label].summary
                 col = {**{k: values.get(k) for k in ROWS}, **{k: getattr(m, k) for k in ROWS if hasattr(m, k)}}
             columns[label] = col
-    m0 = metrics(results["u = 0"])
+    m0 = results["u = 0"].summary
     columns["u = 0"] = {k: getattr(m0, k) for k in ROWS if hasattr(m0, k)}
     table = pd.DataFrame(columns, index=ROWS)
     table.index.name = "row"
@@ -246,11 +245,11 @@ def write_figures(out: Path, fronts: dict, ours: dict, results: dict) -> None:
         if len(df):
             ax.plot(df["f1"], df["f2"], style, ms=4, label=f"{c.upper()} front ({len(df)} points)")
     for n in ours:
-        m = metrics(results[f"{n} (ours)"])
+        m = results[f"{n} (ours)"].summary
         ax.annotate(n, (m.f1, m.f2), textcoords="offset points", xytext=(6, 6), fontweight="bold")
         ax.plot(m.f1, m.f2, "k*", ms=12)
     for n in PAPER:
-        m = metrics(results[f"{n} (paper, re-simulated)"])
+        m = results[f"{n} (paper, re-simulated)"].summary
         if not m.penalised:
             ax.plot(m.f1, m.f2, "x", color="red", ms=9)
             ax.annotate(f"{n}'", (m.f1, m.f2), textcoords="offset points", xytext=(6, -12), color="red")

@@ -18,7 +18,7 @@ from ..master import Master, RunSettings
 from ..plant import Plant
 from ..result import Result, Status
 
-__all__ = ["RunSpec", "PlantCache", "execute", "execute_many", "chunks", "failed", "Runner", "progress_bar",
+__all__ = ["RunSpec", "PlantCache", "execute", "execute_many", "chunks", "worker_chunks", "failed", "Runner", "progress_bar",
            "DEFAULT_BATCH"]
 
 DEFAULT_BATCH = 100  # instances stepped in lockstep per batch (see pyco.batch)
@@ -105,6 +105,11 @@ def chunks(specs: Sequence[RunSpec], batch_size: int) -> list[list[int]]:
     for idx in groups.values():
         out += [idx[j:j + batch_size] for j in range(0, len(idx), batch_size)]
     return out
+
+
+def worker_chunks(specs: Sequence[RunSpec], batch_size: int, workers: int) -> list[list[int]]:
+    """:func:`chunks` small enough that each of ``workers`` gets work."""
+    return chunks(specs, max(1, min(batch_size, -(-len(specs) // max(workers, 1)))))
 
 
 def execute_many(specs: Sequence[RunSpec], cache: PlantCache, batch_size: int = DEFAULT_BATCH) -> list[Result]:

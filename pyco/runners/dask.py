@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Sequence
 
 from ..result import Result
-from .base import DEFAULT_BATCH, PlantCache, Runner, RunSpec, chunks, execute_many, failed, progress_bar
+from .base import DEFAULT_BATCH, PlantCache, Runner, RunSpec, execute_many, failed, progress_bar, worker_chunks
 
 __all__ = ["DaskRunner"]
 
@@ -104,9 +104,8 @@ class DaskRunner(Runner):
         # one task per lockstep chunk; the plant's files travel inside the task (no scatter: its
         # copies die with their workers, and broadcasting was seen to hang under load)
         n_workers = max(1, len(self.client.scheduler_info().get("workers", {})))
-        size = max(1, min(self.batch_size, -(-len(specs) // n_workers)))
         jobs, futures = {}, {}
-        for idx in chunks(specs, size):
+        for idx in worker_chunks(specs, self.batch_size, n_workers):
             fut = submit(idx)
             jobs[fut.key], futures[fut.key] = idx, fut
         results: list[Result | None] = [None] * len(specs)

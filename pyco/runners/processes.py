@@ -16,7 +16,7 @@ from multiprocessing.connection import wait
 from typing import Sequence
 
 from ..result import Result
-from .base import DEFAULT_BATCH, PlantCache, Runner, RunSpec, chunks, execute_many, failed, progress_bar
+from .base import DEFAULT_BATCH, PlantCache, Runner, RunSpec, execute_many, failed, progress_bar, worker_chunks
 
 __all__ = ["ProcessRunner"]
 
@@ -84,9 +84,7 @@ class ProcessRunner(Runner):
     def run(self, specs: Sequence[RunSpec], progress: bool | None = None) -> list[Result]:
         self._ensure()
         results: list[Result | None] = [None] * len(specs)
-        # lockstep chunks, small enough that every worker gets work
-        size = max(1, min(self.batch_size, -(-len(specs) // self.n_workers)))
-        pending: list[tuple[int, ...]] = [tuple(c) for c in chunks(specs, size)][::-1]
+        pending = [tuple(c) for c in worker_chunks(specs, self.batch_size, self.n_workers)][::-1]
         error: tuple[Exception, str] | None = None
         with progress_bar(len(specs), progress, f"runs ({self.n_workers} processes)") as bar:
             def dispatch(w: _Worker) -> None:
