@@ -3,8 +3,8 @@
 * ``pyco info FMU`` lists the variables (causality, variability, unit, start) and the roles.
 * ``pyco simulate FMU --stop-time T --step H [--set NAME=VALUE]... [--input NAME=VALUE]...
   --output-file OUT.csv [--plot OUT.png]`` runs any FMI 2.0 CS FMU open loop.
-* ``pyco evaluate [--plant FMU] --controller {fbl,arsmc-fbl,none} --set NAME=VALUE... [--stop-time 15]
-  [--step 0.001] [--disturbance eq75] --json`` runs the DFJM closed loop and prints its metrics.
+* Cases built on pyco add their own commands through the ``pyco.commands`` entry point (the DFJM's
+  ``pyco evaluate``, :mod:`pyco.dfjm.cli`).
 
 Errors in what was asked (a missing file, an unknown name) print one line naming the problem and
 exit with status 2; a simulation that stops early still writes what it computed and exits 1.
@@ -14,13 +14,14 @@ from __future__ import annotations
 
 import argparse
 import sys
+from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Sequence
 
-__all__ = ["main"]
+__all__ = ["main", "pairs"]
 
 
-def _pairs(items: Sequence[str], flag: str) -> dict[str, float]:
+def pairs(items: Sequence[str], flag: str) -> dict[str, float]:
     out = {}
     for item in items:
         name, sep, value = item.partition("=")
@@ -73,8 +74,8 @@ def _cmd_simulate(args) -> int:
     from .plant import Plant
     from .result import plot_results
 
-    parameters = _pairs(args.set, "--set")
-    inputs = _pairs(args.input, "--input")
+    parameters = pairs(args.set, "--set")
+    inputs = pairs(args.input, "--input")
     plant = Plant(args.fmu, compile_sources=args.compile, fmu_names=True)
     missing = [n for n in inputs if n not in plant.roles.inputs]
     if missing:
@@ -106,37 +107,6 @@ def _cmd_simulate(args) -> int:
     return 0
 
 
-def _cmd_evaluate(args) -> int:
-    import json
-
-    from .runners import PlantCache, execute
-    from .scenario import DEFAULT_PLANT, Scenario, controller_variables
-
-    values = _pairs(args.set, "--set")
-    design = {k: v for k, v in values.items() if k in controller_variables(args.controller)}
-    plant_params = {k: v for k, v in values.items() if k not in design}
-    scenario = Scenario(controller=args.controller, plant=str(args.plant or DEFAULT_PLANT), stop_time=args.stop_time,
-                        step=args.step, disturbance=args.disturbance, parameters=plant_params, reading=args.reading,
-                        wall_clock_limit=None)
-    cache = PlantCache()
-    try:
-        result = execute(scenario.spec(design, keep_data=True), cache)
-    finally:
-        cache.close()
-    m = result.summary  # the spec's reduce computed the metrics
-    out = {k: getattr(m, k) for k in ("f1", "f2", "f2_volts", "f3", "settling_time_theta", "settling_time_alpha",
-                                      "overshoot_theta", "overshoot_alpha", "status")}
-    out["stop_time"] = result.stop_time
-    if result.message:
-        out["message"] = result.message
-    if args.json:
-        print(json.dumps(out))
-    else:
-        for k, v in out.items():
-            print(f"{k:22s} {v}")
-    return 0 if result.ok else 1
-
-
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="pyco", description="Co-simulation of FMI 2.0 plant FMUs with Python blocks")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -158,18 +128,9 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--compile", action="store_true", help="build a binary from sources/ if the FMU has none here")
     sim.set_defaults(func=_cmd_simulate)
 
-    ev = sub.add_parser("evaluate", help="run the DFJM closed loop with a controller and print its metrics")
-    ev.add_argument("--plant", help="plant FMU with roles (default: fmus/DFJM.fmu)")
-    ev.add_argument("--controller", required=True, choices=["fbl", "arsmc-fbl", "none"])
-    ev.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                    help="a design variable (k1..k4 lam K0 phi0 gamma1 gamma2) or a plant parameter (m, h, ...)")
-    ev.add_argument("--stop-time", type=float, default=15.0)
-    ev.add_argument("--step", type=float, default=1e-3)
-    ev.add_argument("--disturbance", choices=["eq75"], help="add the Eq. 75 push on the link at 8 s")
-    ev.add_argument("--reading", default="errata", choices=["errata", "eq49+65", "eq50-double-alpha"],
-                    help="which reading of the paper's ARSMC equations")
-    ev.add_argument("--json", action="store_true", help="print one JSON object")
-    ev.set_defaults(func=_cmd_evaluate)
+    # commands of cases built on pyco (the DFJM's `evaluate`) plug in through an entry point
+    for ep in entry_points(group="pyco.commands"):
+        ep.load()(sub)
     return parser
 
 

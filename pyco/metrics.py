@@ -1,118 +1,28 @@
-"""Performance measures of a run, as pure functions of its recorded data (Eqs. 72-74 and more).
+"""Performance measures any study can name, as pure functions of a run's recorded data.
 
-Conventions (stated in the README):
-
-* integrals of states use the trapezoidal rule over the recorded points; integrals of the control
-  use the left rectangle rule, which is exact for a zero-order-hold input (u_k held over
-  ``[t_k, t_k + h]``); record every communication step for exact values;
-* ``f2`` is computed on ``v_cmd = beta * u`` (the command in y'''' units, whose magnitude fits the
-  paper's Table 2) and ``f2_volts`` on the armature voltage ``u``;
-* settling time: the last time a signal is outside the band ``|s| <= band`` (default 2 % of the
-  initial servo offset, 2 % of pi/180 rad), 0 if it never leaves it;
-* overshoot of the link position: how far theta goes past 0 to the side opposite its initial offset;
-  overshoot of the deflection: its peak ``max |alpha|`` (it starts at 0).
+This module holds what is not about one plant. A case's own objectives (the DFJM's f1/f2/f3) live
+with the case (:mod:`pyco.dfjm.metrics`) and build on these.
 """
 
 from __future__ import annotations
 
-import math
-from dataclasses import asdict, dataclass
-
 import numpy as np
-import pandas as pd
 
-from .result import Result, Status
+__all__ = ["PENALTY", "trapezoid"]
 
-__all__ = ["Metrics", "DEFAULT_BAND", "iae", "effort", "settling_time", "overshoot", "metrics", "PENALTY"]
-
-DEFAULT_BAND = 0.02 * math.pi / 180
-PENALTY = 1e9  # objective value of a run that did not finish
+PENALTY = 1e9  # objective value of a run that did not finish: an optimiser ranks it last
 
 
-def _trapz(y: np.ndarray, t: np.ndarray) -> float:
+def trapezoid(y: np.ndarray, t: np.ndarray) -> float:
+    """Integral of ``y`` over ``t`` by the trapezoid rule (0 for fewer than two points).
+
+    Parameters
+    ----------
+    y:
+        Samples of the integrand.
+    t:
+        Their times, increasing.
+    """
     if len(t) < 2:
         return 0.0
     return float(np.sum((y[1:] + y[:-1]) * np.diff(t)) / 2)
-
-
-def iae(data: pd.DataFrame, signal: str) -> float:
-    """Integral of ``|signal|`` dt (trapezoidal)."""
-    return _trapz(np.abs(data[signal].to_numpy()), data["time"].to_numpy())
-
-
-def effort(data: pd.DataFrame, signal: str) -> float:
-    """Eq. 73 on one signal: integral of ``|signal|`` (held over each step) plus its peak."""
-    u = np.abs(data[signal].to_numpy())
-    t = data["time"].to_numpy()
-    if len(u) == 0:
-        return 0.0
-    widths = np.diff(t) if len(t) > 1 else np.array([])
-    return float(np.sum(u[:-1] * widths) + u.max())
-
-
-def settling_time(data: pd.DataFrame, signal: str, band: float = DEFAULT_BAND) -> float:
-    """Last time ``|signal|`` exceeds ``band`` (0 if never; the stop time if it ends outside)."""
-    s = np.abs(data[signal].to_numpy())
-    t = data["time"].to_numpy()
-    outside = np.nonzero(s > band)[0]
-    if len(outside) == 0:
-        return 0.0
-    i = outside[-1]
-    return float(t[min(i + 1, len(t) - 1)])
-
-
-def overshoot(data: pd.DataFrame, signal: str) -> float:
-    """Past-zero excursion opposite the initial offset; the peak ``|s|`` when it starts at 0."""
-    s = data[signal].to_numpy()
-    if len(s) == 0:
-        return 0.0
-    if s[0] == 0:
-        return float(np.max(np.abs(s)))
-    return float(max(0.0, np.max(-np.sign(s[0]) * s)))
-
-
-@dataclass(frozen=True)
-class Metrics:
-    """The objectives and time-domain measures of one run (``penalised`` when it did not finish)."""
-
-    f1: float
-    f2: float
-    f2_volts: float
-    f3: float
-    settling_time_theta: float
-    settling_time_alpha: float
-    overshoot_theta: float
-    overshoot_alpha: float
-    status: str
-    stop_time: float
-
-    @property
-    def penalised(self) -> bool:
-        return self.status != Status.OK.value
-
-    def as_dict(self) -> dict:
-        return asdict(self)
-
-
-def metrics(result: Result, band: float = DEFAULT_BAND, command: str = "v_cmd", voltage: str = "u") -> Metrics:
-    """Eqs. 72-74 and the settling/overshoot measures of a DFJM run.
-
-    A run that did not reach its stop time gets :data:`PENALTY` on f1, f2 and f3 (so an optimiser
-    ranks it last) and NaN on the time-domain measures.  A run without a controller (no ``u``
-    recorded) has zero effort.
-    """
-    data = result.data
-    if not result.ok or len(data) == 0:
-        nan = float("nan")
-        return Metrics(PENALTY, PENALTY, PENALTY, PENALTY, nan, nan, nan, nan, result.status.value, result.stop_time)
-    f1 = iae(data, "theta") + iae(data, "alpha")
-    f2 = effort(data, command) if command in data else 0.0
-    f2v = effort(data, voltage) if voltage in data else 0.0
-    return Metrics(
-        f1=f1, f2=f2, f2_volts=f2v, f3=f1 + f2,
-        settling_time_theta=settling_time(data, "theta", band),
-        settling_time_alpha=settling_time(data, "alpha", band),
-        overshoot_theta=overshoot(data, "theta"),
-        overshoot_alpha=overshoot(data, "alpha"),
-        status=result.status.value, stop_time=result.stop_time,
-    )

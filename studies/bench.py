@@ -36,7 +36,7 @@ sys.path.insert(0, str(ROOT))
 from pyco import Master, Plant, RunSettings  # noqa: E402
 from pyco.batch import BatchMaster  # noqa: E402
 from pyco.blocks.stack import stack_blocks  # noqa: E402
-from pyco.control import PLANT_PARAMETERS, ARSMCController  # noqa: E402
+from pyco.dfjm import PLANT_PARAMETERS, ARSMCController  # noqa: E402
 
 FMU_PATH = ROOT / "fmus" / "DFJM.fmu"
 H = 1e-3

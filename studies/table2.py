@@ -32,11 +32,11 @@ import pandas as pd
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from pyco.control import DESIGN_VARIABLES  # noqa: E402
+from pyco.dfjm import DESIGN_VARIABLES  # noqa: E402
 from pyco.optim import ControllerProblem, run_checkpointed  # noqa: E402
 from pyco.result import plot_results  # noqa: E402
 from pyco.runners import make_runner, run_many  # noqa: E402
-from pyco.scenario import Scenario, controller_variables  # noqa: E402
+from pyco.dfjm.scenario import Scenario, controller_variables  # noqa: E402
 
 # Section 7: k in [0, 1000], gamma in [0, 400], lambda in [0, 10]. The paper gives none for K0 and
 # phi0: K0 in [0, 10000] is about twice its largest published value (5214); phi0 in [0.01, 100]

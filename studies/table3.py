@@ -34,11 +34,11 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from pyco.blocks import EstimatorBlock, Schedule, SineBurst  # noqa: E402
-from pyco.control import DESIGN_VARIABLES, ARSMCController  # noqa: E402
-from pyco.metrics import metrics  # noqa: E402
+from pyco.dfjm import DESIGN_VARIABLES, ARSMCController  # noqa: E402
+from pyco.dfjm.metrics import metrics  # noqa: E402
 from pyco.result import plot_results  # noqa: E402
 from pyco.runners import RunSpec, run_many  # noqa: E402
-from pyco.scenario import Scenario  # noqa: E402
+from pyco.dfjm.scenario import Scenario  # noqa: E402
 from table2 import PAPER  # noqa: E402
 
 # m and h in steps within the paper's +/-5 % (none during the 8.0-8.2 s push)

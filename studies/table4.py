@@ -32,11 +32,11 @@ import pandas as pd
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from pyco.control import DESIGN_VARIABLES  # noqa: E402
-from pyco.estimate import ANFISPSO, ANNF, WeightingFunction, rmse  # noqa: E402
-from pyco.optim.samples import optimise_samples  # noqa: E402
+from pyco.dfjm import DESIGN_VARIABLES  # noqa: E402
+from pyco.dfjm.estimate import ANFISPSO, ANNF, WeightingFunction, rmse  # noqa: E402
+from pyco.dfjm.samples import optimise_samples  # noqa: E402
 from pyco.runners import make_runner  # noqa: E402
-from pyco.scenario import Scenario  # noqa: E402
+from pyco.dfjm.scenario import Scenario  # noqa: E402
 from table2 import BOUNDS  # noqa: E402
 
 M_RANGE = (0.38285, 0.42315)

@@ -8,7 +8,7 @@ import pytest
 from pyco import Constant, Master, Plant, RunSettings, Schedule, SineBurst, StateFeedback, Status
 from pyco.batch import BatchMaster
 from pyco.blocks.stack import StackError, stack_blocks
-from pyco.control import ARSMCController, FBLController
+from pyco.dfjm import ARSMCController, FBLController
 from pyco.runners import RunSpec, SerialRunner
 
 POINT_B = dict(k1=315.7167, k2=558.7352, k3=34.8271, k4=13.0941, lam=9.4526, K0=4678.4326, phi0=49.6325,

@@ -8,36 +8,45 @@ violated constraint, so NSGA-II ranks it behind every run that finished and the 
 
 from __future__ import annotations
 
-from typing import Sequence
+from typing import Any, Mapping, Protocol, Sequence
 
 import numpy as np
 from pymoo.core.problem import Problem
 
-from ..metrics import Metrics
-from ..runners import Runner, SerialRunner
-from ..scenario import Scenario
+from ..runners import Runner, RunSpec, SerialRunner
 
-__all__ = ["ControllerProblem"]
+__all__ = ["ControllerProblem", "SpecFactory"]
+
+
+class SpecFactory(Protocol):
+    """What the problem needs of a closed loop: one run specification per design.
+
+    The spec's ``reduce`` must return a summary with a boolean ``penalised`` and one attribute per
+    objective name.
+    """
+
+    def spec(self, values: Mapping[str, float], tag: Any = None) -> RunSpec: ...
 
 
 class ControllerProblem(Problem):
-    """Minimise metrics of a :class:`~pyco.scenario.Scenario` over a controller's design variables.
+    """Minimise metrics of a closed loop over a controller's design variables.
 
     Parameters
     ----------
     scenario:
-        The closed loop to evaluate.
+        The closed loop to evaluate (anything with ``spec(values, tag)``, e.g.
+        :class:`pyco.dfjm.scenario.Scenario`).
     variables:
         Names of the design variables, in the order of a decision vector.
     lower, upper:
         Their bounds.
     objectives:
-        Names of :class:`~pyco.metrics.Metrics` fields to minimise (e.g. ``("f1", "f2")``).
+        Names of the summary's fields to minimise (e.g. ``("f1", "f2")``).
     runner:
         Where the runs happen (default: in this process).
     """
 
-    def __init__(self, scenario: Scenario, variables: Sequence[str], lower: Sequence[float], upper: Sequence[float],
+    def __init__(self, scenario: SpecFactory, variables: Sequence[str], lower: Sequence[float], upper: Sequence[float],
                  objectives: Sequence[str] = ("f1", "f2"), runner: Runner | None = None):
         super().__init__(n_var=len(variables), n_obj=len(objectives), n_ieq_constr=1,
                          xl=np.asarray(lower, float), xu=np.asarray(upper, float))
@@ -58,7 +67,7 @@ class ControllerProblem(Problem):
         state["runner"] = None
         return state
 
-    def evaluate_vectors(self, X: np.ndarray) -> list[Metrics]:
+    def evaluate_vectors(self, X: np.ndarray) -> list:
         """Metrics of each row of ``X`` (one batch through the runner)."""
         specs = [self.scenario.spec(dict(zip(self.variables, map(float, x))), tag=i) for i, x in enumerate(X)]
         results = self.runner.run(specs, progress=False)

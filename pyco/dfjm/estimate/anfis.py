@@ -14,7 +14,7 @@ import itertools
 
 import numpy as np
 
-from ..optim.pso import minimise_pso
+from ...optim.pso import minimise_pso
 from .base import Estimator
 
 __all__ = ["ANFISPSO"]

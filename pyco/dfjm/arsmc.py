@@ -56,7 +56,7 @@ class ARSMCController(Block):
         instead of the constructor's values; K and phi carry on undisturbed when they change (K0
         and phi0 set only the initial state).
 
-    Inputs: state roles and plant parameters (as :class:`~pyco.control.fbl.FBLController`).
+    Inputs: state roles and plant parameters (as :class:`~pyco.dfjm.fbl.FBLController`).
     Outputs: ``u`` (V), ``v_cmd = beta * u``, ``sigma``. States: ``K``, ``phi``.
     """
 

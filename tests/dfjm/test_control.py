@@ -8,8 +8,8 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from pyco import Master, Plant, RunSettings
-from pyco.control import ARSMCController, FBLController, linearise
-from pyco.metrics import metrics
+from pyco.dfjm import ARSMCController, FBLController, linearise
+from pyco.dfjm.metrics import metrics
 from reference import DFJM_PARAMS, DFJM_X0, dfjm_constants, dfjm_rhs
 
 sympy = pytest.importorskip("sympy")

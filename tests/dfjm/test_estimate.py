@@ -7,8 +7,8 @@ import pytest
 
 from pyco import Master, Plant, RunSettings, Schedule
 from pyco.blocks import EstimatorBlock
-from pyco.control import DESIGN_VARIABLES, ARSMCController
-from pyco.estimate import ANFISPSO, ANNF, WeightingFunction, rmse
+from pyco.dfjm import DESIGN_VARIABLES, ARSMCController
+from pyco.dfjm.estimate import ANFISPSO, ANNF, WeightingFunction, rmse
 
 M, H = (0.38285, 0.42315), (0.057, 0.063)
 

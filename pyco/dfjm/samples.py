@@ -1,7 +1,7 @@
 """Optimal controller coefficients at many operating points, all searched in lockstep.
 
 For each (m, h) sample a :class:`~pyco.optim.gapso.GAPSO` minimises one metric (f3) of a
-:class:`~pyco.scenario.Scenario` with the plant's m and h set to the sample. Every iteration the
+:class:`~pyco.dfjm.scenario.Scenario` with the plant's m and h set to the sample. Every iteration the
 candidates of *all* samples are simulated as one batch through the runner, so the batched master
 steps hundreds of FMU instances together. The state of every search is pickled after each
 iteration; :func:`optimise_samples` resumes from it.
@@ -18,8 +18,8 @@ from typing import Callable, Sequence
 import numpy as np
 
 from ..runners import Runner
-from ..scenario import Scenario
-from .gapso import GAPSO
+from .scenario import Scenario
+from ..optim.gapso import GAPSO
 
 __all__ = ["optimise_samples"]
 

@@ -1,7 +1,7 @@
 """One closed-loop scenario of the DFJM studies: plant, controller by name, disturbance, horizon.
 
 A :class:`Scenario` turns a controller's design values into a :class:`~pyco.runners.RunSpec`
-whose ``reduce`` computes :func:`~pyco.metrics.metrics` where the run happens, which is all an
+whose ``reduce`` computes :func:`~pyco.dfjm.metrics.metrics` where the run happens, which is all an
 optimiser needs to see.
 """
 
@@ -11,16 +11,17 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping, Sequence
 
-from .blocks import Block, Schedule, SineBurst
-from .control import DESIGN_VARIABLES, ARSMCController, FBLController
-from .master import RunSettings
+from ..blocks import Block, Schedule, SineBurst
+from ..master import RunSettings
+from ..runners import RunSpec
+from .arsmc import DESIGN_VARIABLES, ARSMCController
+from .fbl import FBLController
 from .metrics import metrics
-from .runners import RunSpec
 
 __all__ = ["CONTROLLERS", "DEFAULT_PLANT", "Scenario", "make_controller", "controller_variables"]
 
 CONTROLLERS = ("fbl", "arsmc-fbl", "none")
-DEFAULT_PLANT = Path(__file__).resolve().parents[1] / "fmus" / "DFJM.fmu"
+DEFAULT_PLANT = Path(__file__).resolve().parents[2] / "fmus" / "DFJM.fmu"
 _FBL_VARS = ("k1", "k2", "k3", "k4")
 
 
@@ -65,7 +66,7 @@ class Scenario:
     schedule:
         Piecewise-constant plant parameters during the run, as :class:`~pyco.blocks.Schedule` takes.
     reading:
-        The ARSMC reading (see :mod:`pyco.control.arsmc`).
+        The ARSMC reading (see :mod:`pyco.dfjm.arsmc`).
     bound:
         Plant outputs beyond this stop the run as diverged.
     """
@@ -96,5 +97,5 @@ class Scenario:
                            record=record, wall_clock_limit=self.wall_clock_limit)
 
     def spec(self, values: Mapping[str, float], tag=None, keep_data: bool = False) -> RunSpec:
-        """A run specification whose result carries :class:`~pyco.metrics.Metrics` as its summary."""
+        """A run specification whose result carries :class:`~pyco.dfjm.metrics.Metrics` as its summary."""
         return RunSpec(self.plant, self.blocks(values), self.settings(), tag=tag, reduce=metrics, keep_data=keep_data)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..optim.ga import minimise_ga
+from ...optim.ga import minimise_ga
 from .base import Estimator
 
 __all__ = ["WeightingFunction"]

@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pyco.metrics import PENALTY, DEFAULT_BAND, effort, iae, metrics, overshoot, settling_time
+from pyco.dfjm.metrics import PENALTY, DEFAULT_BAND, effort, iae, metrics, overshoot, settling_time
 from pyco.result import Result, Status
 
 

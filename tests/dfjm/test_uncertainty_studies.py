@@ -30,9 +30,9 @@ def test_samples_are_the_searches_bests(table4):
 
 
 def test_a_sample_best_re_simulates_to_its_f3(table4):
-    from pyco.control import DESIGN_VARIABLES
+    from pyco.dfjm import DESIGN_VARIABLES
     from pyco.runners import run_many
-    from pyco.scenario import Scenario
+    from pyco.dfjm.scenario import Scenario
 
     row = pd.read_csv(table4 / "samples.csv").iloc[0]
     sc = Scenario(parameters={"m": float(row["m"]), "h": float(row["h"])})

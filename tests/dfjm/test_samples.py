@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pyco.control import DESIGN_VARIABLES
-from pyco.optim.samples import optimise_samples
+from pyco.dfjm import DESIGN_VARIABLES
+from pyco.dfjm.samples import optimise_samples
 from pyco.runners import SerialRunner
-from pyco.scenario import Scenario
+from pyco.dfjm.scenario import Scenario
 
 POINTS = np.array([[0.39, 0.058], [0.42, 0.062]])
 LO = [0, 0, 0, 0, 0, 0, 0, 0, 0.01]

@@ -1,0 +1,60 @@
+"""``pyco evaluate``: the DFJM closed loop with a controller by name, and its metrics.
+
+Plugged into the ``pyco`` command through the ``pyco.commands`` entry point (pyproject.toml), so
+the generic CLI never imports the case.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from ..cli import pairs
+
+__all__ = ["register"]
+
+
+def _cmd_evaluate(args) -> int:
+    import json
+
+    from ..runners import PlantCache, execute
+    from .scenario import DEFAULT_PLANT, Scenario, controller_variables
+
+    values = pairs(args.set, "--set")
+    design = {k: v for k, v in values.items() if k in controller_variables(args.controller)}
+    plant_params = {k: v for k, v in values.items() if k not in design}
+    scenario = Scenario(controller=args.controller, plant=str(args.plant or DEFAULT_PLANT), stop_time=args.stop_time,
+                        step=args.step, disturbance=args.disturbance, parameters=plant_params, reading=args.reading,
+                        wall_clock_limit=None)
+    cache = PlantCache()
+    try:
+        result = execute(scenario.spec(design, keep_data=True), cache)
+    finally:
+        cache.close()
+    m = result.summary  # the spec's reduce computed the metrics
+    out = {k: getattr(m, k) for k in ("f1", "f2", "f2_volts", "f3", "settling_time_theta", "settling_time_alpha",
+                                      "overshoot_theta", "overshoot_alpha", "status")}
+    out["stop_time"] = result.stop_time
+    if result.message:
+        out["message"] = result.message
+    if args.json:
+        print(json.dumps(out))
+    else:
+        for k, v in out.items():
+            print(f"{k:22s} {v}")
+    return 0 if result.ok else 1
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``evaluate`` to the ``pyco`` command's subparsers ``sub``."""
+    ev = sub.add_parser("evaluate", help="run the DFJM closed loop with a controller and print its metrics")
+    ev.add_argument("--plant", help="plant FMU with roles (default: fmus/DFJM.fmu)")
+    ev.add_argument("--controller", required=True, choices=["fbl", "arsmc-fbl", "none"])
+    ev.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                    help="a design variable (k1..k4 lam K0 phi0 gamma1 gamma2) or a plant parameter (m, h, ...)")
+    ev.add_argument("--stop-time", type=float, default=15.0)
+    ev.add_argument("--step", type=float, default=1e-3)
+    ev.add_argument("--disturbance", choices=["eq75"], help="add the Eq. 75 push on the link at 8 s")
+    ev.add_argument("--reading", default="errata", choices=["errata", "eq49+65", "eq50-double-alpha"],
+                    help="which reading of the paper's ARSMC equations")
+    ev.add_argument("--json", action="store_true", help="print one JSON object")
+    ev.set_defaults(func=_cmd_evaluate)
