@@ -3,8 +3,9 @@
     python studies/bench.py [--budget smoke|default] [--out results/bench]
 
 Every method runs the ARSMC-FBL closed loop at the paper's point B (1 ms communication step), except
-``raw_dostep`` (the FMU's own ``fmi2DoStep``, open loop, one pre-bound ctypes call per step: the floor
-for any master that calls the FMU from Python once per step and instance). Methods are interleaved
+``fmu_c_loop`` (the FMU's own ``fmi2DoStep`` looped in C, open loop: what the FMU itself costs, the
+floor for any master) and ``raw_dostep`` (the same from Python, one pre-bound ctypes call per step:
+the floor for a master that calls the FMU from Python once per step and instance). Methods are interleaved
 over repeats and the median kept, so the ratios compare like with like on a machine whose speed
 drifts. Writes ``bench.json`` (``per_step_us`` and ``per_run_ms``, per instance) and ``bench.md``.
 
@@ -22,8 +23,11 @@ import argparse
 import ctypes
 import json
 import platform
+import shutil
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -42,10 +46,37 @@ FMU_PATH = ROOT / "fmus" / "DFJM.fmu"
 H = 1e-3
 POINT_B = dict(k1=315.7167, k2=558.7352, k3=34.8271, k4=13.0941, lam=9.4526, K0=4678.4326, phi0=49.6325,
                gamma1=275.2667, gamma2=42.5641)
-KEYS = ["raw_dostep", "fmpy_loop", "master_scalar", "batched_1", "batched_10", "batched_100", "numpy_lockstep",
+KEYS = ["fmu_c_loop", "raw_dostep", "fmpy_loop", "master_scalar", "batched_1", "batched_10", "batched_100", "numpy_lockstep",
         "scipy_lsoda"]
 # measured too, to justify the choice of the compiled helper; reported apart from the fixed keys
 ALTERNATIVES = ["batched_100_python_loop"]
+
+
+# The floor: fmi2DoStep called from C, n times, no Python in between. Compiled at bench time into a
+# temporary directory (nothing cached, nothing to trust on disk).
+_C_LOOP = r"""
+typedef int (*do_step_t)(void *, double, double, int);
+int pyco_dostep_loop(do_step_t do_step, void *comp, double t0, double h, long n) {
+    for (long k = 0; k < n; k++) {
+        int status = do_step(comp, t0 + k * h, h, 1);
+        if (status > 1) return status;
+    }
+    return 0;
+}
+"""
+
+
+def _c_loop_library(tmp: Path) -> ctypes.CDLL:
+    src, lib = tmp / "dostep_loop.c", tmp / "dostep_loop.so"
+    src.write_text(_C_LOOP)
+    cc = shutil.which("gcc") or shutil.which("cc")
+    if cc is None:
+        raise SystemExit("bench: fmu_c_loop needs a C compiler (gcc or cc)")
+    subprocess.run([cc, "-O2", "-shared", "-fPIC", "-o", str(lib), str(src)], check=True)
+    dll = ctypes.CDLL(str(lib))
+    dll.pyco_dostep_loop.restype = ctypes.c_int
+    dll.pyco_dostep_loop.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_long]
+    return dll
 
 
 def controller() -> ARSMCController:
@@ -70,6 +101,8 @@ class Bench:
         self.slave = FMU2Slave(guid=md.guid, unzipDirectory=str(self.plant.fmu.unzip_dir),
                                modelIdentifier=md.coSimulation.modelIdentifier, instanceName="bench")
         self.slave.instantiate()
+        self._tmp = tempfile.TemporaryDirectory(prefix="pyco-bench-")
+        self._c_loop = _c_loop_library(Path(self._tmp.name))
         self.masters = {n: BatchMaster(self.plant, [[controller()] for _ in range(n)]) for n in (1, 10, 100)}
         self.masters[100].run([RunSettings(stop_time=10 * H, step=H)] * 100)  # instantiate all 100 once
 
@@ -81,6 +114,15 @@ class Bench:
         s.exitInitializationMode()
 
     # each returns seconds per instance-step
+    def fmu_c_loop(self) -> float:
+        self._init_slave()
+        do_step = ctypes.cast(self.slave.dll["fmi2DoStep"], ctypes.c_void_p)
+        t0 = time.perf_counter()
+        status = self._c_loop.pyco_dostep_loop(do_step, ctypes.c_void_p(self.slave.component), 0.0, H, self.n)
+        elapsed = time.perf_counter() - t0
+        assert status == 0, f"fmi2DoStep failed with status {status}"
+        return elapsed / self.n
+
     def raw_dostep(self) -> float:
         self._init_slave()
         fn = self.slave.dll["fmi2DoStep"]
@@ -175,7 +217,7 @@ class Bench:
         return (time.perf_counter() - t0) / self.n
 
     def methods(self):
-        return {"raw_dostep": self.raw_dostep, "fmpy_loop": self.fmpy_loop, "master_scalar": self.master_scalar,
+        return {"fmu_c_loop": self.fmu_c_loop, "raw_dostep": self.raw_dostep, "fmpy_loop": self.fmpy_loop, "master_scalar": self.master_scalar,
                 "batched_1": lambda: self.batched(1), "batched_10": lambda: self.batched(10),
                 "batched_100": lambda: self.batched(100), "numpy_lockstep": self.numpy_lockstep,
                 "batched_100_python_loop": lambda: self.batched(100, compiled=False),
@@ -184,6 +226,7 @@ class Bench:
     def close(self) -> None:
         self.slave.freeInstance()
         self.plant.close()
+        self._tmp.cleanup()
 
 
 def measure(n_steps: int, repeats: int) -> dict[str, float]:
@@ -205,12 +248,14 @@ def write(per_step_us: dict[str, float], n_steps: int, repeats: int, out: Path) 
             "numpy": np.__version__, "machine": platform.machine(), "when": time.strftime("%Y-%m-%d %H:%M:%S")}
     (out / "bench.json").write_text(json.dumps({"per_step_us": per_step_us, "per_run_ms": per_run_ms,
                                                 "alternatives_per_step_us": alternatives, "meta": meta}, indent=2) + "\n")
-    base = per_step_us["raw_dostep"]
-    lines = ["| method | us per instance-step | ms per 15 s run | ratio to raw_dostep |", "|---|---:|---:|---:|"]
+    floor, base = per_step_us["fmu_c_loop"], per_step_us["raw_dostep"]
+    lines = ["| method | us per instance-step | ms per 15 s run | ratio to fmu_c_loop (the FMU's own cost) "
+             "| ratio to raw_dostep |", "|---|---:|---:|---:|---:|"]
     for k in KEYS:
-        lines.append(f"| `{k}` | {per_step_us[k]:.2f} | {per_run_ms[k]:.1f} | {per_step_us[k] / base:.2f} |")
+        lines.append(f"| `{k}` | {per_step_us[k]:.3f} | {per_run_ms[k]:.1f} | {per_step_us[k] / floor:.2f} "
+                     f"| {per_step_us[k] / base:.2f} |")
     for k, v in alternatives.items():
-        lines.append(f"| ({k}) | {v:.2f} | {v * 15:.1f} | {v / base:.2f} |")
+        lines.append(f"| ({k}) | {v:.3f} | {v * 15:.1f} | {v / floor:.2f} | {v / base:.2f} |")
     table = "\n".join(lines) + "\n"
     (out / "bench.md").write_text(
         "# Cost of a closed-loop DFJM run (ARSMC-FBL at point B, 1 ms)\n\n" + table +
@@ -225,7 +270,11 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "bench")
     args = parser.parse_args(argv)
     n_steps, repeats = (500, 1) if args.budget == "smoke" else (5000, 5)
+    if args.budget == "smoke":
+        print("bench: smoke budget (500 steps, 1 repeat): the figures are indicative only; "
+              "the README's table comes from the default budget")
     write(measure(n_steps, repeats), n_steps, repeats, args.out)
+    print(f"results in {args.out}")
     return 0
 
 
