@@ -43,7 +43,7 @@ study-table3: $(STAMP)
 	$(BIN)/python studies/table3.py --budget $(BUDGET)
 
 bench: $(STAMP)
-	$(BIN)/python studies/bench.py --budget $(BUDGET)
+	$(BIN)/python studies/bench.py --budget $(BUDGET) --scaling $(BENCH_ARGS)
 
 clean:
 	rm -rf $(VENV) results .pytest_cache

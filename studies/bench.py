@@ -15,6 +15,11 @@ drifts. Writes ``bench.json`` (``per_step_us`` and ``per_run_ms``, per instance)
 * ``numpy_lockstep``: the same closed loop for 100 instances in pure numpy, plant by classic RK4 with
   10 substeps per 1 ms (no FMU: the floor for Python);
 * ``scipy_lsoda``: one run as one continuous ODE (plant + K + phi) with ``solve_ivp(method="LSODA")``.
+
+With ``--scaling`` it also measures, in the same run, what a batch costs per instance-step against
+its size N = 1 .. 1000 (``BatchMaster`` directly) and what a fixed set of runs costs through
+``ProcessRunner`` with 1 .. cores workers and through a Dask ``LocalCluster`` of the same size;
+``scaling.json``, ``scaling.md`` and ``scaling.png`` hold them.
 """
 
 from __future__ import annotations
@@ -264,16 +269,112 @@ def write(per_step_us: dict[str, float], n_steps: int, repeats: int, out: Path) 
     print(table)
 
 
+SCALING_N = (1, 3, 10, 30, 100, 300, 1000)
+
+
+def scaling(n_steps: int, repeats: int, out: Path, floor_us: float) -> dict:
+    """us per instance-step against batch size, and wall time of one set of runs against workers."""
+    import os
+
+    from pyco.runners import ProcessRunner, RunSpec
+
+    plant = Plant(FMU_PATH)
+    per_n = {}
+    for n in SCALING_N:
+        master = BatchMaster(plant, [[controller()] for _ in range(n)])
+        settings = [RunSettings(stop_time=n_steps * H, step=H)] * n
+        master.run([RunSettings(stop_time=10 * H, step=H)] * n)  # instantiate outside the timing
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            results = master.run(settings)
+            times.append((time.perf_counter() - t0) / n_steps / n)
+            assert all(r.ok for r in results)
+        per_n[n] = statistics.median(times) * 1e6
+    plant.close()
+
+    cores = os.cpu_count() or 1
+    n_runs = 200
+    specs = [RunSpec(str(FMU_PATH), [controller()], RunSettings(stop_time=n_steps * H, step=H), tag=i)
+             for i in range(n_runs)]
+    per_workers = {}
+    for w in range(1, cores + 1):
+        with ProcessRunner(workers=w) as runner:
+            runner.run(specs[:w], progress=False)  # start the workers and open the FMU in each
+            t0 = time.perf_counter()
+            results = runner.run(specs, progress=False)
+            per_workers[w] = (time.perf_counter() - t0) / n_steps / n_runs * 1e6
+        assert all(r.ok for r in results)
+    dask_us = None
+    try:
+        from distributed import Client, LocalCluster
+
+        from pyco.runners import DaskRunner
+
+        with LocalCluster(n_workers=cores, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
+                Client(cluster) as client:
+            runner = DaskRunner(client=client)
+            runner.run(specs[:cores], progress=False)
+            t0 = time.perf_counter()
+            results = runner.run(specs, progress=False)
+            dask_us = (time.perf_counter() - t0) / n_steps / n_runs * 1e6
+            assert all(r.ok for r in results)
+    except ImportError:
+        pass
+
+    data = {"batch_us_per_instance_step": per_n, "process_runner_us_per_run_step": per_workers,
+            "dask_local_cluster_us_per_run_step": dask_us, "dask_workers": cores, "runs": n_runs,
+            "fmu_c_loop_us": floor_us, "steps_per_measurement": n_steps, "repeats": repeats}
+    (out / "scaling.json").write_text(json.dumps(data, indent=2) + "\n")
+    lines = ["| batch size N | us per instance-step | ratio to fmu_c_loop |", "|---:|---:|---:|"]
+    lines += [f"| {n} | {v:.3f} | {v / floor_us:.2f} |" for n, v in per_n.items()]
+    lines += ["", f"| runner ({n_runs} runs) | us per run-step (wall / runs / steps) | ratio to fmu_c_loop |",
+              "|---|---:|---:|"]
+    lines += [f"| ProcessRunner, {w} worker{'s' if w > 1 else ''} | {v:.3f} | {v / floor_us:.2f} |"
+              for w, v in per_workers.items()]
+    if dask_us is not None:
+        lines.append(f"| Dask LocalCluster, {cores} workers | {dask_us:.3f} | {dask_us / floor_us:.2f} |")
+    table = "\n".join(lines) + "\n"
+    (out / "scaling.md").write_text("# Batch size and workers (ARSMC-FBL at point B, 1 ms)\n\n" + table)
+    print(table)
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.loglog(list(per_n), list(per_n.values()), "o-", label="BatchMaster, one process")
+    ax.axhline(floor_us, color="k", ls="--", label="fmu_c_loop (the FMU's own cost)")
+    for w, v in per_workers.items():
+        ax.plot([100], [v], "s", label=f"ProcessRunner, {w} worker(s), per run-step")
+    ax.set_xlabel("instances in lockstep N")
+    ax.set_ylabel("us per instance-step")
+    ax.set_title("Cost per instance-step against batch size")
+    ax.legend(fontsize=8, loc="upper right")
+    ax.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out / "scaling.png", dpi=120)
+    plt.close(fig)
+    return data
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--budget", choices=["smoke", "default"], default="default")
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "bench")
+    parser.add_argument("--scaling", action="store_true",
+                        help="also measure batch sizes 1..1000 and workers 1..cores (ProcessRunner, Dask)")
     args = parser.parse_args(argv)
     n_steps, repeats = (500, 1) if args.budget == "smoke" else (5000, 5)
     if args.budget == "smoke":
         print("bench: smoke budget (500 steps, 1 repeat): the figures are indicative only; "
               "the README's table comes from the default budget")
-    write(measure(n_steps, repeats), n_steps, repeats, args.out)
+    per_step = measure(n_steps, repeats)
+    write(dict(per_step), n_steps, repeats, args.out)
+    if args.scaling:
+        scaling(n_steps if args.budget == "default" else 200, 3 if args.budget == "default" else 1, args.out,
+                per_step["fmu_c_loop"])
     print(f"results in {args.out}")
     return 0
 
