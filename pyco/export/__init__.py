@@ -22,7 +22,8 @@ from .unsupported import UnsupportedModelError
 
 __all__ = ["ExportError", "UnsupportedModelError", "ExportResult", "export_fmu", "guid_for"]
 
-EXPORTER_VERSION = "1"
+EXPORTER_VERSION = "1"  # the pymoca route; its FMUs (fmus/*.fmu) are reproduced byte for byte
+EXPORTER_VERSION_RUMOCA = "2"
 _HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 
 
@@ -33,11 +34,16 @@ class ExportResult:
     model_name: str
 
 
-def _tool_versions() -> str:
+def _tool_versions(front_end: str) -> str:
     import casadi
-    import pymoca
 
-    return f"pyco.export {EXPORTER_VERSION} (pymoca {pymoca.__version__}, CasADi {casadi.__version__})"
+    if front_end == "pymoca":
+        import pymoca
+
+        return f"pyco.export {EXPORTER_VERSION} (pymoca {pymoca.__version__}, CasADi {casadi.__version__})"
+    import rumoca
+
+    return f"pyco.export {EXPORTER_VERSION_RUMOCA} (rumoca {rumoca.version()}, CasADi {casadi.__version__})"
 
 
 def guid_for(texts: list[str]) -> str:
@@ -52,11 +58,13 @@ def export_fmu(modelica_file: str | Path, output: str | Path, model: str | None 
     Parameters
     ----------
     modelica_file:
-        The ``.mo`` file holding one flat, event-free model of Real variables.
+        The ``.mo`` file: a model of Real variables without events, written flat or from
+        components (types, connectors, ``extends``, arrays, functions); see ``docs/export.md``.
     output:
         Where to write the ``.fmu``.
     model:
-        The model's name inside the file; default: the file's stem.
+        The model's name inside the file (``Package.Model`` for a model in a package); default:
+        the file's stem.
     cc:
         The C compiler used for ``binaries/linux64``.
 
@@ -68,11 +76,14 @@ def export_fmu(modelica_file: str | Path, output: str | Path, model: str | None 
         Compiling failed.
     """
     from .codegen import generate_functions, model_header
-    from .translate import translate
+    from .front_end import choose, translate_with
 
     modelica_file = Path(modelica_file)
-    flat = translate(modelica_file, model)
-    tool = _tool_versions()
+    if not modelica_file.is_file():
+        raise FileNotFoundError(f"{modelica_file}: no such file")
+    front_end = choose(modelica_file.read_text())
+    flat = translate_with(front_end, modelica_file, model)
+    tool = _tool_versions(front_end)
     c_dir = resources.files(__package__) / "c"
     sources = {name: (c_dir / name).read_text() for name in (*_HEADERS, "fmu.c")}
     sources.update(generate_functions(flat))

@@ -86,6 +86,8 @@ def model_description(model: FlatModel, guid: str, generation_tool: str) -> str:
         )
         real = _attrs(
             unit=var.unit,
+            min=None if var.min is None else repr(var.min),
+            max=None if var.max is None else repr(var.max),
             derivative=state_index.get(var.name),
             start=repr(var.start) if var.start is not None and var.causality in ("parameter", "input") else None,
         )

@@ -36,6 +36,8 @@ class ModelVariable:
     causality: str = "local"  # parameter | calculatedParameter | input | output | local
     variability: str = "continuous"  # fixed | tunable | continuous
     start: float | None = None
+    min: float | None = None
+    max: float | None = None
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,504 @@
+"""rumoca's flattening, read into scalar CasADi residuals with every declaration's metadata.
+
+rumoca (a Modelica compiler in Rust, Apache-2.0) resolves types, ``extends``, modifiers,
+connectors (``connect`` with ``flow``), arrays, ``for`` equations and functions, and hands over
+the flat DAE as an expression graph (``Model.to_dict("dae")``).  This module walks that graph
+into CasADi SX expressions, one scalar per array element (``x[1]``, ``x[2]``, as FMI 2.0 names
+them), and keeps what ``modelDescription.xml`` needs: causality, units, descriptions, min/max,
+start, fixed and ``final``.
+
+Anything in the graph this module does not know is refused with the source line, never
+guessed: the graph's layout is checked (every operand and subscript consumed exactly once).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from .unsupported import OMC_HINT, UnsupportedModelError
+
+__all__ = ["DaeVariable", "Dae", "flatten"]
+
+
+
+@dataclass
+class DaeVariable:
+    """One scalar of the flat model (an array element is one scalar)."""
+
+    name: str
+    kind: str  # state | algebraic | input | parameter | constant
+    causality: str  # input | output | local | parameter
+    symbol: ca.SX
+    description: str = ""
+    unit: str | None = None
+    min: float | None = None
+    max: float | None = None
+    start: ca.SX | None = None  # an expression of parameters
+    fixed: bool | None = None
+    final: bool = False
+    structural: bool = False  # evaluated at export (array sizes); not exported
+    value: ca.SX | None = None  # binding of a parameter or constant
+    line: int | None = None
+
+
+@dataclass
+class Dae:
+    """``0 = residuals(der(x), z, x, u, p, t)`` in scalar SX, with its variables."""
+
+    name: str
+    description: str
+    variables: list[DaeVariable]
+    der: dict[str, ca.SX]  # state (or differentiated algebraic) name -> its der() symbol
+    residuals: list[ca.SX]
+    residual_lines: list[int | None]
+    time: ca.SX
+    experiment: dict[str, float] = field(default_factory=dict)
+
+
+_UNARY = {"negate": lambda a: -a, "not": lambda a: ca.logic_not(a)}
+_BINARY = {
+    "add": lambda a, b: a + b,
+    "subtract": lambda a, b: a - b,
+    "elem_add": lambda a, b: a + b,
+    "elem_subtract": lambda a, b: a - b,
+    "elem_multiply": lambda a, b: a * b,
+    "elem_divide": lambda a, b: a / b,
+    "divide": lambda a, b: a / b,
+    "power": lambda a, b: a**b,
+    "elem_power": lambda a, b: a**b,
+    "greater": lambda a, b: a > b,
+    "greater_equal": lambda a, b: a >= b,
+    "less": lambda a, b: a < b,
+    "less_equal": lambda a, b: a <= b,
+    "equal": lambda a, b: a == b,
+    "not_equal": lambda a, b: a != b,
+    "and": lambda a, b: ca.logic_and(a, b),
+    "or": lambda a, b: ca.logic_or(a, b),
+}
+_ELEMENTWISE = {
+    "sin": ca.sin, "cos": ca.cos, "tan": ca.tan, "asin": ca.asin, "acos": ca.acos, "atan": ca.atan,
+    "sinh": ca.sinh, "cosh": ca.cosh, "tanh": ca.tanh, "exp": ca.exp, "log": ca.log,
+    "log10": lambda a: ca.log(a) / math.log(10), "sqrt": ca.sqrt, "abs": ca.fabs, "sign": ca.sign,
+}
+
+
+def _is_array(v) -> bool:
+    return isinstance(v, np.ndarray)
+
+
+def _map(f, *args):
+    """Apply a scalar function elementwise, broadcasting arrays the Modelica way."""
+    if not any(_is_array(a) for a in args):
+        return f(*args)
+    arrays = np.broadcast_arrays(*[a if _is_array(a) else np.array(a, dtype=object) for a in args])
+    out = np.empty(arrays[0].shape, dtype=object)
+    for idx in np.ndindex(out.shape):
+        out[idx] = f(*[a[idx] for a in arrays])
+    return out
+
+
+def _multiply(a, b):
+    if _is_array(a) and _is_array(b):
+        if a.ndim == 1 and b.ndim == 1:
+            return sum((x * y for x, y in zip(a, b)), ca.SX(0))
+        return np.dot(a, b)
+    return _map(lambda x, y: x * y, a, b)
+
+
+def _number(value, what: str, line) -> float:
+    """A structural value (an index, a loop bound) as a number: it must not depend on variables."""
+    sx = ca.SX(value)
+    if not sx.is_constant():
+        raise UnsupportedModelError(f"line {line}: {what} depends on a variable or a tunable parameter; {OMC_HINT}")
+    return float(ca.evalf(sx))
+
+
+class _Graph:
+    """Evaluates rumoca's expression nodes into SX scalars or numpy object arrays of SX."""
+
+    def __init__(self, storage: dict, symbols: dict[int, object], ders: dict[int, object], time: ca.SX, line_of):
+        expr = storage["expressions"]
+        self.nodes = expr["nodes"]
+        self.provenance = expr.get("provenance", [])
+        self.line_of = line_of
+        self.symbols, self.ders, self.time = symbols, ders, time
+        self.functions = storage.get("functions", [])
+        self.operands: dict[int, list[int]] = {}
+        self.subscripts: dict[int, list[dict]] = {}
+        k = s = 0
+        for i, node in enumerate(self.nodes):
+            body = next(iter(node.values())) if isinstance(node, dict) else None
+            if isinstance(body, dict):
+                n = body.get("operand_count")
+                if n:
+                    self.operands[i] = expr["operands"][k:k + n]
+                    k += n
+                n = body.get("subscript_count")
+                if n:
+                    self.subscripts[i] = [sub["kind"] for sub in expr["subscripts"][s:s + n]]
+                    s += n
+        if k != len(expr["operands"]) or s != len(expr["subscripts"]):
+            raise UnsupportedModelError("rumoca's expression graph has a layout pyco.export does not read; "
+                                        f"check the pinned rumoca version, or {OMC_HINT}")
+        self.cache: dict[int, object] = {}
+
+    def line(self, i: int):
+        try:
+            return self.line_of(self.provenance[i]["span"]["start"])
+        except (IndexError, KeyError, TypeError):
+            return None
+
+    def refuse(self, i: int, what: str):
+        raise UnsupportedModelError(f"line {self.line(i)}: {what} is not supported by pyco.export; {OMC_HINT}")
+
+    def eval(self, i: int, env: dict | None = None):
+        """Value of node ``i``; ``env`` binds for-loop binders and function values."""
+        if not env and i in self.cache:
+            return self.cache[i]
+        value = self._eval(i, env or {})
+        if not env:
+            self.cache[i] = value
+        return value
+
+    def _eval(self, i: int, env: dict):
+        node = self.nodes[i]
+        if node == {"coordinate": "time"} or node == "time":
+            return self.time
+        (kind, body), = node.items()
+        ops = self.operands.get(i, [])
+        ev = lambda j: self.eval(j, env)  # noqa: E731
+        if kind == "literal":
+            (_, value), = body.items()
+            if isinstance(value, bool) or isinstance(value, (int, float)):
+                return ca.SX(float(value))
+            self.refuse(i, f"a literal {value!r}")
+        if kind == "coordinate":
+            (ck, cv), = body.items()
+            if ck == "derivative":
+                if cv not in self.ders:
+                    self.refuse(i, "der() of this expression")
+                return self.ders[cv]
+            if ck == "binder":
+                return env[("binder", cv["domain"], cv["ordinal"])]
+            if ck == "function_parameter":
+                return env[("param", cv["function"], cv["ordinal"])]
+            if cv in self.symbols:
+                return self.symbols[cv]
+            self.refuse(i, f"a reference of kind {ck}")
+        if kind == "function_value":
+            key = ("value", body["function"], body["value"])
+            if key not in env:
+                self.refuse(i, "a function variable read before it is assigned")
+            return env[key]
+        if kind == "unary":
+            op = _UNARY.get(body["operator"])
+            if op is None:
+                self.refuse(i, f"operator {body['operator']}")
+            return _map(op, ev(body["operand"]))
+        if kind == "binary":
+            name = body["operator"]
+            a, b = ev(body["lhs"]), ev(body["rhs"])
+            if name == "multiply":
+                return _multiply(a, b)
+            op = _BINARY.get(name)
+            if op is None:
+                self.refuse(i, f"operator {name}")
+            return _map(op, a, b)
+        if kind == "conditional":
+            # operands: condition, value, [condition, value]..., else-value
+            *pairs, other = [ev(j) for j in ops]
+            value = other
+            for c, v in reversed(list(zip(pairs[0::2], pairs[1::2]))):
+                value = _map(lambda cc, vv, ee: ca.if_else(cc, vv, ee), c, v, value)
+            return value
+        if kind == "array":
+            items = [ev(j) for j in ops]
+            return np.array(items, dtype=object) if not any(_is_array(x) for x in items) else np.stack(items)
+        if kind == "index":
+            base = ev(body["base"])
+            if not _is_array(base):
+                self.refuse(i, "indexing a scalar")
+            idx = []
+            for sub in self.subscripts[i]:
+                (sk, sv), = sub.items()
+                if sk != "index":
+                    self.refuse(i, f"a {sk} subscript (slices)")
+                k = _number(ev(sv), "an array index", self.line(i))
+                if k != int(k) or not 1 <= k <= base.shape[len(idx)]:
+                    raise UnsupportedModelError(f"line {self.line(i)}: array index {k:g} is out of range 1..{base.shape[len(idx)]}")
+                idx.append(int(k) - 1)
+            return base[tuple(idx)]
+        if kind == "builtin":
+            return self._builtin(i, body["builtin"], [ev(j) for j in ops])
+        if kind == "call":
+            return self._call(i, body, [ev(j) for j in ops])
+        self.refuse(i, f"an expression of kind {kind}")
+
+    def _builtin(self, i: int, name: str, args: list):
+        if name in _ELEMENTWISE:
+            return _map(_ELEMENTWISE[name], *args)
+        if name in ("smooth",):
+            return args[1]
+        if name in ("no_event",):
+            return args[0]
+        if name in ("min", "max"):
+            f = ca.fmin if name == "min" else ca.fmax
+            if len(args) == 1 and _is_array(args[0]):
+                flat = list(args[0].flat)
+                out = flat[0]
+                for x in flat[1:]:
+                    out = f(out, x)
+                return out
+            return _map(f, *args)
+        if name == "atan2":
+            return _map(ca.atan2, *args)
+        if name == "sum":
+            return sum(args[0].flat, ca.SX(0)) if _is_array(args[0]) else args[0]
+        if name == "product":
+            out = ca.SX(1)
+            for x in (args[0].flat if _is_array(args[0]) else [args[0]]):
+                out = out * x
+            return out
+        if name == "transpose":
+            return args[0].T
+        if name in ("promoted_cat1", "promoted_cat2"):
+            parts = [a if _is_array(a) else np.array([a], dtype=object) for a in args]
+            parts = [p.reshape(1, -1) if p.ndim == 1 and name == "promoted_cat1" else p for p in parts]
+            parts = [p.reshape(1, -1) if p.ndim == 1 else p for p in parts]
+            return np.concatenate(parts, axis=0 if name == "promoted_cat1" else 1)
+        self.refuse(i, f"the built-in {name}()")
+
+    def _call(self, i: int, body: dict, args: list):
+        """Inline a function with an algorithm section: straight-line and if-assignments in SSA."""
+        fn = self.functions[body["function"]]
+        if fn.get("external"):
+            self.refuse(i, f"the external function {fn['name']}")
+        if any(_is_array(a) for a in args):
+            self.refuse(i, f"calling {fn['name']} with array arguments")
+        env = {("param", body["function"], k): a for k, a in enumerate(args)}
+        if body.get("derivative") is not None:
+            self.refuse(i, f"a derivative of function {fn['name']}")
+        f_id = body["function"]
+        for stmt in fn["statements"]:
+            (sk, sv), = stmt.items()
+            if sk == "assignment":
+                env[("value", f_id, sv["target"])] = self.eval(sv["rhs"], env)
+            elif sk == "assignment_group":
+                for a in sv["assignments"]:
+                    env[("value", f_id, a["target"])] = self.eval(a["rhs"], env)
+            else:
+                self.refuse(i, f"a '{sk}' statement in function {fn['name']}")
+        key = ("value", f_id, body["output"])
+        if key not in env:
+            self.refuse(i, f"function {fn['name']} never assigns its output")
+        return env[key]
+
+
+def _line_finder(text: str):
+    starts = [0] + [k + 1 for k, ch in enumerate(text.encode()) if ch == ord("\n")]
+
+    def line_of(offset: int) -> int:
+        import bisect
+
+        return bisect.bisect_right(starts, offset)
+
+    return line_of
+
+
+def _scalar_names(name: str, dims: list[int]) -> list[str]:
+    if not dims:
+        return [name]
+    return [f"{name}[{','.join(str(k + 1) for k in idx)}]" for idx in itertools.product(*[range(d) for d in dims])]
+
+
+def _as_array(value, dims: list[int], what: str):
+    """A binding or start value shaped like its variable (scalars fill: `each` and defaults)."""
+    if not dims:
+        if _is_array(value):
+            raise UnsupportedModelError(f"{what}: an array value for a scalar")
+        return value
+    if not _is_array(value):
+        return np.full(dims, value, dtype=object)
+    if list(value.shape) != list(dims):
+        raise UnsupportedModelError(f"{what}: value of size {list(value.shape)} for size {dims}")
+    return value
+
+
+def flatten(path: str | Path, model: str) -> Dae:
+    """Flatten ``model`` in ``path`` with rumoca into scalar residuals and variables.
+
+    Parameters
+    ----------
+    path:
+        The ``.mo`` file.
+    model:
+        The (possibly dotted, ``Package.Model``) name of the model to flatten.
+    """
+    import rumoca
+
+    path = Path(path)
+    text = path.read_text()
+    try:
+        compiled = rumoca.Session().load(str(path), model=model)
+        dae = compiled.to_dict("dae")
+        flat = compiled.to_dict("flat")
+    except rumoca.RumocaError as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise UnsupportedModelError(f"{path.name}: rumoca could not flatten {model}: {first}") from None
+    storage = dae["storage"]
+    line_of = _line_finder(text)
+
+    def span_line(prov) -> int | None:
+        try:
+            return line_of(prov["span"]["start"])
+        except (KeyError, TypeError):
+            return None
+
+    for key, what in (("event_actions", "a when-clause or reinit() (events)"),
+                      ("roots", "an if-expression or relation on a continuous variable (it needs state events; "
+                                "wrap it in noEvent() if the branches meet continuously, or use smooth())"),
+                      ("time_events", "a time event"),
+                      ("discrete_real_equations", "a discrete equation (when, pre)"),
+                      ("model_event_transactions", "an event"),
+                      ("previous_values", "pre() (discrete state)"),
+                      ("clocks", "a clock (synchronous features)"),
+                      ("delays", "delay()"),
+                      ("initialization_equation_operations", "an initial equation (use start values with fixed=true)")):
+        items = storage.get(key) or []
+        if items:
+            first = items[0]
+            prov = first.get("provenance") if isinstance(first, dict) else None
+            if prov is None and isinstance(first, dict):
+                inner = next(iter(first.values()), None)
+                prov = inner.get("provenance") if isinstance(inner, dict) else None
+            raise UnsupportedModelError(f"line {span_line(prov)}: {what} is not supported by pyco.export; {OMC_HINT}")
+
+    finals = flat.get("variable_final_flags", {}) or {}
+    value_types = storage["value_types"]
+    raw = storage["variables"]
+    symbols: dict[int, object] = {}
+    ders: dict[int, object] = {}
+    time = ca.SX.sym("time")
+    per_var: list[tuple[dict, list[str], list[int]]] = []
+    for k, var in enumerate(raw):
+        vt = value_types[var["value_type"]]
+        dims = [int(d) for d in vt.get("dimensions") or []]
+        if vt["scalar"] not in ("real", "integer", "boolean"):
+            raise UnsupportedModelError(f"line {span_line(var.get('declaration'))}: {var['name']} is of type "
+                                        f"{vt['scalar']}; pyco.export exports Real variables; {OMC_HINT}")
+        if vt["scalar"] != "real" and var["role"] not in ("parameter", "constant"):
+            raise UnsupportedModelError(f"line {span_line(var.get('declaration'))}: {var['name']} is a "
+                                        f"{vt['scalar'].capitalize()} variable; only Real variables are exported; {OMC_HINT}")
+        names = _scalar_names(var["name"], dims)
+        syms = [ca.SX.sym(n) for n in names]
+        symbols[k] = np.array(syms, dtype=object).reshape(dims) if dims else syms[0]
+        dsyms = [ca.SX.sym(f"der({n})") for n in names]
+        ders[k] = np.array(dsyms, dtype=object).reshape(dims) if dims else dsyms[0]
+        per_var.append((var, names, dims))
+
+    graph = _Graph(storage, symbols, ders, time, line_of)
+
+    # Structural parameters (Integer sizes, evaluable ones) become numbers before anything else.
+    for k, (var, names, dims) in enumerate(per_var):
+        a = var["attributes"]
+        integer = value_types[var["value_type"]]["scalar"] != "real"
+        if var["role"] in ("parameter", "constant") and (integer or a.get("evaluable") or var["role"] == "constant"):
+            if a.get("binding") is None:
+                raise UnsupportedModelError(f"line {span_line(var.get('declaration'))}: {var['name']} has no value")
+            value = _as_array(graph.eval(a["binding"]), dims, var["name"])
+            if all(ca.SX(x).is_constant() for x in (value.flat if dims else [value])):
+                graph.symbols[k] = value
+                graph.cache.clear()
+
+    variables: list[DaeVariable] = []
+    for k, (var, names, dims) in enumerate(per_var):
+        a = var["attributes"]
+        line = span_line(var.get("declaration"))
+        role = var["role"]
+        integer = value_types[var["value_type"]]["scalar"] != "real"
+        kind = {"state": "state", "algebraic": "algebraic", "output": "algebraic", "input": "input",
+                "parameter": "parameter", "constant": "constant"}.get(role)
+        if kind is None:
+            raise UnsupportedModelError(f"line {line}: {var['name']} is a {role} variable; {OMC_HINT}")
+
+        def attr(name: str):
+            j = a.get(name)
+            return None if j is None else _as_array(graph.eval(j), dims, f"{var['name']}.{name}")
+
+        def number(value, what):
+            v = float(ca.evalf(ca.SX(value))) if ca.SX(value).is_constant() else None
+            if v is None:
+                raise UnsupportedModelError(f"line {line}: {var['name']}'s {what} must be a literal number")
+            return v
+
+        binding, start, vmin, vmax = attr("binding"), attr("start"), attr("min"), attr("max")
+        structural = not isinstance(graph.symbols[k], (ca.SX, np.ndarray)) or (
+            _is_array(graph.symbols[k]) and not all(isinstance(x, ca.SX) and x.is_symbolic() for x in graph.symbols[k].flat)
+        ) or (isinstance(graph.symbols[k], ca.SX) and not graph.symbols[k].is_symbolic())
+        if integer and not structural:
+            raise UnsupportedModelError(f"line {line}: Integer parameter {var['name']} must have a constant value")
+        fixed = a.get("fixed")
+        for n, name in enumerate(names):
+            idx = np.unravel_index(n, dims) if dims else None
+            pick = (lambda v: None if v is None else (v[idx] if dims else v))  # noqa: E731
+            sym = (graph.symbols[k][idx] if dims else graph.symbols[k]) if not structural else ca.SX.sym(name)
+            variables.append(DaeVariable(
+                name=name, kind=kind, causality=a.get("causality") or "local", symbol=sym,
+                description=a.get("description") or "", unit=a.get("unit"),
+                min=None if pick(vmin) is None else number(pick(vmin), "min"),
+                max=None if pick(vmax) is None else number(pick(vmax), "max"),
+                start=pick(start), fixed=(bool(fixed[n % len(fixed)]) if fixed else None),
+                final=bool(finals.get(var["name"], False)), structural=structural,
+                value=pick(binding) if not structural else pick(_as_array(graph.symbols[k], dims, name)),
+                line=line,
+            ))
+
+    residuals: list[ca.SX] = []
+    residual_lines: list[int | None] = []
+    domains = storage.get("domains", [])
+
+    def binder_envs(d: int):
+        chain = []
+        while d is not None:
+            chain.append(d)
+            d = domains[d]["parent"]
+        levels = []
+        for dd in reversed(chain):
+            for o, b in enumerate(domains[dd]["domain"]["binders"]):
+                values = range(int(b["lower"]), int(b["upper"]) + (1 if b["step"] > 0 else -1), int(b["step"]))
+                levels.append([(("binder", dd, o), ca.SX(float(v))) for v in values])
+        for combo in itertools.product(*levels):
+            yield dict(combo)
+
+    for op in storage["continuous_equation_operations"]:
+        (ok, ov), = op.items()
+        line = span_line(ov.get("provenance"))
+        if ok == "residual":
+            values = [graph.eval(ov["residual"])]
+        elif ok == "structured":
+            if ov.get("scalar_view") == "RowMajorProjection":
+                values = [graph.eval(b) for b in ov["bodies"]]
+            else:
+                values = [graph.eval(b, env) for env in binder_envs(ov["domain"]) for b in ov["bodies"]]
+        else:
+            raise UnsupportedModelError(f"line {line}: an equation of kind {ok} is not supported by pyco.export; {OMC_HINT}")
+        for value in values:
+            for r in (value.flat if _is_array(value) else [value]):
+                residuals.append(ca.SX(r))
+                residual_lines.append(line)
+
+    der = {}
+    for k, (var, names, dims) in enumerate(per_var):
+        for n, name in enumerate(names):
+            d = ders[k][np.unravel_index(n, dims)] if dims else ders[k]
+            der[name] = d
+
+    description = flat.get("model_description") or ""
+    return Dae(name=model.split(".")[-1], description=description if isinstance(description, str) else "",
+               variables=variables, der=der, residuals=residuals, residual_lines=residual_lines, time=time)

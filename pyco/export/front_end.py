@@ -1,0 +1,84 @@
+"""Which Modelica front-end reads a file: pymoca for one flat model, rumoca for everything else.
+
+Measured (docs/export.md): rumoca flattens every construct plant models are written with
+(types, connectors with ``flow``, ``extends``, arrays, ``for``, functions) and keeps all their
+attributes; pymoca 0.12 drops the ``output``/``input`` prefix of variables whose type is declared
+locally (silently: an FMU without outputs), drops units from types and crashes on arrays.  On a
+single flat model of built-in ``Real`` declarations both are right, and pymoca's route is what
+built the committed FMUs, which must stay byte-identical: so that route is kept for exactly that
+subset, and rumoca's flattening is cross-checked against it (every variable's causality and unit)
+so a disagreement is refused rather than exported.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from .source import tokenize
+from .translate import FlatModel
+from .unsupported import UnsupportedModelError, check_supported
+
+__all__ = ["choose", "translate_with"]
+
+_CLASS_WORDS = {"model", "class", "block", "package", "type", "connector", "record", "function", "operator"}
+
+
+def choose(source: str) -> str:
+    """``"pymoca"`` for a file holding one flat model that the pymoca route translates, else ``"rumoca"``.
+
+    Parameters
+    ----------
+    source:
+        The text of the ``.mo`` file.
+    """
+    tokens = tokenize(source)
+    classes = sum(1 for i, t in enumerate(tokens) if t.text in _CLASS_WORDS and (i == 0 or tokens[i - 1].text != "end"))
+    if classes != 1 or any(t.text in ("[", "flow", "stream", "final", "each", "redeclare", "replaceable") for t in tokens):
+        return "rumoca"
+    try:
+        check_supported(source)
+    except UnsupportedModelError:
+        return "rumoca"
+    return "pymoca"
+
+
+def _pymoca_route(path: Path, model: str | None) -> FlatModel:
+    from .flatten import flatten
+    from .translate import translate
+
+    flat = translate(path, model)
+    dae = flatten(path, model or path.stem)
+    theirs = {v.name: v for v in dae.variables if not v.structural}
+    for v in flat.states + flat.inputs + flat.algebraics + flat.parameters + flat.derived:
+        other = theirs.get(v.name)
+        mine = "output" if v.causality == "output" else ("input" if v.causality == "input" else None)
+        their = None if other is None else (other.causality if other.causality in ("input", "output") else None)
+        if other is None or mine != their or (v.unit or None) != (other.unit or None):
+            raise UnsupportedModelError(
+                f"{flat.name}: pymoca and rumoca read variable {v.name} differently "
+                f"(causality {mine or 'local'} vs {their or 'local'}, unit {v.unit} vs {other and other.unit}); "
+                "this is a bug in pyco.export: please report it with the model")
+    return flat
+
+
+def translate_with(front_end: str, path: Path, model: str | None) -> FlatModel:
+    """The explicit ODE of ``model`` in ``path``, read by ``front_end`` (see :func:`choose`).
+
+    Parameters
+    ----------
+    front_end:
+        ``"pymoca"`` or ``"rumoca"``.
+    path:
+        The ``.mo`` file.
+    model:
+        The model's name (``Package.Model`` inside a package); default: the file's stem.
+    """
+    if front_end == "pymoca":
+        return _pymoca_route(path, model)
+    from .flatten import flatten
+    from .solve import solve
+    from .unsupported import check_component_model
+
+    check_component_model(path.read_text())
+    dae = flatten(path, model or path.stem)
+    return solve(dae, path.read_text())

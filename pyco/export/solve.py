@@ -1,0 +1,369 @@
+"""A flat DAE (from :mod:`.flatten`) -> the explicit ODE that the C wrapper integrates.
+
+Three steps, each refusing with the equation's line what it cannot do:
+
+1. Parameters: bindings to literals are free parameters; bindings to other parameters, and
+   ``final`` parameters, are calculated parameters; constants are substituted.
+2. Derivatives of algebraic variables (``der(flange.s)`` in a damper connected to a mass): the
+   variable is solved from the derivative-free equations as ``g(x, p, t)`` and ``der(g)`` is
+   written by the chain rule in terms of ``der(x)``.  Anything needing more (true index
+   reduction) is refused.
+3. The square system in ``der(x)`` and the algebraic variables is ordered into blocks
+   (a maximum matching and the strongly connected components of the dependency graph, in
+   dependency order).  Each block must be linear in its unknowns (``J w = -r(0)``, a scalar
+   division for 1x1 blocks, a linear solve for algebraic loops such as a mechanism's mass
+   matrix); a non-linear block is refused.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+
+import casadi as ca
+
+from .flatten import Dae, DaeVariable
+from .translate import Experiment, FlatModel, ModelVariable, _der_unit
+from .unsupported import OMC_HINT, UnsupportedModelError
+
+__all__ = ["solve", "experiment_of"]
+
+
+def _const(expr) -> float | None:
+    sx = ca.SX(expr)
+    return float(ca.evalf(sx)) if sx.is_constant() else None
+
+
+def _subst(exprs: list, syms: list, values: list) -> list:
+    if not syms or not exprs:
+        return list(exprs)
+    out = ca.substitute([ca.SX(e) for e in exprs], list(syms), [ca.densify(ca.SX(v)) for v in values])
+    return list(out)
+
+
+def experiment_of(source: str) -> Experiment:
+    """The ``experiment`` annotation's values, read from the source text."""
+    match = re.search(r"experiment\s*\(([^)]*)\)", source)
+    values: dict[str, float] = {}
+    if match:
+        for key, val in re.findall(r"(\w+)\s*=\s*([-+0-9.eE]+)", match.group(1)):
+            try:
+                values[key] = float(val)
+            except ValueError:
+                pass
+    return Experiment(start_time=values.get("StartTime", 0.0), stop_time=values.get("StopTime", 1.0),
+                      tolerance=values.get("Tolerance", 1e-10), step_size=values.get("Interval"))
+
+
+def _where(lines: list, indices) -> str:
+    found = sorted({lines[i] for i in indices if lines[i] is not None})
+    return ", ".join(f"line {n}" for n in found) if found else "equations"
+
+
+def _matching(incidence: list[list[int]], n_unknowns: int) -> list[int | None]:
+    """Equation matched to each unknown (Kuhn's augmenting paths)."""
+    match_of_unknown: list[int | None] = [None] * n_unknowns
+
+    def augment(eq: int, seen: set[int]) -> bool:
+        for j in incidence[eq]:
+            if j in seen:
+                continue
+            seen.add(j)
+            if match_of_unknown[j] is None or augment(match_of_unknown[j], seen):
+                match_of_unknown[j] = eq
+                return True
+        return False
+
+    for eq in range(len(incidence)):
+        augment(eq, set())
+    return match_of_unknown
+
+
+def _blocks(incidence: list[list[int]], unknown_of_eq: list[int]) -> list[list[int]]:
+    """Strongly connected components of equation dependencies, dependencies first (Tarjan)."""
+    eq_of_unknown = {j: i for i, j in enumerate(unknown_of_eq)}
+    edges = [[eq_of_unknown[j] for j in incidence[i] if j != unknown_of_eq[i]] for i in range(len(incidence))]
+    index: dict[int, int] = {}
+    low: dict[int, int] = {}
+    stack: list[int] = []
+    on_stack: set[int] = set()
+    out: list[list[int]] = []
+    counter = 0
+    for root in range(len(edges)):
+        if root in index:
+            continue
+        work = [(root, 0)]
+        while work:
+            v, k = work.pop()
+            if k == 0:
+                index[v] = low[v] = counter
+                counter += 1
+                stack.append(v)
+                on_stack.add(v)
+            if k < len(edges[v]):
+                work.append((v, k + 1))
+                w = edges[v][k]
+                if w not in index:
+                    work.append((w, 0))
+                elif w in on_stack:
+                    low[v] = min(low[v], index[w])
+                continue
+            if low[v] == index[v]:
+                comp = []
+                while True:
+                    w = stack.pop()
+                    on_stack.discard(w)
+                    comp.append(w)
+                    if w == v:
+                        break
+                out.append(sorted(comp))
+            if work:
+                parent = work[-1][0]
+                low[parent] = min(low[parent], low[v])
+    return out
+
+
+def _solve_blocks(model: str, residuals: list, lines: list, unknowns: list) -> dict[int, ca.SX]:
+    """Solve ``residuals(unknowns) = 0`` block by block; returns unknown index -> expression."""
+    position = {u.name(): j for j, u in enumerate(unknowns)}
+    incidence = [sorted({position[s.name()] for s in ca.symvar(r) if s.name() in position}) for r in residuals]
+    for i, inc in enumerate(incidence):
+        if not inc:
+            raise UnsupportedModelError(
+                f"{model}: {_where(lines, [i])}: the equation determines no unknown (the system is structurally singular)")
+    match = _matching(incidence, len(unknowns))
+    unmatched_unknowns = [unknowns[j].name() for j, e in enumerate(match) if e is None]
+    if unmatched_unknowns:
+        matched = {e for e in match if e is not None}
+        free_eqs = [i for i in range(len(residuals)) if i not in matched]
+        raise UnsupportedModelError(
+            f"{model}: the system is structurally singular: no equation determines {', '.join(unmatched_unknowns)}"
+            f" ({_where(lines, free_eqs)} determine nothing new); check the connections and equations")
+    unknown_of_eq = [0] * len(residuals)
+    for j, e in enumerate(match):
+        unknown_of_eq[e] = j
+    solved_syms: list[ca.SX] = []
+    solved_vals: list[ca.SX] = []
+    solution: dict[int, ca.SX] = {}
+    for block in _blocks(incidence, unknown_of_eq):
+        w_idx = [unknown_of_eq[i] for i in block]
+        w = ca.vertcat(*[unknowns[j] for j in w_idx])
+        r = ca.vertcat(*_subst([residuals[i] for i in block], solved_syms, solved_vals))
+        jac = ca.jacobian(r, w)
+        if ca.depends_on(jac, w):
+            names = ", ".join(unknowns[j].name() for j in w_idx)
+            what = f"the equation is non-linear in {names}" if len(block) == 1 else \
+                f"a non-linear algebraic loop in {names}"
+            raise UnsupportedModelError(
+                f"{model}: {_where(lines, block)}: {what}, which pyco.export does not solve; {OMC_HINT}")
+        rest = ca.substitute(r, w, ca.SX.zeros(w.shape))
+        if len(block) == 1:
+            values = [-rest / jac]
+        else:
+            sol = -ca.solve(jac, rest)
+            values = [sol[k] for k in range(len(block))]
+        for j, v in zip(w_idx, values):
+            solution[j] = v
+            solved_syms.append(unknowns[j])
+            solved_vals.append(v)
+    return solution
+
+
+def solve(dae: Dae, source_text: str) -> FlatModel:
+    """Turn the flat DAE into the explicit ODE and metadata :mod:`.codegen` and fmu.c expect.
+
+    Parameters
+    ----------
+    dae:
+        The flattened model.
+    source_text:
+        The Modelica source (shipped in the FMU, and read for the experiment annotation).
+    """
+    name = dae.name
+    live = [v for v in dae.variables if not v.structural]
+    states = [v for v in live if v.kind == "state"]
+    algs = [v for v in live if v.kind == "algebraic"]
+    inputs = [v for v in live if v.kind == "input"]
+    params = [v for v in live if v.kind == "parameter"]
+    consts = [v for v in live if v.kind == "constant"]
+
+    # Constants, then parameters: free (literal value), derived (depends on parameters, or final).
+    const_syms = [c.symbol for c in consts]
+    const_vals = [c.value for c in consts]
+    for _ in range(len(consts) + 1):
+        new = _subst(const_vals, const_syms, const_vals)
+        if all(ca.is_equal(ca.SX(a), ca.SX(b), 50) for a, b in zip(new, const_vals)):
+            break
+        const_vals = new
+    free: list[DaeVariable] = []
+    free_vals: list[float] = []
+    derived: list[DaeVariable] = []
+    derived_exprs: list[ca.SX] = []
+    for p in params:
+        value = p.value if p.value is not None else p.start
+        if value is None:
+            raise UnsupportedModelError(f"{name}: line {p.line}: parameter {p.name} has no value: give it a binding (= value)")
+        value = _subst([value], const_syms, const_vals)[0]
+        number = _const(value)
+        if number is not None and not p.final:
+            if not math.isfinite(number):
+                raise UnsupportedModelError(f"{name}: line {p.line}: parameter {p.name} evaluates to {number}")
+            free.append(p)
+            free_vals.append(number)
+        else:
+            derived.append(p)
+            derived_exprs.append(value)
+    derived_syms = [d.symbol for d in derived]
+    for _ in range(len(derived) + 1):
+        new = _subst(derived_exprs, derived_syms, derived_exprs)
+        if all(ca.is_equal(ca.SX(a), ca.SX(b), 100) for a, b in zip(new, derived_exprs)):
+            break
+        derived_exprs = new
+    else:
+        raise UnsupportedModelError(f"{name}: parameter bindings refer to each other in a cycle")
+    free_syms = [p.symbol for p in free]
+    known_names = {s.name() for s in free_syms}
+    for d, expr in zip(derived, derived_exprs):
+        stray = [s.name() for s in ca.symvar(ca.SX(expr)) if s.name() not in known_names]
+        if stray:
+            raise UnsupportedModelError(f"{name}: line {d.line}: parameter {d.name} depends on {stray}, which are not parameters")
+
+    # min/max of the values known at export time: a violated bound is an error in the model.
+    for p, value in [*zip(free, free_vals), *((d, _const(e)) for d, e in zip(derived, derived_exprs))]:
+        if value is None:
+            continue
+        if (p.min is not None and value < p.min) or (p.max is not None and value > p.max):
+            raise UnsupportedModelError(
+                f"{name}: line {p.line}: parameter {p.name} = {value:g} is outside its range "
+                f"[{p.min if p.min is not None else '-inf'}, {p.max if p.max is not None else 'inf'}]")
+
+    def known(exprs: list) -> list:
+        exprs = _subst(exprs, const_syms, const_vals)
+        return _subst(exprs, derived_syms, derived_exprs)
+
+    residuals = known(dae.residuals)
+    lines = list(dae.residual_lines)
+    t = dae.time
+
+    # Step 2a: a "state" that the derivative-free equations already determine (a damper's flange
+    # connected to a mass, a fixed flange) is an algebraic variable whose der() follows from the
+    # chain rule.  States with fixed=true are kept first, so the user's choice of states wins.
+    all_der_names = {d.name() for d in dae.der.values()}
+    pure = [r for r in residuals if not any(s.name() in all_der_names for s in ca.symvar(r))]
+    kept: list[DaeVariable] = []
+    demoted: list[DaeVariable] = []
+    for s in sorted(states, key=lambda v: (not v.fixed, states.index(v))):
+        undecided = [c.symbol for c in states if c not in kept]
+        if s.symbol.name() in _explicit_chain(name, pure, [a.symbol for a in algs] + undecided):
+            demoted.append(s)
+        else:
+            kept.append(s)
+    states = [s for s in states if s in kept]
+    algs = algs + [s for s in dae.variables if s in demoted]
+    x = [s.symbol for s in states]
+    xdot = [dae.der[s.name] for s in states]
+    z = [a.symbol for a in algs]
+    u = [i.symbol for i in inputs]
+
+    # Step 2: der() of algebraic variables, by the chain rule through their derivative-free solution.
+    alg_ders = {a.name: dae.der[a.name] for a in algs}
+    used = {s.name() for r in residuals for s in ca.symvar(r)}
+    needed = [a for a in algs if alg_ders[a.name].name() in used]
+    if needed:
+        g = _explicit_chain(name, pure, z)
+        der_syms, der_vals = [], []
+        for a in needed:
+            expr = g.get(a.symbol.name())
+            if expr is None:
+                raise UnsupportedModelError(
+                    f"{name}: der({a.name}) is used but {a.name} is not a function of the states alone "
+                    f"(the model needs index reduction, which pyco.export does not do); {OMC_HINT}")
+            if u and ca.depends_on(expr, ca.vertcat(*u)):
+                raise UnsupportedModelError(
+                    f"{name}: der({a.name}) would need the time derivative of an input; {OMC_HINT}")
+            dval = ca.jtimes(expr, ca.vertcat(*x), ca.vertcat(*xdot)) if x else ca.SX(0)
+            dval = dval + ca.jacobian(expr, t)
+            der_syms.append(alg_ders[a.name])
+            der_vals.append(dval)
+        residuals = _subst(residuals, der_syms, der_vals)
+
+    unknowns = xdot + z
+    if len(residuals) != len(unknowns):
+        raise UnsupportedModelError(
+            f"{name}: {len(residuals)} equations for {len(unknowns)} unknowns: the system is not square")
+    solution = _solve_blocks(name, residuals, lines, unknowns) if unknowns else {}
+    xdot_expr = [solution[j] for j in range(len(xdot))]
+    z_expr = [solution[len(xdot) + k] for k in range(len(z))]
+
+    allowed = {s.name() for s in [t, *x, *u, *free_syms]}
+    for what, exprs in (("der(x)", xdot_expr), ("the algebraic variables", z_expr)):
+        stray = sorted({s.name() for e in exprs for s in ca.symvar(ca.SX(e)) if s.name() not in allowed})
+        if stray:
+            raise UnsupportedModelError(f"{name}: {what} depend on unresolved symbols {stray}")
+
+    x0 = []
+    for s in states:
+        start = ca.SX(0) if s.start is None else known([s.start])[0]
+        stray = [v.name() for v in ca.symvar(ca.SX(start)) if v.name() not in known_names]
+        if stray:
+            raise UnsupportedModelError(f"{name}: line {s.line}: the start value of {s.name} depends on {stray}, "
+                                        "which are not parameters")
+        x0.append(start)
+
+    def vec(items):
+        return ca.vertcat(*items) if items else ca.SX(0, 1)
+
+    T, X, U, P = t, vec(x), vec(u), vec(free_syms)
+    functions = {
+        "ode": ca.Function("pyco_ode", [T, X, U, P], [vec(xdot_expr)], ["t", "x", "u", "p"], ["xdot"]),
+        "out": ca.Function("pyco_out", [T, X, U, P], [vec(z_expr)], ["t", "x", "u", "p"], ["z"]),
+        "derived": ca.Function("pyco_derived", [P], [vec(derived_exprs)], ["p"], ["q"]),
+        "init": ca.Function("pyco_init", [P], [vec(x0)], ["p"], ["x0"]),
+    }
+    dyn = ca.vertcat(vec(xdot_expr), vec(z_expr))
+
+    def var(v: DaeVariable, causality: str, variability: str, start=None) -> ModelVariable:
+        return ModelVariable(v.name, v.description, v.unit, causality, variability, start, v.min, v.max)
+
+    state_vars = [var(s, "output" if s.causality == "output" else "local", "continuous") for s in states]
+    der_vars = [ModelVariable(f"der({v.name})", f"Time derivative of {v.name}", _der_unit(v.unit), "local", "continuous")
+                for v in state_vars]
+    input_vars = []
+    for i in inputs:
+        start = 0.0 if i.start is None else _const(known([i.start])[0])
+        if start is None:
+            raise UnsupportedModelError(f"{name}: line {i.line}: the start value of input {i.name} must be a number")
+        input_vars.append(var(i, "input", "continuous", start))
+    alg_vars = [var(a, "output" if a.causality == "output" else "local", "continuous") for a in algs]
+    par_vars = [var(p, "parameter", "tunable" if ca.depends_on(dyn, p.symbol) else "fixed", val)
+                for p, val in zip(free, free_vals)]
+    derived_vars = [var(d, "calculatedParameter", "fixed" if d.final else "tunable") for d in derived]
+    return FlatModel(
+        name=name, description=dae.description, source_text=source_text,
+        states=state_vars, derivatives=der_vars, inputs=input_vars, algebraics=alg_vars,
+        parameters=par_vars, derived=derived_vars, experiment=experiment_of(source_text), functions=functions,
+    )
+
+
+def _explicit_chain(model: str, residuals: list, z: list) -> dict[str, ca.SX]:
+    """Algebraic variables solvable one at a time from derivative-free equations, as g(x, u, p, t)."""
+    pending = list(residuals)
+    solved: dict[str, ca.SX] = {}
+    zset = {s.name(): s for s in z}
+    progress = True
+    while progress and pending:
+        progress = False
+        for r in list(pending):
+            present = [zset[s.name()] for s in ca.symvar(r) if s.name() in zset and s.name() not in solved]
+            if len(present) != 1:
+                continue
+            w = present[0]
+            slope = ca.jacobian(r, w)
+            if ca.depends_on(slope, w):
+                continue
+            value = ca.densify(-ca.substitute(r, w, ca.SX(0)) / slope)
+            solved[w.name()] = value
+            pending = [ca.substitute(p, w, value) for p in pending if p is not r]
+            progress = True
+            break
+    return solved
