@@ -83,7 +83,7 @@ def export_fmu(modelica_file: str | Path, output: str | Path, model: str | None 
         raise FileNotFoundError(f"{modelica_file}: no such file")
     front_end = choose(modelica_file.read_text())
     flat = translate_with(front_end, modelica_file, model)
-    tool = _tool_versions(front_end)
+    tool = _tool_versions(flat.front_end)
     c_dir = resources.files(__package__) / "c"
     sources = {name: (c_dir / name).read_text() for name in (*_HEADERS, "fmu.c")}
     sources.update(generate_functions(flat))

@@ -21,8 +21,17 @@ def main(argv: list[str] | None = None) -> int:
         name = args.model or mo.stem
         try:
             result = export_fmu(mo, args.output_dir / f"{name}.fmu", model=name)
-        except (UnsupportedModelError, ExportError, FileNotFoundError) as exc:
+        except (UnsupportedModelError, FileNotFoundError, IsADirectoryError, UnicodeDecodeError) as exc:
+            # bad input: one line, exit status 2
+            print(f"error: {mo}: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}", file=sys.stderr)
+            return 2
+        except ExportError as exc:
             print(f"error: {mo}: {exc}", file=sys.stderr)
+            return 1
+        except Exception as exc:  # noqa: BLE001 -- never a traceback for any input
+            print(f"error: {mo}: internal error in pyco.export ({type(exc).__name__}: {exc}); "
+                  "please report it with the model, or build the FMU with OpenModelica (`make fmu-omc`)",
+                  file=sys.stderr)
             return 1
         print(f"{result.path}  {result.guid}")
     return 0

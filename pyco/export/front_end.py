@@ -42,12 +42,18 @@ def choose(source: str) -> str:
     return "pymoca"
 
 
-def _pymoca_route(path: Path, model: str | None) -> FlatModel:
+def _pymoca_route(path: Path, model: str | None) -> FlatModel | None:
     from .flatten import flatten
     from .translate import translate
 
-    flat = translate(path, model)
-    dae = flatten(path, model or path.stem)
+    dae = flatten(path, model or path.stem)  # rumoca first: its errors name the problem clearly
+    try:
+        flat = translate(path, model)
+    except UnsupportedModelError:
+        return None  # beyond pymoca's route (an algebraic loop, say): the rumoca route decides
+    except Exception as exc:  # noqa: BLE001 -- pymoca's own errors are not meant for users
+        raise UnsupportedModelError(f"{path.name}: pymoca could not translate {model or path.stem}: "
+                                    f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}") from None
     theirs = {v.name: v for v in dae.variables if not v.structural}
     for v in flat.states + flat.inputs + flat.algebraics + flat.parameters + flat.derived:
         other = theirs.get(v.name)
@@ -74,7 +80,9 @@ def translate_with(front_end: str, path: Path, model: str | None) -> FlatModel:
         The model's name (``Package.Model`` inside a package); default: the file's stem.
     """
     if front_end == "pymoca":
-        return _pymoca_route(path, model)
+        flat = _pymoca_route(path, model)
+        if flat is not None:
+            return flat
     from .flatten import flatten
     from .solve import solve
     from .unsupported import check_component_model

@@ -156,6 +156,14 @@ def _solve_blocks(model: str, residuals: list, lines: list, unknowns: list) -> d
                 f"a non-linear algebraic loop in {names}"
             raise UnsupportedModelError(
                 f"{model}: {_where(lines, block)}: {what}, which pyco.export does not solve; {OMC_HINT}")
+        if jac.is_constant():
+            import numpy as np
+
+            if np.linalg.matrix_rank(np.array(ca.DM(jac))) < len(block):
+                names = ", ".join(unknowns[j].name() for j in w_idx)
+                raise UnsupportedModelError(
+                    f"{model}: {_where(lines, block)}: the algebraic loop in {names} is singular "
+                    "(its equations are linearly dependent): check the equations")
         rest = ca.substitute(r, w, ca.SX.zeros(w.shape))
         if len(block) == 1:
             values = [-rest / jac]
@@ -342,6 +350,7 @@ def solve(dae: Dae, source_text: str) -> FlatModel:
         name=name, description=dae.description, source_text=source_text,
         states=state_vars, derivatives=der_vars, inputs=input_vars, algebraics=alg_vars,
         parameters=par_vars, derived=derived_vars, experiment=experiment_of(source_text), functions=functions,
+        front_end="rumoca",
     )
 
 

@@ -63,6 +63,7 @@ class FlatModel:
     derived: list[ModelVariable]
     experiment: Experiment
     functions: dict[str, ca.Function] = field(repr=False)
+    front_end: str = "pymoca"  # which Modelica front-end read the model (named in generationTool)
 
     @property
     def variables(self) -> list[ModelVariable]:

@@ -166,3 +166,19 @@ def test_local_types_keep_output_and_input(built):
     exact = 3.0 / 2 * (1 - np.exp(-2 * res["time"] / 0.5))
     assert np.max(np.abs(res["i"] - exact)) < 1e-8
     assert np.max(np.abs(res["p"] - 3.0 * exact)) < 1e-7
+
+
+def test_front_end_is_pymoca_for_the_plants_and_rumoca_beyond(tmp_path):
+    """One flat model stays on pymoca (byte-identical FMUs); one pymoca refuses falls to rumoca."""
+    from pyco.export import export_fmu
+
+    plants = Path(__file__).parents[2] / "modelica"
+    md = fmpy.read_model_description(str(export_fmu(plants / "Pendulum.mo", tmp_path / "P.fmu").path))
+    assert "pymoca" in md.generationTool
+    flat_loop = tmp_path / "Loop.mo"
+    flat_loop.write_text("model Loop\n  Real x(start = 1, fixed = true);\n  Real z;\n  Real w;\nequation\n"
+                         "  z + w = 1;\n  z - 3*w = x;\n  der(x) = -2*z;\nend Loop;\n")
+    fmu = export_fmu(flat_loop, tmp_path / "Loop.fmu").path
+    assert "rumoca" in fmpy.read_model_description(str(fmu)).generationTool
+    res = fmpy.simulate_fmu(str(fmu), stop_time=1.0, output_interval=0.5, output=["x"])
+    assert res["x"][-1] == pytest.approx(-3 + 4 * math.exp(-0.5), rel=1e-9)

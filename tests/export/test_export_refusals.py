@@ -1,0 +1,85 @@
+"""What the exporter refuses: before any code is generated, with the line and what to do."""
+
+from __future__ import annotations
+
+import textwrap
+
+import pytest
+
+pytest.importorskip("rumoca")
+
+from pyco.export import UnsupportedModelError, export_fmu  # noqa: E402
+from pyco.export.__main__ import main  # noqa: E402
+
+# A model from components (a local type), so the rumoca route reads it.
+HEAD = """\
+model M
+  type Length = Real(unit = "m");
+  parameter Real k = 2;
+  Length x(start = 1, fixed = true);
+"""
+
+
+def _write(tmp_path, body: str, decl: str = "") -> object:
+    path = tmp_path / "M.mo"
+    path.write_text(HEAD + decl + "equation\n" + textwrap.indent(body, "  ") + "\nend M;\n")
+    return path
+
+
+@pytest.mark.parametrize(
+    "decl, body, words, line",
+    [
+        ("  Real v(start = 0, fixed = true);\n",
+         "der(x) = v;\nder(v) = -9.81;\nwhen x < 0 then\n  reinit(v, -0.8*pre(v));\nend when;", "when-clause", 9),
+        ("", "der(x) = if x > 0.5 then -k*x else -x;", "if-expression or relation on a continuous variable", 6),
+        ("  Real y;\n", "der(x) = -k*x;\ny = delay(x, 0.1);", "delay()", 8),
+        ("  Real y;\n", "der(x) = -k*x;\ny = Modelica.Math.sin(x);", "Modelica Standard Library", 8),
+        ("  Integer j;\n", "der(x) = -k*x;\nj = 1;", "Integer variable", 5),
+        ("  Real y;\n", "der(x) = -k*x;\ny^3 + y = x;", "non-linear in y", 8),
+        ("  Real y;\n  Real z;\n", "der(x) = -k*x;\ny*z = 1;\ny - z = x;", "non-linear algebraic loop", 9),
+        ("  Real y;\n", "der(x) = -k*x;", "unbalanced model: 1 equations, 2 unknowns", None),
+    ],
+)
+def test_refused_with_line_and_what_to_do(tmp_path, decl, body, words, line):
+    path = _write(tmp_path, body, decl)
+    with pytest.raises(UnsupportedModelError) as err:
+        export_fmu(path, tmp_path / "M.fmu")
+    msg = str(err.value)
+    assert words in msg
+    if line is not None:
+        assert f"line {line}" in msg
+    assert not (tmp_path / "M.fmu").exists()
+
+
+def test_event_refusals_point_to_openmodelica(tmp_path):
+    path = _write(tmp_path, "der(x) = -k*x;\nwhen x < 0.5 then\n  reinit(x, 1);\nend when;")
+    with pytest.raises(UnsupportedModelError, match=r"make fmu-omc"):
+        export_fmu(path, tmp_path / "M.fmu")
+
+
+def test_algorithm_outside_a_function_is_refused_inside_one_accepted(tmp_path):
+    path = tmp_path / "M.mo"
+    path.write_text(HEAD + "  Real y;\nequation\n  der(x) = -k*x;\nalgorithm\n  y := 2*x;\nend M;\n")
+    with pytest.raises(UnsupportedModelError, match="line 8: an algorithm section outside a function"):
+        export_fmu(path, tmp_path / "M.fmu")
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        "",
+        "model M\n  Real x(start = 1\nequation\n  der(x) = -x;\nend M;\n",  # syntax error
+        "model Other\n  Real x;\nequation\n  der(x) = -x;\nend Other;\n",  # no model M
+        "model M\n  Real x;\nequation\n  der(x) = -y;\nend M;\n",  # unknown name
+        "package M\nend M;\n",
+        "\x00\x01binary\xff",
+    ],
+    ids=["empty", "syntax", "no-such-model", "unknown-name", "package", "binary"],
+)
+def test_cli_says_one_line_and_exits_2_for_bad_input(tmp_path, capsys, text):
+    path = tmp_path / "M.mo"
+    path.write_bytes(text.encode("latin-1"))
+    assert main([str(path), "-o", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and err.count("\n") == 1 and "Traceback" not in err
+    assert not list(tmp_path.glob("*.fmu"))
