@@ -82,9 +82,10 @@ def _model(tmp_path, body: str, decl: str = ""):
 @pytest.mark.parametrize(
     "body, decl, construct, line",
     [
-        ("der(x) = -k*x;\nwhen x < 0.5 then\n  reinit(x, 1);\nend when;\ny = x;", "", "when-clause", 7),
-        ("der(x) = if x > 0 then -k*x else 0;\ny = x;", "", "if-expression", 6),
-        ("der(x) = -k*x;\ny = pre(x);", "", "pre()", 7),
+        ("der(x) = -k*x;\nwhen x < 0.5 then\n  reinit(x, 1);\nelsewhen x > 2 then\n  reinit(x, 0);\nend when;\ny = x;",
+         "", "elsewhen", 9),
+        ("der(x) = -k*x;\ny = if sample(0, 0.1) then 1 else 0;", "", "sample()", 7),
+        ("der(x) = -k*x;\ny = pre(x);", "", "pre() outside a when-clause", 7),
         ("der(x) = -k*x;\ny = Modelica.Math.sin(x);", "", "Modelica Standard Library", 7),
         ("der(x) = -k*x;\ny = x;", "  Integer n = 1;\n", "Integer variable", 5),
         ("der(x) = -k*x;\ny = delay(x, 0.1);", "", "delay()", 7),

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
-from .description import SOURCE_FILES, model_description
+from .description import model_description, source_files
 from .package import ExportError, compile_binary, write_fmu
 from .unsupported import UnsupportedModelError
 
@@ -85,13 +85,14 @@ def export_fmu(modelica_file: str | Path, output: str | Path, model: str | None 
     flat = translate_with(front_end, modelica_file, model)
     tool = _tool_versions(flat.front_end)
     c_dir = resources.files(__package__) / "c"
-    sources = {name: (c_dir / name).read_text() for name in (*_HEADERS, "fmu.c")}
+    c_files = source_files(flat)
+    sources = {name: (c_dir / name).read_text() for name in (*_HEADERS, c_files[0])}
     sources.update(generate_functions(flat))
     placeholder = "{00000000-0000-0000-0000-000000000000}"
     draft = [model_header(flat, placeholder), model_description(flat, placeholder, tool), *sorted(sources.values()), flat.source_text]
     guid = guid_for(draft)
     sources["model.h"] = model_header(flat, guid)
-    binary = compile_binary(sources, flat.name, SOURCE_FILES, cc=cc)
+    binary = compile_binary(sources, flat.name, c_files, cc=cc)
     entries = {f"sources/{name}": text.encode() for name, text in sources.items()}
     entries[f"sources/{modelica_file.name}"] = flat.source_text.encode()
     entries["modelDescription.xml"] = model_description(flat, guid, tool).encode()

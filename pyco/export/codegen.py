@@ -19,8 +19,9 @@ def generate_functions(model: FlatModel) -> dict[str, str]:
     """
     with tempfile.TemporaryDirectory() as tmp:
         gen = ca.CodeGenerator("model_functions.c", {"with_header": True, "casadi_real": "double"})
-        for key in ("ode", "out", "derived", "init"):
-            gen.add(model.functions[key])
+        for key in ("ode", "out", "derived", "init", "ind", "jump"):
+            if key in model.functions:  # ind and jump: models with events only
+                gen.add(model.functions[key])
         gen.generate(tmp + "/")
         return {name: (Path(tmp) / name).read_text() for name in ("model_functions.c", "model_functions.h")}
 
@@ -53,6 +54,7 @@ def model_header(model: FlatModel, guid: str) -> str:
         f"#define NY {ny}",
         f"#define NP {np_}",
         f"#define NQ {nq}",
+        *([f"#define NC {model.event_indicators}"] if model.event_indicators else []),
         "#define VR_X 0",
         "#define VR_DER (VR_X + NX)",
         "#define VR_U (VR_DER + NX)",

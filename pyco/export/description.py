@@ -6,10 +6,18 @@ from xml.sax.saxutils import quoteattr
 
 from .translate import FlatModel
 
-__all__ = ["SOURCE_FILES", "model_description"]
+__all__ = ["SOURCE_FILES", "EVENT_SOURCE_FILES", "source_files", "model_description"]
 
 # compiled in this order by `make fmu` and by fmpy's compile_platform_binary
 SOURCE_FILES = ("fmu.c", "model_functions.c")
+# models with events: the wrapper with event indicators and event location (fmu.c is kept
+# unchanged because its text is inside the committed FMUs)
+EVENT_SOURCE_FILES = ("fmu_events.c", "model_functions.c")
+
+
+def source_files(model: FlatModel) -> tuple[str, ...]:
+    """The C files of ``model``'s FMU, in compile order."""
+    return EVENT_SOURCE_FILES if model.event_indicators else SOURCE_FILES
 
 
 def _attrs(**kw) -> str:
@@ -31,7 +39,7 @@ def model_description(model: FlatModel, guid: str, generation_tool: str) -> str:
     variables = model.variables
     index = {v.name: i + 1 for i, v in enumerate(variables)}  # FMI indices are 1-based
     units = sorted({v.unit for v in variables if v.unit})
-    sources = "".join(f'\n      <File name="{name}"/>' for name in SOURCE_FILES)
+    sources = "".join(f'\n      <File name="{name}"/>' for name in source_files(model))
     exp = model.experiment
 
     lines = [
@@ -44,7 +52,7 @@ def model_description(model: FlatModel, guid: str, generation_tool: str) -> str:
             description=model.description or None,
             generationTool=generation_tool,
             variableNamingConvention="structured",
-            numberOfEventIndicators=0,
+            numberOfEventIndicators=model.event_indicators,
         )
         + ">",
         f'  <ModelExchange {_attrs(modelIdentifier=model.name, canGetAndSetFMUstate="true", canSerializeFMUstate="true", canNotUseMemoryManagementFunctions="true")}>',

@@ -49,7 +49,12 @@ class DaeVariable:
 
 @dataclass
 class Dae:
-    """``0 = residuals(der(x), z, x, u, p, t)`` in scalar SX, with its variables."""
+    """``0 = residuals(der(x), z, x, u, p, t, c)`` in scalar SX, with its variables.
+
+    ``c`` are the relations that generate events, frozen between events: ``relations[k] =
+    (c_k, g_k, line)`` with ``c_k = g_k > 0`` at events; ``actions`` are the ``reinit``s of
+    when-clauses: ``(c_k, state name, value, line)``, applied when ``c_k`` becomes true.
+    """
 
     name: str
     description: str
@@ -58,7 +63,8 @@ class Dae:
     residuals: list[ca.SX]
     residual_lines: list[int | None]
     time: ca.SX
-    experiment: dict[str, float] = field(default_factory=dict)
+    relations: list[tuple[ca.SX, ca.SX, int | None]] = field(default_factory=list)
+    actions: list[tuple[ca.SX, str, ca.SX, int | None]] = field(default_factory=list)
 
 
 _UNARY = {"negate": lambda a: -a, "not": lambda a: ca.logic_not(a)}
@@ -86,6 +92,11 @@ _ELEMENTWISE = {
     "sinh": ca.sinh, "cosh": ca.cosh, "tanh": ca.tanh, "exp": ca.exp, "log": ca.log,
     "log10": lambda a: ca.log(a) / math.log(10), "sqrt": ca.sqrt, "abs": ca.fabs, "sign": ca.sign,
 }
+
+
+_RELATIONS = {"greater", "greater_equal", "less", "less_equal", "equal", "not_equal"}
+_IN_ACTION = "in_action"  # env flag: evaluating a reinit() value, where pre(state) is allowed
+_NO_EVENT = "no_event"  # env flag: inside noEvent()/smooth()/a function, relations are plain
 
 
 def _is_array(v) -> bool:
@@ -147,6 +158,11 @@ class _Graph:
             raise UnsupportedModelError("rumoca's expression graph has a layout pyco.export does not read; "
                                         f"check the pinned rumoca version, or {OMC_HINT}")
         self.cache: dict[int, object] = {}
+        # relations that generate events: frozen between events as the discrete symbols c[k],
+        # with the indicator g[k] (c[k] = g[k] > 0) that the FMU watches for sign changes
+        self.relations: list[tuple[ca.SX, ca.SX, int | None]] = []
+        self._relation_keys: dict[str, int] = {}
+        self.continuous: set[str] = set()  # names of time, states, algebraics, inputs, der()
 
     def line(self, i: int):
         try:
@@ -184,6 +200,10 @@ class _Graph:
                 if cv not in self.ders:
                     self.refuse(i, "der() of this expression")
                 return self.ders[cv]
+            if ck == "pre_state":
+                if not env.get(_IN_ACTION):
+                    self.refuse(i, "pre() outside a reinit()")
+                return self.symbols[cv]
             if ck == "binder":
                 return env[("binder", cv["domain"], cv["ordinal"])]
             if ck == "function_parameter":
@@ -206,6 +226,10 @@ class _Graph:
             a, b = ev(body["lhs"]), ev(body["rhs"])
             if name == "multiply":
                 return _multiply(a, b)
+            if name in _RELATIONS and not env.get(_NO_EVENT):
+                frozen = self._relation(i, name, a, b)
+                if frozen is not None:
+                    return frozen
             op = _BINARY.get(name)
             if op is None:
                 self.refuse(i, f"operator {name}")
@@ -235,10 +259,30 @@ class _Graph:
                 idx.append(int(k) - 1)
             return base[tuple(idx)]
         if kind == "builtin":
+            if body["builtin"] in ("no_event", "smooth"):
+                quiet = {**env, _NO_EVENT: True}
+                return self._builtin(i, body["builtin"], [self.eval(j, quiet) for j in ops])
             return self._builtin(i, body["builtin"], [ev(j) for j in ops])
         if kind == "call":
             return self._call(i, body, [ev(j) for j in ops])
         self.refuse(i, f"an expression of kind {kind}")
+
+    def _relation(self, i: int, op: str, a, b):
+        """The discrete symbol of relation ``a op b`` if it depends on time or variables, else None."""
+        if _is_array(a) or _is_array(b):
+            self.refuse(i, "a relation between arrays")
+        g = (a - b) if op in ("greater", "greater_equal") else (b - a)
+        if op in ("equal", "not_equal"):
+            self.refuse(i, "== or <> on a continuous variable (it needs events)")
+        g = ca.SX(g)
+        if not any(v.name() in self.continuous for v in ca.symvar(g)):
+            return None
+        key = f"{op}:{g}"
+        if key not in self._relation_keys:
+            self._relation_keys[key] = len(self.relations)
+            k = len(self.relations)
+            self.relations.append((ca.SX.sym(f"c{k}"), g, i))
+        return self.relations[self._relation_keys[key]][0]
 
     def _builtin(self, i: int, name: str, args: list):
         if name in _ELEMENTWISE:
@@ -282,6 +326,7 @@ class _Graph:
         if any(_is_array(a) for a in args):
             self.refuse(i, f"calling {fn['name']} with array arguments")
         env = {("param", body["function"], k): a for k, a in enumerate(args)}
+        env[_NO_EVENT] = True  # relations in functions generate no events (rumoca lists none)
         if body.get("derivative") is not None:
             self.refuse(i, f"a derivative of function {fn['name']}")
         f_id = body["function"]
@@ -360,11 +405,8 @@ def flatten(path: str | Path, model: str) -> Dae:
         except (KeyError, TypeError):
             return None
 
-    for key, what in (("event_actions", "a when-clause or reinit() (events)"),
-                      ("roots", "an if-expression or relation on a continuous variable (it needs state events; "
-                                "wrap it in noEvent() if the branches meet continuously, or use smooth())"),
-                      ("time_events", "a time event"),
-                      ("discrete_real_equations", "a discrete equation (when, pre)"),
+    for key, what in (("discrete_real_equations", "a discrete equation (an equation in a when-clause: "
+                                                  "only reinit() is supported there)"),
                       ("model_event_transactions", "an event"),
                       ("previous_values", "pre() (discrete state)"),
                       ("clocks", "a clock (synchronous features)"),
@@ -459,6 +501,12 @@ def flatten(path: str | Path, model: str) -> Dae:
                 line=line,
             ))
 
+    graph.continuous = {time.name()} | {
+        x.name() for k, (var, _, _) in enumerate(per_var) if var["role"] in ("state", "algebraic", "output", "input")
+        for x in (graph.symbols[k].flat if _is_array(graph.symbols[k]) else [graph.symbols[k]])
+        if isinstance(x, ca.SX) and x.is_symbolic()
+    } | {d.name() for k in ders for d in (ders[k].flat if _is_array(ders[k]) else [ders[k]])}
+    graph.cache.clear()
     residuals: list[ca.SX] = []
     residual_lines: list[int | None] = []
     domains = storage.get("domains", [])
@@ -493,6 +541,28 @@ def flatten(path: str | Path, model: str) -> Dae:
                 residuals.append(ca.SX(r))
                 residual_lines.append(line)
 
+    actions = []
+    conditions, relations = storage.get("conditions", []), storage.get("relations", [])
+    for action in storage.get("event_actions", []):
+        line = span_line(action.get("provenance"))
+        (kind, spec), = action["kind"].items()
+        if kind != "reinitialize":
+            raise UnsupportedModelError(f"line {line}: '{kind}' in a when-clause is not supported by pyco.export "
+                                        f"(reinit() is); {OMC_HINT}")
+        node = conditions[action["trigger"]]["node"] if action["trigger"] < len(conditions) else None
+        if action.get("guard") != action["trigger"] or not isinstance(node, dict) or list(node) != ["relation"]:
+            raise UnsupportedModelError(f"line {line}: a when-condition other than one relation (x < 0, time > 1) "
+                                        f"is not supported by pyco.export; {OMC_HINT}")
+        trigger = graph.eval(relations[node["relation"]]["relation"]["expression"])
+        if not any(trigger is c or ca.is_equal(ca.SX(trigger), c) for c, _, _ in graph.relations):
+            raise UnsupportedModelError(f"line {line}: this when-condition does not depend on time or a variable; "
+                                        f"{OMC_HINT}")
+        state = spec["state"]
+        if _is_array(graph.symbols[state]) or per_var[state][0]["role"] != "state":
+            raise UnsupportedModelError(f"line {line}: reinit() of an array or of a non-state; {OMC_HINT}")
+        value = graph.eval(spec["value"], {_IN_ACTION: True})
+        actions.append((ca.SX(trigger), per_var[state][1][0], ca.SX(value), line))
+
     der = {}
     for k, (var, names, dims) in enumerate(per_var):
         for n, name in enumerate(names):
@@ -501,4 +571,5 @@ def flatten(path: str | Path, model: str) -> Dae:
 
     description = flat.get("model_description") or ""
     return Dae(name=model.split(".")[-1], description=description if isinstance(description, str) else "",
-               variables=variables, der=der, residuals=residuals, residual_lines=residual_lines, time=time)
+               variables=variables, der=der, residuals=residuals, residual_lines=residual_lines, time=time,
+               relations=[(c, g, graph.line(i)) for c, g, i in graph.relations], actions=actions)

@@ -303,7 +303,8 @@ def solve(dae: Dae, source_text: str) -> FlatModel:
     xdot_expr = [solution[j] for j in range(len(xdot))]
     z_expr = [solution[len(xdot) + k] for k in range(len(z))]
 
-    allowed = {s.name() for s in [t, *x, *u, *free_syms]}
+    c = [r[0] for r in dae.relations]
+    allowed = {s.name() for s in [t, *x, *u, *free_syms, *c]}
     for what, exprs in (("der(x)", xdot_expr), ("the algebraic variables", z_expr)):
         stray = sorted({s.name() for e in exprs for s in ca.symvar(ca.SX(e)) if s.name() not in allowed})
         if stray:
@@ -323,12 +324,15 @@ def solve(dae: Dae, source_text: str) -> FlatModel:
 
     T, X, U, P = t, vec(x), vec(u), vec(free_syms)
     functions = {
-        "ode": ca.Function("pyco_ode", [T, X, U, P], [vec(xdot_expr)], ["t", "x", "u", "p"], ["xdot"]),
-        "out": ca.Function("pyco_out", [T, X, U, P], [vec(z_expr)], ["t", "x", "u", "p"], ["z"]),
         "derived": ca.Function("pyco_derived", [P], [vec(derived_exprs)], ["p"], ["q"]),
         "init": ca.Function("pyco_init", [P], [vec(x0)], ["p"], ["x0"]),
     }
-    dyn = ca.vertcat(vec(xdot_expr), vec(z_expr))
+    if c:
+        functions.update(_event_functions(name, dae, states, algs, xdot_expr, z_expr, known, T, X, U, P, allowed))
+    else:
+        functions["ode"] = ca.Function("pyco_ode", [T, X, U, P], [vec(xdot_expr)], ["t", "x", "u", "p"], ["xdot"])
+        functions["out"] = ca.Function("pyco_out", [T, X, U, P], [vec(z_expr)], ["t", "x", "u", "p"], ["z"])
+    dyn = ca.vertcat(vec(xdot_expr), vec(z_expr), *known([r[1] for r in dae.relations] + [a[2] for a in dae.actions]))
 
     def var(v: DaeVariable, causality: str, variability: str, start=None) -> ModelVariable:
         return ModelVariable(v.name, v.description, v.unit, causality, variability, start, v.min, v.max)
@@ -350,7 +354,7 @@ def solve(dae: Dae, source_text: str) -> FlatModel:
         name=name, description=dae.description, source_text=source_text,
         states=state_vars, derivatives=der_vars, inputs=input_vars, algebraics=alg_vars,
         parameters=par_vars, derived=derived_vars, experiment=experiment_of(source_text), functions=functions,
-        front_end="rumoca",
+        front_end="rumoca", event_indicators=len(c),
     )
 
 
@@ -376,3 +380,42 @@ def _explicit_chain(model: str, residuals: list, z: list) -> dict[str, ca.SX]:
             progress = True
             break
     return solved
+
+
+def _event_functions(name, dae: Dae, states, algs, xdot_expr, z_expr, known, T, X, U, P, allowed) -> dict:
+    """``pyco_*`` with the frozen relations ``c`` as a fifth input, the indicators and the reinit map.
+
+    ``ind(t, x, u, p, c) = g`` (``c_k = g_k > 0`` after an event); ``jump(t, x, u, p, c_old, c_new)``
+    is the state after the when-clauses whose relation just became true have applied their reinit().
+    """
+    c = [r[0] for r in dae.relations]
+    C = ca.vertcat(*c)
+    c_old = ca.SX.sym("c_old", len(c))
+    der_syms = [dae.der[s.name] for s in states]
+    z_syms = [a.symbol for a in algs]
+
+    def resolved(exprs: list, line) -> list:
+        exprs = known(exprs)
+        exprs = _subst(exprs, z_syms + der_syms, list(z_expr) + list(xdot_expr))
+        stray = sorted({v.name() for e in exprs for v in ca.symvar(ca.SX(e)) if v.name() not in allowed})
+        if stray:
+            raise UnsupportedModelError(f"{name}: line {line}: an event depends on {stray}, which are not solved")
+        return exprs
+
+    g = [resolved([gk], line)[0] for _, gk, line in dae.relations]
+    state_index = {s.name: j for j, s in enumerate(states)}
+    x_new = [X[j] for j in range(len(states))]
+    for trigger, state, value, line in dae.actions:
+        if state not in state_index:
+            raise UnsupportedModelError(f"{name}: line {line}: reinit({state}, ...) of a variable that is not a state")
+        k = next(i for i, ci in enumerate(c) if ca.is_equal(ci, trigger))
+        j = state_index[state]
+        fired = ca.logic_and(C[k], ca.logic_not(c_old[k]))
+        x_new[j] = ca.if_else(fired, resolved([value], line)[0], x_new[j])
+    vec = lambda items: ca.vertcat(*items) if items else ca.SX(0, 1)  # noqa: E731
+    return {
+        "ode": ca.Function("pyco_ode", [T, X, U, P, C], [vec(xdot_expr)], ["t", "x", "u", "p", "c"], ["xdot"]),
+        "out": ca.Function("pyco_out", [T, X, U, P, C], [vec(z_expr)], ["t", "x", "u", "p", "c"], ["z"]),
+        "ind": ca.Function("pyco_ind", [T, X, U, P, C], [vec(g)], ["t", "x", "u", "p", "c"], ["g"]),
+        "jump": ca.Function("pyco_jump", [T, X, U, P, c_old, C], [vec(x_new)], ["t", "x", "u", "p", "c_old", "c"], ["x_new"]),
+    }

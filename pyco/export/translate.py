@@ -64,6 +64,7 @@ class FlatModel:
     experiment: Experiment
     functions: dict[str, ca.Function] = field(repr=False)
     front_end: str = "pymoca"  # which Modelica front-end read the model (named in generationTool)
+    event_indicators: int = 0  # relations watched for events; > 0 selects the event-handling wrapper
 
     @property
     def variables(self) -> list[ModelVariable]:

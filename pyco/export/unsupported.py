@@ -87,12 +87,9 @@ def check_supported(source: str) -> None:
 
 # Refused on the rumoca route (models from components): what neither the flattening nor the
 # generated FMU handles.  Everything structural (types, connectors, extends, arrays, functions)
-# is left to rumoca; relations that would need state events are refused from its DAE.
+# is left to rumoca; so are when/reinit/pre, which the DAE reader accepts in their simple forms.
 _REFUSED_IN_COMPONENTS = {
-    "when": "a when-clause (events)",
-    "elsewhen": "a when-clause (events)",
-    "reinit": "reinit() (events)",
-    "pre": "pre() (discrete state)",
+    "elsewhen": "elsewhen (write separate when-clauses)",
     "edge": "edge() (events)",
     "change": "change() (events)",
     "sample": "sample() (clocked events)",
@@ -127,8 +124,14 @@ def check_component_model(source: str) -> None:
     inside_annotation = 0
     depth = 0
     classes: list[str] = []  # the kind of each enclosing class definition
+    in_when = 0
     for i, tok in enumerate(tokens):
         prev = tokens[i - 1].text if i else ""
+        if tok.text == "when":
+            in_when += -1 if prev == "end" else 1
+        if tok.text == "pre" and not in_when:
+            raise UnsupportedModelError(
+                f"line {tok.line}: pre() outside a when-clause is not supported by pyco.export; {OMC_HINT}")
         if tok.text in "([{":
             depth += 1
         elif tok.text in ")]}":

@@ -29,9 +29,12 @@ def _write(tmp_path, body: str, decl: str = "") -> object:
 @pytest.mark.parametrize(
     "decl, body, words, line",
     [
-        ("  Real v(start = 0, fixed = true);\n",
-         "der(x) = v;\nder(v) = -9.81;\nwhen x < 0 then\n  reinit(v, -0.8*pre(v));\nend when;", "when-clause", 9),
-        ("", "der(x) = if x > 0.5 then -k*x else -x;", "if-expression or relation on a continuous variable", 6),
+        ("  Real y(start = 0);\n", "der(x) = -k*x;\nwhen x < 0.5 then\n  y = 1;\nend when;",
+         "only reinit() is supported", 9),
+        ("", "der(x) = -k*x;\nwhen x < 0.5 and time > 0.1 then\n  reinit(x, 1);\nend when;",
+         "a when-condition other than one relation", 8),
+        ("", "der(x) = if x > 0.5 then -k*x else -x;\nwhen sample(0, 0.1) then\n  reinit(x, 1);\nend when;",
+         "sample()", 7),
         ("  Real y;\n", "der(x) = -k*x;\ny = delay(x, 0.1);", "delay()", 8),
         ("  Real y;\n", "der(x) = -k*x;\ny = Modelica.Math.sin(x);", "Modelica Standard Library", 8),
         ("  Integer j;\n", "der(x) = -k*x;\nj = 1;", "Integer variable", 5),
@@ -52,7 +55,7 @@ def test_refused_with_line_and_what_to_do(tmp_path, decl, body, words, line):
 
 
 def test_event_refusals_point_to_openmodelica(tmp_path):
-    path = _write(tmp_path, "der(x) = -k*x;\nwhen x < 0.5 then\n  reinit(x, 1);\nend when;")
+    path = _write(tmp_path, "der(x) = -k*x;\nwhen x < 0.5 then\n  reinit(x, 1);\nelsewhen x > 2 then\n  reinit(x, 0);\nend when;")
     with pytest.raises(UnsupportedModelError, match=r"make fmu-omc"):
         export_fmu(path, tmp_path / "M.fmu")
 

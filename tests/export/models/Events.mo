@@ -1,0 +1,29 @@
+within ;
+package Events "Events: when/reinit/pre, if-expressions with state events, time events"
+  type Height = Real(unit = "m", min = -1e-6);
+  type Velocity = Real(unit = "m/s");
+
+  model BouncingBall "a ball dropped from h0, losing a share of its speed at each bounce"
+    parameter Height h0 = 1 "initial height";
+    parameter Real e(min = 0, max = 1) = 0.8 "coefficient of restitution";
+    parameter Real g(unit = "m/s2") = 9.81 "gravity";
+    output Height h(start = h0, fixed = true) "height";
+    output Velocity v(start = 0, fixed = true) "velocity";
+  equation
+    der(h) = v;
+    der(v) = -g;
+    when h < 0 then
+      reinit(v, -e*pre(v));
+    end when;
+    annotation(experiment(StopTime = 3, Tolerance = 1e-10));
+  end BouncingBall;
+
+  model Switched "a state event in an if-expression and a time event"
+    parameter Real a = 1;
+    output Real x(start = 1, fixed = true);
+    output Real y;
+  equation
+    der(x) = if x > 0.5 then -a*x else -2*a*x + (if time > 1.2 then 1 else 0);
+    y = if x > 0.5 then 1 else 0;
+  end Switched;
+end Events;
