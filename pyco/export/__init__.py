@@ -16,13 +16,14 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
-from .description import SOURCE_FILES, model_description
+from .description import model_description, source_files
 from .package import ExportError, compile_binary, write_fmu
 from .unsupported import UnsupportedModelError
 
 __all__ = ["ExportError", "UnsupportedModelError", "ExportResult", "export_fmu", "guid_for"]
 
-EXPORTER_VERSION = "1"
+EXPORTER_VERSION = "1"  # the pymoca route; its FMUs (fmus/*.fmu) are reproduced byte for byte
+EXPORTER_VERSION_RUMOCA = "2"
 _HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 
 
@@ -33,11 +34,16 @@ class ExportResult:
     model_name: str
 
 
-def _tool_versions() -> str:
+def _tool_versions(front_end: str) -> str:
     import casadi
-    import pymoca
 
-    return f"pyco.export {EXPORTER_VERSION} (pymoca {pymoca.__version__}, CasADi {casadi.__version__})"
+    if front_end == "pymoca":
+        import pymoca
+
+        return f"pyco.export {EXPORTER_VERSION} (pymoca {pymoca.__version__}, CasADi {casadi.__version__})"
+    import rumoca
+
+    return f"pyco.export {EXPORTER_VERSION_RUMOCA} (rumoca {rumoca.version()}, CasADi {casadi.__version__})"
 
 
 def guid_for(texts: list[str]) -> str:
@@ -52,11 +58,13 @@ def export_fmu(modelica_file: str | Path, output: str | Path, model: str | None 
     Parameters
     ----------
     modelica_file:
-        The ``.mo`` file holding one flat, event-free model of Real variables.
+        The ``.mo`` file: a model of Real variables without events, written flat or from
+        components (types, connectors, ``extends``, arrays, functions); see ``docs/export.md``.
     output:
         Where to write the ``.fmu``.
     model:
-        The model's name inside the file; default: the file's stem.
+        The model's name inside the file (``Package.Model`` for a model in a package); default:
+        the file's stem.
     cc:
         The C compiler used for ``binaries/linux64``.
 
@@ -68,19 +76,23 @@ def export_fmu(modelica_file: str | Path, output: str | Path, model: str | None 
         Compiling failed.
     """
     from .codegen import generate_functions, model_header
-    from .translate import translate
+    from .front_end import choose, translate_with
 
     modelica_file = Path(modelica_file)
-    flat = translate(modelica_file, model)
-    tool = _tool_versions()
+    if not modelica_file.is_file():
+        raise FileNotFoundError(f"{modelica_file}: no such file")
+    front_end = choose(modelica_file.read_text())
+    flat = translate_with(front_end, modelica_file, model)
+    tool = _tool_versions(flat.front_end)
     c_dir = resources.files(__package__) / "c"
-    sources = {name: (c_dir / name).read_text() for name in (*_HEADERS, "fmu.c")}
+    c_files = source_files(flat)
+    sources = {name: (c_dir / name).read_text() for name in (*_HEADERS, c_files[0])}
     sources.update(generate_functions(flat))
     placeholder = "{00000000-0000-0000-0000-000000000000}"
     draft = [model_header(flat, placeholder), model_description(flat, placeholder, tool), *sorted(sources.values()), flat.source_text]
     guid = guid_for(draft)
     sources["model.h"] = model_header(flat, guid)
-    binary = compile_binary(sources, flat.name, SOURCE_FILES, cc=cc)
+    binary = compile_binary(sources, flat.name, c_files, cc=cc)
     entries = {f"sources/{name}": text.encode() for name, text in sources.items()}
     entries[f"sources/{modelica_file.name}"] = flat.source_text.encode()
     entries["modelDescription.xml"] = model_description(flat, guid, tool).encode()

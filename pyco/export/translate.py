@@ -36,6 +36,8 @@ class ModelVariable:
     causality: str = "local"  # parameter | calculatedParameter | input | output | local
     variability: str = "continuous"  # fixed | tunable | continuous
     start: float | None = None
+    min: float | None = None
+    max: float | None = None
 
 
 @dataclass(frozen=True)
@@ -61,6 +63,8 @@ class FlatModel:
     derived: list[ModelVariable]
     experiment: Experiment
     functions: dict[str, ca.Function] = field(repr=False)
+    front_end: str = "pymoca"  # which Modelica front-end read the model (named in generationTool)
+    event_indicators: int = 0  # relations watched for events; > 0 selects the event-handling wrapper
 
     @property
     def variables(self) -> list[ModelVariable]:
