@@ -21,7 +21,9 @@ import pandas as pd
 from .blocks.base import Block
 from .blocks.stack import stack_blocks
 from .fmi import BatchStepper, FMUError
-from .master import RunSettings, _getter, diverged_message, record_slots, start_instance, wire
+from .master import (RunSettings, _getter, _plain, begin_instance, diverged_message, record_slots, typed_frame,
+                     typed_input_error, wire)
+from .variables import VariableValueError
 from .plant import Plant
 from .result import Result, Status
 
@@ -40,7 +42,7 @@ class BatchMaster:
         kind (same class, signals and non-numeric settings), which are stacked into one.
     """
 
-    def __init__(self, plant: Plant, blocks: Sequence[Sequence[Block]]):
+    def __init__(self, plant: Plant, blocks: Sequence[Sequence[Block]], recorded: Sequence[str] = ()):
         self.plant = plant
         self.n = len(blocks)
         if self.n == 0:
@@ -49,7 +51,7 @@ class BatchMaster:
         if len(width) != 1:
             raise ValueError("every run of a batch needs the same blocks")
         self.blocks = [stack_blocks([run[j] for run in blocks]) for j in range(width.pop())]
-        self.wiring = wire(plant, self.blocks)
+        self.wiring = wire(plant, self.blocks, recorded)
 
     def run(self, settings: Sequence[RunSettings], tags: Sequence[object] | None = None,
             compiled: bool | None = None) -> list[Result]:
@@ -80,28 +82,32 @@ class BatchMaster:
         alive = np.ones(N, bool)
         states: dict[int, list] = {}
         frozen: dict[int, dict[int, list[float]]] = {}  # block states of each stopped instance, as it stopped
-        for i, (inst, s) in enumerate(zip(insts, settings)):
-            try:
-                start_instance(self.plant, inst, s)
-            except FMUError as exc:
-                status[i], message[i], stop_t[i], rows[i] = Status.FMU_ERROR, f"initialization failed: {exc}", t0, 0
-                frozen[i] = {}
-                alive[i] = False
-
-        stepper = BatchStepper(insts, [vr for _, vr in w.plant_inputs], w.output_vrs, compiled=compiled)
-        stepper.active[:] = alive
+        stepper = BatchStepper(insts, [v for _, v in w.plant_inputs], w.outputs, compiled=compiled)
         n_out = w.n_out
-        sig: list = [np.zeros(N) for _ in w.signals]
+        sig: list = [np.zeros(N, dtype=object) if k in ("str", "bytes") else np.zeros(N) for k in w.kinds]
+        read_vars = [v for _, v in w.param_reads]
+        read_float = all(v.kind == "float" for v in read_vars)
 
         def refresh_params(which: np.ndarray) -> None:
             if not w.param_reads:
                 return
-            vrs = [vr for _, vr in w.param_reads]
+            vrs = [v.value_reference for v in read_vars]
             for i in np.nonzero(which)[0]:
-                for (slot, _), v in zip(w.param_reads, insts[i].get_real(vrs)):
+                values = insts[i].get_real(vrs) if read_float else insts[i].get_values(read_vars)
+                for (slot, _), v in zip(w.param_reads, values):
                     sig[slot][i] = v
 
-        refresh_params(alive)
+        def init_failed(i: int, exc: FMUError) -> None:
+            status[i], message[i], stop_t[i], rows[i] = Status.FMU_ERROR, f"initialization failed: {exc}", t0, 0
+            frozen[i] = {}
+            alive[i] = False
+
+        for i, (inst, s) in enumerate(zip(insts, settings)):
+            try:
+                begin_instance(self.plant, inst, s)
+            except FMUError as exc:
+                init_failed(i, exc)
+        stepper.active[:] = alive
         last_param = [np.full(N, np.nan) for _ in w.param_writes]
         plan = []
         for b in w.order:
@@ -114,8 +120,40 @@ class BatchMaster:
             plan.append((blk._outputs, blk._derivatives if blk.states else None, _getter(w.block_in[b]),
                          w.block_out[b], xb, constrain))
         in_slots = [s for s, _ in w.plant_inputs]
+        if in_slots:
+            # in initialization mode, as the scalar master: the blocks once at t0, their plant inputs written
+            with np.errstate(all="ignore"):
+                Y0 = stepper.read()
+                for j in range(n_out):
+                    sig[j] = Y0[:, j]
+                refresh_params(alive)
+                for outputs, _, get_in, out_slots, xb, _ in plan:
+                    for j, v in zip(out_slots, outputs(t0, xb, get_in(sig))):
+                        sig[j] = v if type(v) is np.ndarray and v.shape == shape else np.full(N, v, dtype=float)
+                for c, slot in enumerate(in_slots):
+                    stepper.u[:, c] = sig[slot]
+                stepper.active[:] = alive & np.array([all(np.isfinite(x) for x in row if not isinstance(x, (str, bytes)))
+                                                      for row in stepper.u[:, : len(in_slots)]])
+                try:
+                    stepper.write()
+                except VariableValueError as exc:
+                    raise typed_input_error(self.blocks, w, exc, t0) from None
+                except FMUError:
+                    pass  # the first step reports it, with the instance's log
+        for i, inst in enumerate(insts):
+            if alive[i]:
+                try:
+                    inst.exit_initialization_mode()
+                except FMUError as exc:
+                    init_failed(i, exc)
+        stepper.active[:] = alive
+        refresh_params(alive)
+        float_out = w.float_outputs
+        all_float = len(float_out) == n_out
+        ending = np.zeros(N, bool)  # the FMU ended the run at the next grid point: record it, then stop
         n_rec = n_steps // dec + (1 if n_steps % dec else 0) + 1
-        rec = np.empty((n_rec, len(rec_slots), N))
+        text = any(w.kinds[i] in ("str", "bytes") for i in rec_slots)
+        rec = np.empty((n_rec, len(rec_slots), N), dtype=object if text else float)
         times = np.empty(n_rec)
         r = 0
 
@@ -134,7 +172,8 @@ class BatchMaster:
                 t = t0 + k * h
                 for j in range(n_out):
                     sig[j] = Y[:, j]  # views: read within this step only (recording copies)
-                ok_rows = (np.abs(Y[:, :n_out]) <= bound).all(axis=1)  # False for NaN too
+                Yf = Y[:, :n_out] if all_float else Y[:, float_out].astype(float)
+                ok_rows = (np.abs(Yf) <= bound).all(axis=1)  # False for NaN too
                 if not ok_rows[alive].all():
                     bad = alive & ~ok_rows
                     stop(bad, Status.DIVERGED, t, lambda i: diverged_message(self.plant, t, Y[i, :n_out], bound), r)
@@ -158,27 +197,46 @@ class BatchMaster:
                     for c, slot in enumerate(rec_slots):
                         rec[r, c] = sig[slot]
                     r += 1
+                if ending.any():
+                    stop(ending, Status.TERMINATED, t, lambda i: str(stepper.error(i)), r)
+                    ending[:] = False
                 if k == n_steps or not alive.any():
                     break
-                for p, (slot, vr) in enumerate(w.param_writes):
+                for p, (slot, var) in enumerate(w.param_writes):
                     v = sig[slot]
                     changed = alive & (v != last_param[p])
                     if changed.any():
                         for i in np.nonzero(changed)[0]:
-                            insts[i].set_real([vr], [float(v[i])])
+                            if var.kind == "float":
+                                insts[i].set_real([var.value_reference], [float(v[i])])
+                            else:
+                                insts[i].set_values([var], [var.coerce(_plain(v[i]), check_range=False)])
                         last_param[p] = np.where(changed, v, last_param[p])
                         refresh_params(changed)
                 for c, slot in enumerate(in_slots):
                     stepper.u[:, c] = sig[slot]
-                finite = np.isfinite(stepper.u[:, : len(in_slots)].sum(axis=1))
+                if stepper.u.dtype == object:
+                    finite = np.array([all(np.isfinite(x) for x in row if not isinstance(x, (str, bytes)))
+                                       for row in stepper.u[:, : len(in_slots)]], dtype=bool)
+                else:
+                    finite = np.isfinite(stepper.u[:, : len(in_slots)].sum(axis=1))
                 if not finite[alive].all():
                     bad = alive & ~finite
                     stop(bad, Status.DIVERGED, t, lambda i: f"non-finite plant input at t = {t:.6g}", r)
                 stepper.active[:] = alive
-                Y = stepper.step(t, h)
+                try:
+                    Y = stepper.step(t, h)
+                except VariableValueError as exc:
+                    raise typed_input_error(self.blocks, w, exc, t) from None
                 if stepper.failures:
                     failed = alive & (stepper.status > 1)
-                    stop(failed, Status.FMU_ERROR, t, lambda i: f"at t = {t:.6g}: {stepper.error(i)}", r)
+                    ended = failed & ~np.isnan(stepper.terminated)
+                    if ended.any():
+                        on_grid = ended & np.isclose(stepper.terminated, t + h, rtol=0, atol=1e-9 * max(1.0, abs(t + h)))
+                        ending |= on_grid
+                        # ended between grid points: stopped at this row (the scalar master adds one at its time)
+                        stop(ended & ~on_grid, Status.TERMINATED, t, lambda i: str(stepper.error(i)), r)
+                    stop(failed & ~ended, Status.FMU_ERROR, t, lambda i: f"at t = {t:.6g}: {stepper.error(i)}", r)
                 if limit is not None and (k & 1023) == 0 and time.perf_counter() - wall0 > limit:
                     stop(alive.copy(), Status.TIMEOUT, t + h, f"wall-clock limit of {limit} s reached at t = {t + h:.6g}", r)
                     break
@@ -188,7 +246,7 @@ class BatchMaster:
         results = []
         for i in range(N):
             n_i = r if rows[i] < 0 else int(rows[i])
-            data = pd.DataFrame(rec[:n_i, :, i], columns=names)
+            data = typed_frame(rec[:n_i, :, i], names, [w.kinds[j] for j in rec_slots])
             data.insert(0, "time", times[:n_i].copy())
             results.append(Result(status=status[i], stop_time=float(end_t if status[i] is Status.OK else stop_t[i]),
                                   data=data, message=message[i], step=h,

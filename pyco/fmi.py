@@ -1,11 +1,19 @@
-"""A thin FMI 2.0 Co-Simulation layer over fmpy: open, instantiate, reset, set/get, step.
+"""A thin FMI layer over fmpy: open, instantiate, reset, typed set/get, step.
 
-This is the only module that talks to fmpy and ctypes.  It maps one-to-one onto the FMI calls the
-master needs and adds two things fmpy leaves to the caller:
+This module (with :mod:`pyco.fmi3` for FMI 3.0 Co-Simulation and :mod:`pyco.modelexchange` for
+Model Exchange FMUs, which the master steps by integrating them itself) is all that talks to fmpy
+and ctypes. Every kind of FMU gives the master the same small API, :class:`Instance`'s:
+``reset``, ``setup_experiment``, ``enter_initialization_mode``, ``exit_initialization_mode``,
+``set_values``/``get_values`` (typed, by :class:`~pyco.variables.Variable`), ``do_step``,
+``stepper(inputs, outputs)`` for the loop, ``terminate``, ``free``. It adds what fmpy leaves to the
+caller:
 
 * **checks with clear messages** when an FMU is opened: missing file, not a zip archive, no model
-  description, FMI 1.0 / 3.0, Model Exchange only, no binary for this platform (with the way out
-  when the FMU carries ``sources/``);
+  description, FMI 1.0, array or clocked variables (FMI 3.0), no binary for this platform (with the
+  way out when the FMU carries ``sources/``);
+* **the FMU ending the run** (``fmi2Discard`` with ``fmi2Terminated``, FMI 3.0's
+  ``terminateSimulation``) raised as :class:`FMUTerminated`, which the master reports as its own
+  status, not as an error;
 * **a fast path** (:class:`Stepper`): the FMI functions bound once as raw ctypes pointers with
   preallocated arrays, which is what makes a Python co-simulation loop cost little more than the
   FMU itself (``../shared/design/PERF-NOTES.md``: declaring ``argtypes`` costs ~20 % per call).
@@ -32,12 +40,16 @@ import fmpy
 import numpy as np
 from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
 
+from .variables import Variable, VariableValueError, variable_from_fmpy
+
 __all__ = [
     "BatchStepper",
     "FMUError",
+    "FMUTerminated",
     "FMUFormatError",
     "UnknownVariableError",
     "Variable",
+    "VariableValueError",
     "FMU",
     "Instance",
     "Stepper",
@@ -68,18 +80,19 @@ class FMUError(RuntimeError):
         super().__init__(f"{call} returned {_STATUS.get(status, status)}{detail}")
 
 
-@dataclass(frozen=True)
-class Variable:
-    """One scalar variable of the model description."""
+class FMUTerminated(FMUError):
+    """The FMU ended the simulation itself (``fmi2Discard`` + ``fmi2Terminated``, FMI 3.0's
+    ``terminateSimulation``): not a failure; ``time`` is the last time it reached."""
 
-    name: str
-    value_reference: int
-    type: str
-    causality: str
-    variability: str
-    unit: str | None
-    start: float | str | None
-    description: str | None
+    def __init__(self, call: str, time: float, log: Sequence[str] = ()):
+        self.time = float(time)
+        FMUError.__init__(self, call, 2, log)
+        detail = ("; FMU log: " + " | ".join(self.log[-3:])) if self.log else ""
+        self.args = (f"the FMU ended the simulation at t = {self.time:.6g} ({call}){detail}",)
+
+    def __str__(self) -> str:
+        return self.args[0]
+
 
 
 def _unknown(names: Sequence[str], known: Sequence[str], what: str, fmu: str) -> UnknownVariableError:
@@ -110,8 +123,18 @@ def _fmi_version(path: Path) -> str:
     return root.get("fmiVersion", "")
 
 
+@dataclass(frozen=True)
+class Experiment:
+    """An FMU's default experiment: start, stop, step size and tolerance, ``None`` where not given."""
+
+    start: float | None
+    stop: float | None
+    step: float | None
+    tolerance: float | None
+
+
 class FMU:
-    """An FMI 2.0 Co-Simulation FMU on disk: checked, extracted once, its variables indexed.
+    """An FMI 2.0 or 3.0 FMU on disk: checked, extracted once, its variables indexed.
 
     Parameters
     ----------
@@ -120,12 +143,18 @@ class FMU:
     compile_sources:
         When the FMU has no binary for this platform but carries ``sources/``, build one with
         fmpy's ``build_platform_binary`` (needs cmake and a C compiler) instead of failing.
+    interface:
+        ``"cs"`` (Co-Simulation: the FMU steps itself), ``"me"`` (Model Exchange: pyco integrates
+        it, :mod:`pyco.modelexchange`) or ``None``: Co-Simulation when the FMU has it, else Model
+        Exchange.
     """
 
-    def __init__(self, path: str | Path, compile_sources: bool = False):
+    def __init__(self, path: str | Path, compile_sources: bool = False, interface: str | None = None):
         self.path = Path(path)
         if not self.path.exists():
             raise FMUFormatError(f"{self.path}: no such file")
+        if interface not in (None, "cs", "me"):
+            raise FMUFormatError(f"interface must be 'cs' or 'me', got {interface!r}")
         self._tmp: str | None = None
         if self.path.is_dir():
             self.unzip_dir = self.path
@@ -140,28 +169,32 @@ class FMU:
             if "modelDescription.xml" not in names:
                 raise FMUFormatError(f"{self.path} is not an FMU: it has no modelDescription.xml")
         version = _fmi_version(self.path)
-        if version.startswith("1."):
+        if not (version.startswith("2.") or version.startswith("3.")):
             raise FMUFormatError(
-                f"{self.path} is an FMI {version} FMU; pyco runs FMI 2.0 Co-Simulation FMUs: "
-                "re-export the model as FMI 2.0"
-            )
-        if version.startswith("3."):
-            raise FMUFormatError(
-                f"{self.path} is an FMI {version} FMU; pyco runs FMI 2.0 Co-Simulation FMUs "
-                "(FMI 3.0 is not supported yet): re-export the model as FMI 2.0 Co-Simulation"
+                f"{self.path} is an FMI {version or '(unknown)'} FMU; pyco runs FMI 2.0 and 3.0 FMUs: "
+                "re-export the model as FMI 2.0 or 3.0"
             )
         try:
             md = fmpy.read_model_description(str(self.path), validate=False)
         except Exception as exc:  # fmpy raises plain Exceptions for malformed XML
             raise FMUFormatError(f"{self.path}: cannot read modelDescription.xml: {exc}") from exc
-        if md.coSimulation is None:
+        self.fmi_version: int = 3 if version.startswith("3.") else 2
+        has = {"cs": md.coSimulation is not None, "me": md.modelExchange is not None}
+        if interface is None:
+            interface = "cs" if has["cs"] else "me" if has["me"] else None
+            if interface is None:
+                raise FMUFormatError(f"{self.path} declares neither Co-Simulation nor Model Exchange")
+        elif not has[interface]:
+            kind = {"cs": "Co-Simulation", "me": "Model Exchange"}
+            other = "me" if interface == "cs" else "cs"
             raise FMUFormatError(
-                f"{self.path} is a Model Exchange FMU only; pyco needs Co-Simulation: re-export it "
-                "with a Co-Simulation interface (OpenModelica: fmuType=\"cs\" or \"me_cs\"; "
-                "pyco.export always writes both)"
+                f"{self.path} has no {kind[interface]} interface (it has {kind[other]}: "
+                f"use interface={other!r} / --interface {other})"
             )
+        self.interface: str = interface
         self.model_description = md
-        self.model_identifier: str = md.coSimulation.modelIdentifier
+        self.kind = md.coSimulation if interface == "cs" else md.modelExchange
+        self.model_identifier: str = self.kind.modelIdentifier
         self.guid: str = md.guid
         platforms = fmpy.supported_platforms(str(self.path))
         if fmpy.platform not in platforms:
@@ -185,11 +218,15 @@ class FMU:
                     f"{self.path} has no binary for {fmpy.platform} and no sources to build one "
                     f"(it has: {', '.join(platforms) or 'none'})"
                 )
-        self.variables: dict[str, Variable] = {
-            v.name: Variable(v.name, v.valueReference, v.type, v.causality, v.variability,
-                             v.unit if hasattr(v, "unit") else None, v.start, v.description)
-            for v in md.modelVariables
-        }
+        self.variables: dict[str, Variable] = {v.name: variable_from_fmpy(v) for v in md.modelVariables}
+        unsupported = [f"{v.name} ({'array' if v.dimensions else v.type if v.kind == 'clock' else 'clocked'})"
+                       for v in self.variables.values() if v.dimensions or v.kind == "clock" or v.clocked]
+        if unsupported:
+            raise FMUFormatError(
+                f"{self.path} uses what pyco does not support yet: array and clock variables "
+                f"({', '.join(unsupported[:8])}{', ...' if len(unsupported) > 8 else ''}); pyco runs scalar "
+                "Float/Int/UInt/Boolean/String/Enumeration/Binary variables without clocks"
+            )
         if not self.path.is_dir() and self._tmp is None:
             self._extract()
 
@@ -219,8 +256,39 @@ class FMU:
     def default_experiment(self):
         return self.model_description.defaultExperiment
 
+    def experiment(self) -> "Experiment":
+        """The default experiment as numbers (fmpy keeps the attributes as strings; absent ones are ``None``)."""
+        de = self.model_description.defaultExperiment
+
+        def num(x):
+            try:
+                return None if x in (None, "") else float(x)
+            except (TypeError, ValueError):
+                return None
+
+        if de is None:
+            return Experiment(None, None, None, None)
+        return Experiment(num(de.startTime), num(de.stopTime), num(de.stepSize), num(de.tolerance))
+
+    @property
+    def can_be_instantiated_only_once(self) -> bool:
+        return bool(self.kind.canBeInstantiatedOnlyOncePerProcess)
+
     def instantiate(self, name: str = "pyco") -> "Instance":
-        """Load the binary and create one instance (reuse it across runs with :meth:`Instance.reset`)."""
+        """Load the binary and create one instance (reuse it across runs with :meth:`Instance.reset`).
+
+        Every kind of FMU gives an object with :class:`Instance`'s methods: FMI 2.0 Co-Simulation
+        an :class:`Instance`, FMI 3.0 Co-Simulation a :class:`pyco.fmi3.Instance3`, Model Exchange
+        a :class:`pyco.modelexchange.MEInstance`.
+        """
+        if self.interface == "me":
+            from .modelexchange import MEInstance
+
+            return MEInstance(self, name)
+        if self.fmi_version == 3:
+            from .fmi3 import Instance3
+
+            return Instance3(self, name)
         return Instance(self, name)
 
     def close(self) -> None:
@@ -295,8 +363,30 @@ class Instance:
     def get_real(self, vrs: Sequence[int]) -> list[float]:
         return self._call("fmi2GetReal", self._slave.getReal, list(vrs))
 
+    def set_values(self, variables: Sequence[Variable], values: Sequence) -> None:
+        """Write ``values`` (already checked by :meth:`Variable.coerce`) to ``variables``."""
+        fmi2_set_values(self, self._slave, variables, values)
+
+    def get_values(self, variables: Sequence[Variable]) -> list:
+        """Current values of ``variables``: float, int, bool or str by type."""
+        return fmi2_get_values(self, self._slave, variables)
+
     def do_step(self, t: float, h: float) -> None:
-        self._call("fmi2DoStep", self._slave.doStep, t, h)
+        """One communication step; raises :class:`FMUTerminated` when the FMU ends the simulation."""
+        fn = self._lib["fmi2DoStep"]
+        fn.restype = ctypes.c_int
+        status = fn(ctypes.c_void_p(self._component), ctypes.c_double(t), ctypes.c_double(h), ctypes.c_int(1))
+        if status > 1:
+            _raise_step(self, status, t)
+
+    def terminated_at(self) -> float | None:
+        """After a discarded step: the last time reached when the FMU ended the simulation, else ``None``."""
+        try:
+            if self._slave.getBooleanStatus(3):  # fmi2Terminated
+                return self._slave.getRealStatus(2)  # fmi2LastSuccessfulTime
+        except Exception:  # an FMU without the status functions: not a termination we can tell
+            return None
+        return None
 
     def get_state(self):
         return self._call("fmi2GetFMUstate", self._slave.getFMUstate)
@@ -307,9 +397,14 @@ class Instance:
     def free_state(self, state) -> None:
         self._call("fmi2FreeFMUstate", self._slave.freeFMUstate, state)
 
-    def stepper(self, inputs: Sequence[int], outputs: Sequence[int]) -> "Stepper":
-        """The fast path for one loop: set ``inputs``, step, get ``outputs``."""
-        return Stepper(self, inputs, outputs)
+    def stepper(self, inputs: Sequence[Variable], outputs: Sequence[Variable]) -> "Stepper | TypedStepper":
+        """The fast path for one loop: set ``inputs``, step, get ``outputs``.
+
+        Real-only loops get raw ctypes pointers (:class:`Stepper`); any other type the typed calls.
+        """
+        if all(v.kind == "float" for v in (*inputs, *outputs)):
+            return Stepper(self, [v.value_reference for v in inputs], [v.value_reference for v in outputs])
+        return TypedStepper(self, inputs, outputs)
 
     def terminate(self) -> None:
         self._call("fmi2Terminate", self._slave.terminate)
@@ -320,11 +415,73 @@ class Instance:
             self._slave = None
 
 
+_FMI2_SET = {"float": ("fmi2SetReal", "setReal"), "int": ("fmi2SetInteger", "setInteger"),
+             "bool": ("fmi2SetBoolean", "setBoolean"), "str": ("fmi2SetString", "setString")}
+_FMI2_GET = {"float": ("fmi2GetReal", "getReal"), "int": ("fmi2GetInteger", "getInteger"),
+             "bool": ("fmi2GetBoolean", "getBoolean"), "str": ("fmi2GetString", "getString")}
+
+
+def fmi2_set_values(owner, fmu2, variables: Sequence[Variable], values: Sequence) -> None:
+    """Typed FMI 2.0 writes through fmpy's ``fmu2`` (a slave or a model), one call per type present."""
+    for kind, idx in _by_kind(variables).items():
+        if kind not in _FMI2_SET:
+            raise VariableValueError(f"{variables[idx[0]].name}: FMI 2.0 has no {kind} variables")
+        call, method = _FMI2_SET[kind]
+        vals = [values[i] for i in idx]
+        if kind == "str":
+            vals = [v.encode() for v in vals]
+        elif kind == "float":
+            vals = [float(v) for v in vals]
+        elif kind == "int":
+            vals = [int(v) for v in vals]
+        else:
+            vals = [bool(v) for v in vals]
+        owner._call(call, getattr(fmu2, method), [variables[i].value_reference for i in idx], vals)
+
+
+def fmi2_get_values(owner, fmu2, variables: Sequence[Variable]) -> list:
+    """Typed FMI 2.0 reads through fmpy's ``fmu2``, values in the order asked."""
+    out: list = [None] * len(variables)
+    for kind, idx in _by_kind(variables).items():
+        call, method = _FMI2_GET[kind]
+        vals = owner._call(call, getattr(fmu2, method), [variables[i].value_reference for i in idx])
+        for i, v in zip(idx, vals):
+            out[i] = _typed(kind, v)
+    return out
+
+
+def _by_kind(variables: Sequence[Variable]) -> dict[str, list[int]]:
+    groups: dict[str, list[int]] = {}
+    for i, v in enumerate(variables):
+        groups.setdefault(v.kind, []).append(i)
+    return groups
+
+
+def _typed(kind: str, v):
+    if kind == "bool":
+        return bool(v)
+    if kind == "str":
+        return v.decode(errors="replace") if isinstance(v, bytes) else ("" if v is None else str(v))
+    if kind == "int":
+        return int(v)
+    return v
+
+
+def _raise_step(instance, status: int, t: float):
+    """A failed step: :class:`FMUTerminated` when the FMU ended the run (Discard + Terminated), else the error."""
+    if status == 2:
+        t_end = instance.terminated_at()
+        if t_end is not None:
+            raise FMUTerminated("fmi2DoStep returned Discard and fmi2Terminated", t_end, instance.log)
+    raise FMUError("fmi2DoStep", status, instance.log)
+
+
 class Stepper:
-    """Raw ctypes pointers and preallocated arrays for the per-step calls of one loop.
+    """Raw ctypes pointers and preallocated arrays for the per-step calls of one Real-only loop.
 
     ``step(t, h, values)`` sets the inputs, calls ``fmi2DoStep`` and returns the outputs as a list
-    of floats; a failing call raises :class:`FMUError` with the FMU's log.
+    of floats; a failing call raises :class:`FMUError` with the FMU's log (:class:`FMUTerminated`
+    when the FMU ended the simulation: the outputs are then those at its last time).
     """
 
     def __init__(self, instance: Instance, inputs: Sequence[int], outputs: Sequence[int]):
@@ -355,6 +512,16 @@ class Stepper:
             raise FMUError("fmi2GetReal", status, self._instance.log)
         return self._out_val[: self.n_out]
 
+    def write(self, values: Sequence[float]) -> None:
+        """Set the inputs without stepping (in initialization mode, before the first step)."""
+        buf = self._in_val
+        for i, v in enumerate(values):
+            buf[i] = v
+        if self.n_in:
+            status = self._set(self._comp, self._in_vr, self._n_in, buf)
+            if status > 1:
+                raise FMUError("fmi2SetReal", status, self._instance.log)
+
     def step(self, t: float, h: float, values: Sequence[float]) -> list[float]:
         buf = self._in_val
         for i, v in enumerate(values):
@@ -367,11 +534,50 @@ class Stepper:
         self._h.value = h
         status = self._step(self._comp, self._t, self._h, self._true)
         if status > 1:
-            raise FMUError("fmi2DoStep", status, self._instance.log)
+            _raise_step(self._instance, status, t)
         status = self._get(self._comp, self._out_vr, self._n_out, self._out_val)
         if status > 1:
             raise FMUError("fmi2GetReal", status, self._instance.log)
         return self._out_val[: self.n_out]
+
+
+class TypedStepper:
+    """The loop's calls for any variable types and any instance (FMI 2.0/3.0, CS or ME).
+
+    Same interface as :class:`Stepper`; inputs are checked by kind (a Real value for an Integer
+    input is refused, not truncated) and outputs come back typed.
+    """
+
+    def __init__(self, instance, inputs: Sequence[Variable], outputs: Sequence[Variable]):
+        self._instance = instance
+        self.inputs = list(inputs)
+        self.outputs = list(outputs)
+        self.n_in = len(self.inputs)
+        self.n_out = len(self.outputs)
+        self._float_in = all(v.kind == "float" for v in self.inputs)
+
+    def read(self) -> list:
+        return self._instance.get_values(self.outputs) if self.outputs else []
+
+    def write(self, values: Sequence) -> None:
+        if not self.n_in:
+            return
+        if self._float_in:
+            vals = [float(v) for v in values]
+        else:
+            vals = [v if var.kind == "float" else var.coerce(_scalar(v), check_range=False)
+                    for var, v in zip(self.inputs, values)]
+        self._instance.set_values(self.inputs, vals)
+
+    def step(self, t: float, h: float, values: Sequence) -> list:
+        self.write(values)
+        self._instance.do_step(t, h)
+        return self.read()
+
+
+def _scalar(v):
+    """numpy scalars as Python ones, so a block's ``np.float64(2.0)`` passes as an integer 2."""
+    return v.item() if isinstance(v, np.generic) else v
 
 
 # -- batches ---------------------------------------------------------------------------------------
@@ -405,40 +611,50 @@ class BatchStepper:
 
     ``u`` is an ``(N, n_in)`` array, the outputs come back as an ``(N, n_out)`` array, and
     ``status`` holds each instance's last FMI status; an instance whose call fails is reported
-    there and left out of later steps (``active``), the others go on.
+    there and left out of later steps (``active``), the others go on. An instance whose FMU ended
+    the simulation has its last time in ``terminated`` (NaN for the others) and its outputs at
+    that time in ``y``.
 
     Parameters
     ----------
     instances:
         The instances (all of the same FMU).
     inputs, outputs:
-        Value references written before and read after each step.
+        Variables written before and read after each step.
     compiled:
-        Use the compiled helper (default: when a C compiler is available); else a Python loop
-        over pre-bound ctypes calls.
+        Use the compiled helper (default: when a C compiler is available and the loop is FMI 2.0
+        Co-Simulation with Real variables only); else a Python loop over each instance's stepper.
     """
 
-    def __init__(self, instances: Sequence[Instance], inputs: Sequence[int], outputs: Sequence[int],
+    def __init__(self, instances: Sequence[Instance], inputs: Sequence[Variable], outputs: Sequence[Variable],
                  compiled: bool | None = None):
         self.instances = list(instances)
         n = len(self.instances)
         self.n = n
         self.n_in, self.n_out = len(inputs), len(outputs)
-        self.u = np.zeros((n, max(self.n_in, 1)))
-        self.y = np.zeros((n, max(self.n_out, 1)))
+        text = any(v.kind in ("str", "bytes") for v in (*inputs, *outputs))
+        dtype = object if text else float
+        self.u = np.zeros((n, max(self.n_in, 1)), dtype=dtype)
+        self.y = np.zeros((n, max(self.n_out, 1)), dtype=dtype)
         self.status = np.zeros(n, dtype=np.intc)
         self.active = np.ones(n, dtype=np.intc)
+        self.terminated = np.full(n, np.nan)
         self.failures = 0  # instances whose last step failed
-        self._in_vr = np.asarray(inputs, dtype=np.uintc) if self.n_in else np.zeros(1, np.uintc)
-        self._out_vr = np.asarray(outputs, dtype=np.uintc) if self.n_out else np.zeros(1, np.uintc)
-        lib = self.instances[0]._lib
-        self._fns = [ctypes.cast(lib[name], ctypes.c_void_p) for name in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")]
-        self._comps = (ctypes.c_void_p * n)(*[inst._component for inst in self.instances])
-        helper = _batch_helper() if compiled is not False else None
+        fast = all(type(inst) is Instance for inst in self.instances) and all(
+            v.kind == "float" for v in (*inputs, *outputs))
+        helper = _batch_helper() if compiled is not False and fast else None
         if compiled and helper is None:
-            raise RuntimeError("the compiled batch helper is not available (no C compiler?)")
+            raise RuntimeError("the compiled batch helper is not available (no C compiler, or not an FMI 2.0 "
+                               "Co-Simulation loop of Real variables)")
         self.compiled = helper is not None
         if helper is not None:
+            in_vrs = [v.value_reference for v in inputs]
+            out_vrs = [v.value_reference for v in outputs]
+            self._in_vr = np.asarray(in_vrs, dtype=np.uintc) if self.n_in else np.zeros(1, np.uintc)
+            self._out_vr = np.asarray(out_vrs, dtype=np.uintc) if self.n_out else np.zeros(1, np.uintc)
+            lib = self.instances[0]._lib
+            self._fns = [ctypes.cast(lib[name], ctypes.c_void_p) for name in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")]
+            self._comps = (ctypes.c_void_p * n)(*[inst._component for inst in self.instances])
             self._step = helper.pyco_step_batch
             self._get = helper.pyco_get_batch
             for fn in (self._step, self._get):
@@ -469,12 +685,26 @@ class BatchStepper:
         self._deactivate_failed()
         return self.y
 
+    def write(self) -> None:
+        """Set every active instance's inputs from ``self.u`` without stepping (initialization mode)."""
+        for i, inst in enumerate(self.instances):
+            if self.active[i] and self.n_in:
+                if self.compiled:
+                    inst.set_real([int(v) for v in self._in_vr[: self.n_in]], self.u[i, : self.n_in].tolist())
+                else:
+                    self._steppers[i].write(self.u[i, : self.n_in].tolist())
+
     def step(self, t: float, h: float) -> np.ndarray:
         """Step every active instance with the inputs in ``self.u``; returns ``self.y``."""
         if self.compiled:
             self._t.value, self._h.value = t, h
             self.failures = self._step(*self._args, self._t, self._h, *self._tail)
             if self.failures:
+                for i in np.nonzero((self.status == 2) & (self.active != 0))[0]:
+                    t_end = self.instances[i].terminated_at()
+                    if t_end is not None:
+                        self.terminated[i] = t_end
+                        self.y[i, : self.n_out] = self.instances[i].get_real([int(v) for v in self._out_vr[: self.n_out]])
                 self._deactivate_failed()
         else:
             for i, s in enumerate(self._steppers):
@@ -482,6 +712,13 @@ class BatchStepper:
                     try:
                         self.y[i, : self.n_out] = s.step(t, h, self.u[i, : self.n_in].tolist())
                         self.status[i] = 0
+                    except FMUTerminated as exc:
+                        self.status[i] = exc.status
+                        self.terminated[i] = exc.time
+                        try:
+                            self.y[i, : self.n_out] = s.read()
+                        except FMUError:
+                            pass
                     except FMUError as exc:
                         self.status[i] = exc.status
             self.failures = int((self.status > 1).sum())
@@ -493,4 +730,6 @@ class BatchStepper:
 
     def error(self, i: int) -> FMUError:
         """The error of instance ``i`` (after its status went above Warning), with its FMU's log."""
+        if not np.isnan(self.terminated[i]):
+            return FMUTerminated("fmi2DoStep", float(self.terminated[i]), self.instances[i].log)
         return FMUError("fmi2SetReal/fmi2DoStep/fmi2GetReal", int(self.status[i]), self.instances[i].log)

@@ -8,9 +8,19 @@ Per communication point ``t_k`` (see :mod:`pyco.blocks.base` for the blocks' sid
    block outputs that name plant inputs are written as inputs;
 4. ``fmi2DoStep(t_k, h)``; each block's states advance by one Euler step.
 
+Before initialization is left, the blocks are evaluated once at ``t_0`` and the plant inputs
+they write are set, so a direct-feedthrough plant's first row sees its inputs (as fmpy's
+``simulate_fmu`` applies inputs in initialization mode).
+
+Signals keep the plant variables' types (float, int, bool, str); a block output written to an
+Integer/Boolean/String input is checked against that type each step (a Real value for an Integer
+input is refused, never truncated), parameters and initial states also against their declared
+min/max unless ``RunSettings.allow_out_of_range``.
+
 The run stops early, with a status instead of an exception, when a signal becomes non-finite or a
 plant output leaves ``bound`` (``diverged``), an FMI call fails (``fmu_error``, with the FMU's
-log) or the wall-clock limit passes (``timeout``).  Configuration mistakes (unknown names, a bad
+log), the FMU itself ends the simulation (``terminated``: its data is kept, the reason is in the
+message) or the wall-clock limit passes (``timeout``).  Configuration mistakes (unknown names, a bad
 step, an algebraic loop) raise before anything runs.
 
 The FMU is extracted and instantiated once per :class:`Plant`; each run resets it, so many masters
@@ -19,7 +29,9 @@ The FMU is extracted and instantiated once per :class:`Plant`; each run resets i
 
 from __future__ import annotations
 
+import difflib
 import math
+import numbers
 import time
 from dataclasses import dataclass, field
 from operator import itemgetter
@@ -28,9 +40,10 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 import pandas as pd
 
-from .blocks.base import Block
-from .fmi import FMUError, Instance, UnknownVariableError
+from .blocks.base import Block, BlockContractError
+from .fmi import FMUError, FMUTerminated, Instance, UnknownVariableError
 from .plant import Plant
+from .variables import DTYPE, Variable, VariableValueError
 from .result import Result, Status
 
 __all__ = ["RunSettings", "Master", "WiringError", "AlgebraicLoopError", "SettingsError"]
@@ -61,7 +74,8 @@ class RunSettings:
     start_time:
         Start of the run (s).
     parameters:
-        Plant parameters set before initialization, by role or FMU variable name.
+        Plant parameters set before initialization, by role or FMU variable name; values of the
+        variable's type (float, int, bool, str), checked against its min/max.
     initial_state:
         Initial state by the plant's ``[initial_state]`` roles (e.g. ``{"theta": -0.02}``).
     record:
@@ -73,7 +87,11 @@ class RunSettings:
     wall_clock_limit:
         Seconds after which the run stops as ``timeout`` (``None``: no limit).
     tolerance:
-        Integrator tolerance passed to ``fmi2SetupExperiment`` (``None``: the FMU's default).
+        Integrator tolerance passed to ``fmi2SetupExperiment`` (``None``: the FMU's default); for
+        a Model Exchange plant, pyco's integrator's relative tolerance (``None``: 1e-5).
+    allow_out_of_range:
+        Set parameters and initial states even outside their declared min/max (the type is
+        still checked).
     """
 
     stop_time: float = 15.0
@@ -86,6 +104,7 @@ class RunSettings:
     bound: float = 1e6
     wall_clock_limit: float | None = None
     tolerance: float | None = None
+    allow_out_of_range: bool = False
 
     def n_steps(self) -> int:
         """The number of communication steps; raises :class:`SettingsError` if the grid is off."""
@@ -120,20 +139,41 @@ class _Wiring:
     order: list[int]  # block indices in evaluation order
     block_in: list[list[int]]
     block_out: list[list[int]]
-    plant_inputs: list[tuple[int, int]]  # (slot, value reference)
-    param_writes: list[tuple[int, int]]
-    param_reads: list[tuple[int, int]]
+    plant_inputs: list[tuple[int, Variable]]  # (slot, FMU variable)
+    param_writes: list[tuple[int, Variable]]
+    param_reads: list[tuple[int, Variable]]
     n_out: int
-    output_vrs: list[int]  # value references of the plant outputs, in role order (signal slots 0..n_out-1)
+    outputs: list[Variable]  # the plant outputs, in role order (signal slots 0..n_out-1)
+    kinds: list[str]  # value kind of every signal slot (block outputs: "float" unless they feed a typed input)
+
+    @property
+    def output_vrs(self) -> list[int]:
+        return [v.value_reference for v in self.outputs]
+
+    @property
+    def float_outputs(self) -> list[int]:
+        """Indices of the plant outputs that are floats (the ones the bound applies to)."""
+        return [i for i, v in enumerate(self.outputs) if v.kind == "float"]
 
 
-def wire(plant: Plant, blocks: Sequence[Block]) -> _Wiring:
-    """Signals, evaluation order and FMU value references of plant + blocks (checked)."""
+def wire(plant: Plant, blocks: Sequence[Block], recorded: Sequence[str] = ()) -> _Wiring:
+    """Signals, evaluation order and FMU variables of plant + blocks (checked).
+
+    A block output must go somewhere: to a plant input, a tunable plant parameter, another
+    block, or be declared a recorded-only signal (in ``recorded``, or in the block's own
+    ``recorded`` attribute). A block none of whose outputs goes anywhere is refused, and so is an
+    output that goes nowhere while its name is close to an unwritten plant input or parameter (a
+    typo), both with the plant's inputs listed; a controller's diagnostic signals beside an output
+    the plant reads stay allowed.
+    """
     roles = plant.roles
     signals = list(roles.outputs) + list(roles.parameters)
     slot = {name: i for i, name in enumerate(signals)}
     producer: dict[str, int] = {}
     for b, blk in enumerate(blocks):
+        if isinstance(blk.outputs, str) or isinstance(blk.inputs, str):
+            raise WiringError(f"block {b} ({blk.name}): inputs and outputs must be sequences of names, "
+                              f"not a single string (write outputs = ({blk.outputs!r},))")
         if len(set(blk.outputs)) != len(blk.outputs):
             raise WiringError(f"block {b} ({blk.name}) declares an output twice: {list(blk.outputs)}")
         for out in blk.outputs:
@@ -159,10 +199,15 @@ def wire(plant: Plant, blocks: Sequence[Block]) -> _Wiring:
                 f"block {blk.name} reads {', '.join(map(repr, missing))}, which nothing provides. "
                 f"Signals: {', '.join(signals)}"
             )
+    _check_outputs_used(plant, blocks, recorded)
     order = _sort(blocks, producer)
-    plant_inputs = [(slot[r], plant.variable(r).value_reference) for r in roles.inputs if r in producer]
-    param_writes = [(slot[r], plant.variable(r).value_reference) for r in roles.parameters if r in producer]
-    param_reads = [(slot[r], plant.variable(r).value_reference) for r in roles.parameters if r not in producer]
+    plant_inputs = [(slot[r], plant.variable(r)) for r in roles.inputs if r in producer]
+    param_writes = [(slot[r], plant.variable(r)) for r in roles.parameters if r in producer]
+    param_reads = [(slot[r], plant.variable(r)) for r in roles.parameters if r not in producer]
+    kinds = ["float"] * len(signals)
+    for name, i in slot.items():
+        if name in roles.outputs or name in roles.parameters or name in roles.inputs:
+            kinds[i] = plant.variable(name).kind
     return _Wiring(
         signals=signals,
         order=order,
@@ -172,8 +217,39 @@ def wire(plant: Plant, blocks: Sequence[Block]) -> _Wiring:
         param_writes=param_writes,
         param_reads=param_reads,
         n_out=len(roles.outputs),
-        output_vrs=[plant.variable(r).value_reference for r in roles.outputs],
+        outputs=[plant.variable(r) for r in roles.outputs],
+        kinds=kinds,
     )
+
+
+def _check_outputs_used(plant: Plant, blocks: Sequence[Block], recorded: Sequence[str]) -> None:
+    """Refuse block outputs that go nowhere (see :func:`wire`): a typo must not pass as a signal."""
+    roles = plant.roles
+    read = {i for blk in blocks for i in blk.inputs}
+    tunable = [r for r in roles.parameters if plant.is_tunable(r)]
+    declared = set(recorded) | {n for blk in blocks for n in getattr(blk, "recorded", ())}
+    written = {o for blk in blocks for o in blk.outputs}
+    targets = [r for r in (*roles.inputs, *tunable) if r not in written]
+
+    def used(name: str) -> bool:
+        return name in roles.inputs or name in tunable or name in read or name in declared
+
+    inputs = ", ".join(roles.inputs) or "none"
+    for blk in blocks:
+        unused = [o for o in blk.outputs if not used(o)]
+        if not unused:
+            continue
+        for out in unused:
+            close = difflib.get_close_matches(out, targets, n=1, cutoff=0.8)
+            if close or len(unused) == len(blk.outputs):
+                hint = f" Did you mean {close[0]!r}?" if close else (
+                    " Did you mean " + repr(difflib.get_close_matches(out, [*roles.inputs, *tunable], n=1, cutoff=0.5)[0]) + "?"
+                    if difflib.get_close_matches(out, [*roles.inputs, *tunable], n=1, cutoff=0.5) else "")
+                raise WiringError(
+                    f"block {blk.name} writes {out!r}, which is no plant input, no tunable parameter and read by no "
+                    f"block, so the plant would never see it.{hint} The plant's inputs: {inputs}. "
+                    f"(A signal meant for recording only: list it in the block's `recorded` or Master(recorded=...).)"
+                )
 
 
 def _sort(blocks: Sequence[Block], producer: Mapping[str, int]) -> list[int]:
@@ -203,7 +279,8 @@ def _sort(blocks: Sequence[Block], producer: Mapping[str, int]) -> list[int]:
 
 def diverged_message(plant: Plant, t: float, y: Sequence[float], bound: float) -> str:
     """Which plant outputs left ``bound`` (or became non-finite) at ``t``."""
-    bad = [f"{name} = {v:.6g}" for name, v in zip(plant.roles.outputs, y) if not math.isfinite(v) or abs(v) > bound]
+    bad = [f"{name} = {v:.6g}" for name, var, v in zip(plant.roles.outputs, plant.role_variables("outputs"), y)
+           if var.kind == "float" and (not math.isfinite(v) or abs(v) > bound)]
     return f"plant output left the bound +/-{bound:g} at t = {t:.6g}: {', '.join(bad)}"
 
 
@@ -219,25 +296,91 @@ def record_slots(w: _Wiring, settings: RunSettings) -> list[int]:
     return [slot[s] for s in settings.record]
 
 
-def start_instance(plant: Plant, inst: Instance, settings: RunSettings) -> None:
-    """Reset, set parameters and initial state, initialise."""
-    inst.reset()
-    inst.setup_experiment(start_time=settings.start_time, tolerance=settings.tolerance, stop_time=settings.stop_time)
-    vrs, vals = [], []
+def start_values(plant: Plant, settings: RunSettings) -> tuple[list[Variable], list]:
+    """The parameters and initial states of ``settings`` as FMU variables and checked values.
+
+    Raises :class:`~pyco.variables.VariableValueError` for a value of the wrong type or outside
+    the declared min/max (unless ``settings.allow_out_of_range``).
+    """
+    check = not settings.allow_out_of_range
+    variables, values = [], []
     for name, value in settings.parameters.items():
-        vrs.append(plant.variable(name).value_reference)
-        vals.append(value)
+        v = plant.variable(name)
+        variables.append(v)
+        values.append(v.coerce(value, check_range=check))
     for role, value in settings.initial_state.items():
         if role not in plant.roles.initial_state:
             raise UnknownVariableError(
                 f"no initial-state role {role!r}; the plant has: {', '.join(plant.roles.initial_state) or 'none'}"
             )
-        vrs.append(plant.variable(plant.roles.initial_state[role]).value_reference)
-        vals.append(value)
-    if vrs:
-        inst.set_real(vrs, vals)
-    inst.enter_initialization_mode()
+        v = plant.variable(plant.roles.initial_state[role])
+        variables.append(v)
+        values.append(v.coerce(value, check_range=check))
+    return variables, values
+
+
+def start_instance(plant: Plant, inst: Instance, settings: RunSettings,
+                   in_initialization: Callable[[], None] | None = None) -> None:
+    """Reset, set parameters and initial state, initialise.
+
+    ``in_initialization`` runs in initialization mode, after the start values: the masters write
+    the plant inputs there, so outputs at the start time already see them (direct feedthrough).
+    """
+    begin_instance(plant, inst, settings)
+    if in_initialization is not None:
+        in_initialization()
     inst.exit_initialization_mode()
+
+
+def begin_instance(plant: Plant, inst: Instance, settings: RunSettings) -> None:
+    """Reset, set parameters and initial state, enter initialization mode (the first half of :func:`start_instance`)."""
+    variables, values = start_values(plant, settings)
+    inst.reset()
+    inst.setup_experiment(start_time=settings.start_time, tolerance=settings.tolerance, stop_time=settings.stop_time)
+    if variables:
+        if all(v.kind == "float" for v in variables):
+            inst.set_real([v.value_reference for v in variables], values)
+        else:
+            inst.set_values(variables, values)
+    inst.enter_initialization_mode()
+
+
+def typed_input_error(blocks: Sequence[Block], w: _Wiring, exc: VariableValueError, t: float) -> WiringError:
+    """A block output that does not fit the plant input it is wired to: the error names the block."""
+    for slot, var in (*w.plant_inputs, *w.param_writes):
+        if str(exc).startswith(f"{var.name} ("):
+            for b, blk in enumerate(blocks):
+                if slot in w.block_out[b]:
+                    return WiringError(f"block {blk.name} gives plant variable {var.name} a value it cannot take "
+                                       f"at t = {t:.6g}: {exc}")
+    return WiringError(f"a plant variable gets a value it cannot take at t = {t:.6g}: {exc}")
+
+
+def checked_outputs(block: Block, out) -> list:
+    """A block's outputs checked once: a sequence of the declared length (a bare number is named as such)."""
+    if isinstance(out, (numbers.Number, str, bytes)) or (isinstance(out, np.ndarray) and out.ndim == 0):
+        raise BlockContractError(
+            f"block {block.name}: _outputs returned a bare {type(out).__name__} ({out!r}) instead of a sequence "
+            f"with one value per declared output ({', '.join(block.outputs)}): return [value]")
+    return block._check("outputs", out, block.outputs)
+
+
+def typed_frame(rec: np.ndarray, names: Sequence[str], kinds: Sequence[str]) -> pd.DataFrame:
+    """Recorded rows as a DataFrame whose columns have their variables' types (int64, bool, object for text)."""
+    if rec.dtype != object and all(k == "float" for k in kinds):
+        return pd.DataFrame(rec, columns=names)
+    cols = {}
+    for c, (name, kind) in enumerate(zip(names, kinds)):
+        col = rec[:, c]
+        if kind in ("str", "bytes"):
+            cols[name] = pd.Series(list(col), dtype=object)
+        else:
+            cols[name] = pd.Series(col.astype(DTYPE[kind]) if len(col) else np.empty(0, DTYPE[kind]))
+    return pd.DataFrame(cols, columns=list(names))
+
+
+def _plain(v):
+    return v.item() if isinstance(v, np.generic) else v
 
 
 class Master:
@@ -249,13 +392,16 @@ class Master:
         The plant (or a path to its ``.fmu`` / ``.toml``).
     blocks:
         The blocks; their order does not matter (the master sorts them by their signals).
+    recorded:
+        Block outputs that are signals for recording only (else a block output that reaches
+        neither the plant nor another block is refused as a likely typo).
     """
 
-    def __init__(self, plant: Plant | str, blocks: Sequence[Block] = ()):
+    def __init__(self, plant: Plant | str, blocks: Sequence[Block] = (), recorded: Sequence[str] = ()):
         self._owns_plant = not isinstance(plant, Plant)
         self.plant = plant if isinstance(plant, Plant) else Plant(plant)
         self.blocks = list(blocks)
-        self.wiring = wire(self.plant, self.blocks)
+        self.wiring = wire(self.plant, self.blocks, recorded)
 
     # -- running -------------------------------------------------------------------------------
 
@@ -282,23 +428,19 @@ class Master:
         wall0 = time.perf_counter()
 
         inst = self.plant.instance
-        try:
-            start_instance(self.plant, inst, settings)
-        except FMUError as exc:
-            return self._result(Status.FMU_ERROR, t0, np.empty((0, len(rec_slots))), [], rec_slots, h,
-                                f"initialization failed: {exc}", {}, wall0, tag)
-        stepper = inst.stepper([vr for _, vr in w.plant_inputs], w.output_vrs)
+        stepper = inst.stepper([v for _, v in w.plant_inputs], w.outputs)
         sig: list = [0.0] * len(w.signals)
-        read_vrs = [vr for _, vr in w.param_reads]
+        read_vars = [v for _, v in w.param_reads]
+        read_vrs = [v.value_reference for v in read_vars]
         read_slots = [s for s, _ in w.param_reads]
+        read_float = all(v.kind == "float" for v in read_vars)
 
         def refresh_params() -> None:
             if read_vrs:
-                for s, v in zip(read_slots, inst.get_real(read_vrs)):
+                values = inst.get_real(read_vrs) if read_float else inst.get_values(read_vars)
+                for s, v in zip(read_slots, values):
                     sig[s] = v
 
-        refresh_params()
-        last_param = [math.nan] * len(w.param_writes)
         plan = []
         states: dict[int, list[float]] = {}
         for b in w.order:
@@ -312,22 +454,53 @@ class Master:
             plan.append((b, blk._outputs, blk._derivatives if blk.states else None, _getter(w.block_in[b]),
                          w.block_out[b], xb, constrain))
         in_get = _getter([s for s, _ in w.plant_inputs])
+        n_out = w.n_out
+        all_float = len(w.float_outputs) == n_out
+        float_get = _getter(w.float_outputs)
+
+        def inputs_at_start() -> None:
+            # in initialization mode: the blocks once at t0, their plant inputs written, so the
+            # first row of a direct-feedthrough plant sees them (states are not advanced)
+            if not w.plant_inputs:
+                return
+            sig[0:n_out] = stepper.read()
+            refresh_params()
+            for b, outputs, _, get_in, out_slots, xb, _ in plan:
+                out = checked_outputs(blocks[b], outputs(t0, xb, get_in(sig)))
+                for j, v in zip(out_slots, out):
+                    sig[j] = v
+            u0 = in_get(sig)
+            if all(isinstance(v, (int, float)) and math.isfinite(v) for v in u0 if not isinstance(v, (str, bytes))):
+                stepper.write(u0)
+
+        try:
+            start_instance(self.plant, inst, settings, inputs_at_start)
+        except FMUError as exc:
+            return self._result(Status.FMU_ERROR, t0, np.empty((0, len(rec_slots))), [], rec_slots, h,
+                                f"initialization failed: {exc}", {}, wall0, tag)
+        except VariableValueError as exc:
+            raise typed_input_error(blocks, w, exc, t0) from None
+
+        refresh_params()
+        last_param = [math.nan] * len(w.param_writes)
         rec_get = _getter(rec_slots)
         n_rec = n // dec + (1 if n % dec else 0) + 1
-        rec = np.empty((n_rec, len(rec_slots)))
+        text = any(w.kinds[i] in ("str", "bytes") for i in rec_slots)
+        rec = np.empty((n_rec, len(rec_slots)), dtype=object if text else float)
         times = np.empty(n_rec)
         r = 0
-        n_out = w.n_out
         status, message, t = Status.OK, "", t0
         first = True
+        ended: FMUTerminated | None = None  # the FMU ended the run: one last row at its time
 
         try:
             y = stepper.read()
             for k in range(n + 1):
-                t = t0 + k * h
+                t = t0 + k * h if ended is None else ended.time
                 sig[0:n_out] = y
-                s = sum(y)
-                if s - s != 0 or (n_out and (max(y) > bound or min(y) < -bound)):
+                yf = y if all_float else float_get(sig)
+                s = sum(yf)
+                if s - s != 0 or (yf and (max(yf) > bound or min(yf) < -bound)):
                     status = Status.DIVERGED
                     message = diverged_message(self.plant, t, y, bound)
                     break
@@ -335,10 +508,10 @@ class Master:
                     u = get_in(sig)
                     out = outputs(t, xb, u)
                     if first:
-                        blocks[b]._check("outputs", out, blocks[b].outputs)
+                        out = checked_outputs(blocks[b], out)
                     for j, v in zip(out_slots, out):
                         sig[j] = v
-                    if derivatives is not None:
+                    if derivatives is not None and ended is None:
                         dx = derivatives(t, xb, u)
                         for i, d in enumerate(dx):
                             xb[i] += h * d
@@ -352,29 +525,45 @@ class Master:
                 if status is not Status.OK:
                     break
                 first = False
-                if k % dec == 0 or k == n:
+                if k % dec == 0 or k == n or ended is not None:
                     times[r] = t
                     rec[r] = rec_get(sig)
                     r += 1
+                if ended is not None:
+                    status, message = Status.TERMINATED, str(ended)
+                    break
                 if k == n:
                     break
                 if w.param_writes:
                     changed = False
-                    for i, (slot_, vr) in enumerate(w.param_writes):
+                    for i, (slot_, var) in enumerate(w.param_writes):
                         v = sig[slot_]
                         if v != last_param[i]:
-                            inst.set_real([vr], [v])
+                            if var.kind == "float":
+                                inst.set_real([var.value_reference], [v])
+                            else:
+                                inst.set_values([var], [var.coerce(_plain(v), check_range=False)])
                             last_param[i] = v
                             changed = True
                     if changed:
                         refresh_params()
                 u_plant = in_get(sig)
-                s = sum(u_plant)
+                try:
+                    s = sum(u_plant)
+                except TypeError:  # typed inputs (str, bytes): checked by the stepper
+                    s = 0.0
                 if s - s != 0:
                     status = Status.DIVERGED
                     message = self._nonfinite_input_message(t, sig)
                     break
-                y = stepper.step(t, h, u_plant)
+                try:
+                    y = stepper.step(t, h, u_plant)
+                except FMUTerminated as exc:
+                    ended = exc
+                    y = stepper.read()
+                    if not ended.time > t:  # ended before reaching a new point: nothing new to record
+                        status, message = Status.TERMINATED, str(ended)
+                        break
                 if limit is not None and (k & 1023) == 0 and time.perf_counter() - wall0 > limit:
                     status = Status.TIMEOUT
                     message = f"wall-clock limit of {limit} s reached at t = {t + h:.6g}"
@@ -382,11 +571,13 @@ class Master:
                     break
         except FMUError as exc:
             status, message = Status.FMU_ERROR, f"at t = {t:.6g}: {exc}"
+        except VariableValueError as exc:
+            raise typed_input_error(blocks, w, exc, t) from None
         return self._result(status, t, rec[:r], times[:r], rec_slots, h, message, states, wall0, tag)
 
     def _result(self, status, t, rec, times, rec_slots, h, message, states, wall0, tag) -> Result:
         names = [self.wiring.signals[i] for i in rec_slots]
-        data = pd.DataFrame(rec, columns=names)
+        data = typed_frame(rec, names, [self.wiring.kinds[i] for i in rec_slots])
         data.insert(0, "time", np.asarray(times, dtype=float))
         return Result(status=status, stop_time=float(t), data=data, message=message, step=h,
                       block_states={b: list(x) for b, x in states.items()}, wall_time=time.perf_counter() - wall0,

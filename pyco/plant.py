@@ -77,7 +77,7 @@ class PlantRoles:
     @classmethod
     def default_for(cls, fmu: FMU) -> "PlantRoles":
         """Every input, output and parameter of ``fmu`` under its own name."""
-        vs = [v for v in fmu.variables.values() if v.type == "Real"]
+        vs = [v for v in fmu.variables.values() if v.kind in ("float", "int", "bool", "str", "bytes")]
         return cls(
             inputs={v.name: v.name for v in vs if v.causality == "input"},
             outputs={v.name: v.name for v in vs if v.causality == "output"},
@@ -104,10 +104,12 @@ class Plant:
     fmu_names:
         Ignore any role file: every input, output and parameter under the FMU's own name (what
         the open-loop CLI uses for an arbitrary FMU).
+    interface:
+        ``"cs"``, ``"me"`` or ``None`` (Co-Simulation when the FMU has it), see :class:`pyco.fmi.FMU`.
     """
 
     def __init__(self, path: str | Path, roles: PlantRoles | None = None, compile_sources: bool = False,
-                 fmu_names: bool = False):
+                 fmu_names: bool = False, interface: str | None = None):
         path = Path(path)
         toml_path: Path | None = None
         if fmu_names:
@@ -122,7 +124,7 @@ class Plant:
             if roles is None and path.with_suffix(".toml").exists():
                 toml_path = path.with_suffix(".toml")
                 roles, _ = PlantRoles.from_toml(toml_path)
-        self.fmu = FMU(fmu_path, compile_sources=compile_sources)
+        self.fmu = FMU(fmu_path, compile_sources=compile_sources, interface=interface)
         self.roles = roles if roles is not None else PlantRoles.default_for(self.fmu)
         self.role_file = toml_path
         self._instance: Instance | None = None
@@ -156,12 +158,12 @@ class Plant:
             except UnknownVariableError as exc:
                 raise UnknownVariableError(f"[{section}]{where}: {exc}") from None
             for v in found:
-                if v.type != "Real":
-                    raise PlantConfigError(f"[{section}]{where}: {v.name} is {v.type}; roles must be Real variables")
+                if v.kind not in ("float", "int", "bool", "str", "bytes"):
+                    raise PlantConfigError(f"[{section}]{where}: {v.name} is {v.type}, which pyco cannot exchange")
 
     def instances(self, n: int) -> list[Instance]:
         """``n`` instances of the FMU for a lockstep batch: the plant's own first, more created as needed."""
-        if n > 1 and self.fmu.model_description.coSimulation.canBeInstantiatedOnlyOncePerProcess:
+        if n > 1 and self.fmu.can_be_instantiated_only_once:
             raise FMUFormatError(f"{self.fmu.path.name} can be instantiated only once per process: no batches")
         while len(self._extra) < n - 1:
             self._extra.append(self.fmu.instantiate(f"{self.name}#{len(self._extra) + 1}"))
@@ -178,6 +180,10 @@ class Plant:
         except UnknownVariableError as exc:
             roles = self.roles.signals() + list(self.roles.initial_state.values())
             raise UnknownVariableError(f"{exc}. Roles: {', '.join(roles)}") from None
+
+    def role_variables(self, section: str) -> list[Variable]:
+        """The FMU variables behind one section's roles (``inputs``, ``outputs``, ...), in role order."""
+        return [self.fmu.variables[name] for name in getattr(self.roles, section).values()]
 
     def is_tunable(self, role: str) -> bool:
         v = self.variable(role)

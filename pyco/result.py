@@ -19,6 +19,7 @@ class Status(str, Enum):
     DIVERGED = "diverged"  # a signal became non-finite or left the configured bound
     FMU_ERROR = "fmu_error"  # an FMI call failed (or the worker running it died)
     TIMEOUT = "timeout"  # the wall-clock limit was reached
+    TERMINATED = "terminated"  # the FMU ended the simulation itself (fmi2Discard + fmi2Terminated, terminateSimulation)
 
     def __str__(self) -> str:
         return self.value
@@ -62,7 +63,13 @@ class Result:
 
     @property
     def ok(self) -> bool:
+        """Reached the stop time (a run the FMU ended itself is not ``ok``, but see :attr:`completed`)."""
         return self.status is Status.OK
+
+    @property
+    def completed(self) -> bool:
+        """Ran as the FMU allows: reached the stop time, or the FMU ended the simulation itself."""
+        return self.status in (Status.OK, Status.TERMINATED)
 
     def __repr__(self) -> str:
         extra = f", message={self.message!r}" if self.message else ""

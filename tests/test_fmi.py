@@ -48,14 +48,16 @@ def test_zip_without_model_description(dfjm_fmu, tmp_path):
         FMU(bad)
 
 
-def test_model_exchange_only(dfjm_fmu, tmp_path):
+def test_model_exchange_only_opens_as_me_and_refuses_cs_clearly(dfjm_fmu, tmp_path):
     me = _rewrite(dfjm_fmu, tmp_path / "me.fmu",
                   edit_xml=lambda x: re.sub(r"<CoSimulation.*?</CoSimulation>", "", x, flags=re.S))
-    with pytest.raises(FMUFormatError, match="Model Exchange FMU only; pyco needs Co-Simulation"):
-        FMU(me)
+    with FMU(me) as fmu:
+        assert fmu.interface == "me"
+    with pytest.raises(FMUFormatError, match="no Co-Simulation interface.*--interface me"):
+        FMU(me, interface="cs")
 
 
-@pytest.mark.parametrize("version, words", [("1.0", "FMI 1.0"), ("3.0", "FMI 3.0 is not supported")])
+@pytest.mark.parametrize("version, words", [("1.0", "FMI 1.0"), ("3.0", "cannot read modelDescription.xml")])
 def test_other_fmi_versions(dfjm_fmu, tmp_path, version, words):
     other = _rewrite(dfjm_fmu, tmp_path / "v.fmu", edit_xml=lambda x: x.replace('fmiVersion="2.0"', f'fmiVersion="{version}"'))
     with pytest.raises(FMUFormatError, match=words):

@@ -95,6 +95,7 @@ def test_plant_parameters_reach_blocks_and_follow_the_schedule(plant):
     class Reader(Block):
         inputs = ("m", "N3")
         outputs = ("seen_m",)
+        recorded = ("seen_m",)  # a signal for recording only, declared so
 
         def _outputs(self, t, x, u):
             return (u[0],)

@@ -1,0 +1,308 @@
+"""Model Exchange FMUs stepped like co-simulation ones: pyco integrates them between communication points.
+
+An ME FMU gives its state derivatives and event indicators; the importer integrates. An
+:class:`MEInstance` has the API of :class:`pyco.fmi.Instance` and does, in ``do_step(t, h)``,
+what fmpy's own ``simulate_fmu`` does between two output points (the same loop, the same solver,
+so both give the same trajectories):
+
+* integrate with SUNDIALS CVode (BDF, fmpy's ``CVodeSolver``, relative tolerance the run's
+  ``tolerance`` or 1e-5, at most (stop - start) / 50 per internal step) up to ``t + h``;
+* stop at **state events** (a root of an event indicator, found by CVode), **time events** (the
+  FMU's ``nextEventTime``) and **step events** (``completedIntegratorStep``), and handle each in
+  event mode: ``newDiscreteStates`` / ``updateDiscreteStates`` until no new discrete states are
+  needed (a bouncing ball's velocity is re-initialised there), then restart the solver;
+* an input written between steps is an event at that communication point (piecewise-constant
+  inputs: discrete ones may switch the model, continuous ones make a corner the solver must not
+  smooth over).
+
+``terminateSimulation`` from the FMU raises :class:`pyco.fmi.FMUTerminated` at the time reached.
+
+For linearization (:meth:`MEInstance.derivatives`, :meth:`MEInstance.states`) the instance also
+exposes the continuous states and their derivatives at the current point.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from typing import Sequence
+
+import numpy as np
+
+from .fmi import FMU, FMUError, FMUTerminated, TypedStepper, _STATUS, fmi2_get_values, fmi2_set_values
+from .variables import Variable
+
+__all__ = ["MEInstance"]
+
+
+class _HeldInputs:
+    """CVode's input hook: inputs are held between communication points, so nothing to apply."""
+
+    def apply(self, *args, **kwargs) -> None:
+        return None
+
+    def nextEvent(self, time: float) -> float:
+        return math.inf
+
+
+def _close(a: float, b: float) -> bool:
+    # fmpy's own isclose for event and output times, so both meet the same points
+    return abs(a - b) <= 1e-9 * max(abs(a), abs(b), 1.0) or a == b
+
+
+class MEInstance:
+    """One instantiated Model Exchange FMU (FMI 2.0 or 3.0), stepped by integration.
+
+    Parameters
+    ----------
+    fmu:
+        The opened :class:`pyco.fmi.FMU` (with ``interface="me"``).
+    name:
+        The instance name.
+    """
+
+    def __init__(self, fmu: FMU, name: str = "pyco"):
+        self.fmu = fmu
+        self.log: deque[str] = deque(maxlen=200)
+        md = fmu.model_description
+        self._v3 = fmu.fmi_version == 3
+        self.nx = int(md.numberOfContinuousStates or 0)
+        self.nz = int(md.numberOfEventIndicators or 0)
+        self._needs_completed = bool(md.modelExchange.needsCompletedIntegratorStep)
+        kwargs = dict(guid=fmu.guid, unzipDirectory=str(fmu.unzip_dir), modelIdentifier=fmu.model_identifier,
+                      instanceName=name)
+        try:
+            if self._v3:
+                from fmpy.fmi3 import FMU3Model
+
+                self._model = FMU3Model(**kwargs)
+                self._model.instantiate(logMessage=self._on_log3)
+            else:
+                from fmpy.fmi2 import FMU2Model, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+
+                self._model = FMU2Model(**kwargs)
+                self._callbacks = fmi2CallbackFunctions()
+                self._callbacks.logger = fmi2CallbackLoggerTYPE(self._on_log2)
+                self._model.instantiate(callbacks=self._callbacks)
+        except Exception as exc:
+            raise FMUError("fmi2Instantiate" if not self._v3 else "fmi3InstantiateModelExchange", 3, self.log) from exc
+        self._experiment: tuple[float, float | None, float | None] = (0.0, None, None)
+        self._solver = None
+        self.time = 0.0
+        self._next_event: float | None = None
+        self._inputs_changed = False
+
+    # -- logging and calls -----------------------------------------------------------------------
+
+    def _on_log2(self, env, instance, status, category, message):
+        self._log(status, category, message)
+
+    def _on_log3(self, env, status, category, message):
+        self._log(status, category, message)
+
+    def _log(self, status, category, message):
+        text = message.decode(errors="replace") if isinstance(message, bytes) else str(message)
+        cat = category.decode(errors="replace") if isinstance(category, bytes) else str(category)
+        self.log.append(f"[{_STATUS.get(status, status)}] {cat}: {text}")
+
+    def _call(self, name: str, fn, *args):
+        try:
+            return fn(*args)
+        except Exception as exc:  # fmpy raises on non-OK status
+            raise FMUError(name, getattr(exc, "status", 3), self.log) from exc
+
+    def _fn(self, name: str) -> str:
+        return ("fmi3" if self._v3 else "fmi2") + name
+
+    # -- the life cycle --------------------------------------------------------------------------
+
+    def setup_experiment(self, start_time: float = 0.0, tolerance: float | None = None,
+                         stop_time: float | None = None) -> None:
+        self._experiment = (float(start_time), tolerance, stop_time)
+        if not self._v3:
+            # as fmpy's simulateME: the tolerance goes to the solver, not to the FMU
+            self._call("fmi2SetupExperiment", self._model.setupExperiment, None, float(start_time), stop_time)
+
+    def enter_initialization_mode(self) -> None:
+        start, _, stop = self._experiment
+        if self._v3:
+            self._call("fmi3EnterInitializationMode", self._model.enterInitializationMode, None, start, stop)
+        else:
+            self._call("fmi2EnterInitializationMode", self._model.enterInitializationMode)
+
+    def exit_initialization_mode(self) -> None:
+        self._call(self._fn("ExitInitializationMode"), self._model.exitInitializationMode)
+        self.time = self._experiment[0]
+        self._event_iteration(self.time, entering=False)
+        self._call(self._fn("EnterContinuousTimeMode"), self._model.enterContinuousTimeMode)
+        self._make_solver()
+        self._inputs_changed = False
+
+    def _make_solver(self) -> None:
+        from fmpy.sundials import CVodeSolver
+
+        start, tol, stop = self._experiment
+        span = (stop - start) if stop is not None and stop > start else 1.0
+        m = self._model
+        self._solver = None  # free the old one first (it holds the FMU's callbacks)
+        self._solver = CVodeSolver(
+            nx=self.nx, nz=self.nz, get_x=m.getContinuousStates, set_x=m.setContinuousStates,
+            get_dx=m.getContinuousStateDerivatives if self._v3 else m.getDerivatives, get_z=m.getEventIndicators,
+            input=_HeldInputs(), get_nominals=m.getNominalsOfContinuousStates, set_time=m.setTime,
+            startTime=self.time, maxStep=span / 50.0, relativeTolerance=1e-5 if tol is None else float(tol))
+
+    def _event_iteration(self, t: float, entering: bool = True) -> None:
+        """Event mode at ``t``: update discrete states until settled; ``FMUTerminated`` if the FMU ends the run."""
+        if entering:
+            self._call(self._fn("EnterEventMode"), self._model.enterEventMode)
+        update = self._model.updateDiscreteStates if self._v3 else self._model.newDiscreteStates
+        needed, terminate = True, False
+        next_defined, next_time = False, 0.0
+        while needed and not terminate:
+            needed, terminate, _, _, next_defined, next_time = self._call(self._fn("NewDiscreteStates"), update)
+        if terminate:
+            raise FMUTerminated(f"{self._fn('NewDiscreteStates')} returned terminateSimulation", t, self.log)
+        self._next_event = float(next_time) if next_defined else None
+
+    def reset(self) -> None:
+        self.log.clear()
+        self._solver = None
+        self._call(self._fn("Reset"), self._model.reset)
+
+    # -- values ----------------------------------------------------------------------------------
+
+    def set_real(self, vrs: Sequence[int], values: Sequence[float]) -> None:
+        if self._v3:
+            self._call("fmi3SetFloat64", self._model.setFloat64, list(vrs), [float(v) for v in values])
+        else:
+            self._call("fmi2SetReal", self._model.setReal, list(vrs), [float(v) for v in values])
+        self._inputs_changed = self._solver is not None
+
+    def get_real(self, vrs: Sequence[int]) -> list[float]:
+        if self._v3:
+            return self._call("fmi3GetFloat64", self._model.getFloat64, list(vrs))
+        return self._call("fmi2GetReal", self._model.getReal, list(vrs))
+
+    def set_values(self, variables: Sequence[Variable], values: Sequence) -> None:
+        if self._v3:
+            from .fmi3 import fmi3_set_values
+
+            fmi3_set_values(self, self._model, variables, values)
+        else:
+            fmi2_set_values(self, self._model, variables, values)
+        self._inputs_changed = self._solver is not None
+
+    def get_values(self, variables: Sequence[Variable]) -> list:
+        if self._v3:
+            from .fmi3 import fmi3_get_values
+
+            return fmi3_get_values(self, self._model, variables)
+        return fmi2_get_values(self, self._model, variables)
+
+    # -- stepping --------------------------------------------------------------------------------
+
+    def do_step(self, t: float, h: float) -> None:
+        """Integrate from ``t`` to ``t + h``, handling every event on the way."""
+        if self._solver is None:
+            raise FMUError(self._fn("DoStep (Model Exchange)"), 3, ["the instance is not initialized"])
+        target = t + h
+        time = self.time
+        if self._inputs_changed:
+            # new inputs at this communication point: an input event, as fmpy handles one
+            self._event_iteration(time)
+            self._call(self._fn("EnterContinuousTimeMode"), self._model.enterContinuousTimeMode)
+            self._solver.reset(time)
+            self._inputs_changed = False
+        m = self._model
+        while time < target and not _close(time, target):
+            t_next = target
+            time_event = False
+            if self._next_event is not None and t_next > self._next_event and not _close(t_next, self._next_event):
+                t_next = self._next_event
+            if self._next_event is not None and _close(t_next, self._next_event):
+                time_event = True
+            try:
+                state_event, _, time = self._solver.step(time, t_next)
+            except RuntimeError as exc:  # CVode failed (stiffness, a non-finite derivative, ...)
+                self.time = time
+                raise FMUError(f"CVode at t = {time:.6g}", 3, [*self.log, str(exc)]) from exc
+            self._call(self._fn("SetTime"), m.setTime, time)
+            step_event = False
+            if self._needs_completed:
+                step_event, terminate = self._call(self._fn("CompletedIntegratorStep"), m.completedIntegratorStep)
+                if terminate:
+                    self.time = time
+                    raise FMUTerminated(f"{self._fn('CompletedIntegratorStep')} returned terminateSimulation",
+                                        time, self.log)
+            if time_event or state_event or step_event:
+                self.time = time
+                self._event_iteration(time)
+                self._call(self._fn("EnterContinuousTimeMode"), m.enterContinuousTimeMode)
+                self._solver.reset(time)
+        self.time = target
+
+    def terminated_at(self) -> float | None:
+        return None
+
+    def stepper(self, inputs: Sequence[Variable], outputs: Sequence[Variable]) -> TypedStepper:
+        return TypedStepper(self, inputs, outputs)
+
+    # -- what a linearization needs ----------------------------------------------------------------
+
+    def states(self) -> np.ndarray:
+        """The continuous states at the current point."""
+        x = np.zeros(self.nx)
+        if self.nx:
+            self._call(self._fn("GetContinuousStates"), self._model.getContinuousStates,
+                       x.ctypes.data_as(_double_p()), self.nx)
+        return x
+
+    def set_states(self, x: Sequence[float]) -> None:
+        """Overwrite the continuous states (then :meth:`derivatives` gives f(x, u))."""
+        arr = np.ascontiguousarray(x, dtype=float)
+        self._call(self._fn("SetContinuousStates"), self._model.setContinuousStates,
+                   arr.ctypes.data_as(_double_p()), self.nx)
+
+    def derivatives(self) -> np.ndarray:
+        """dx/dt at the current point (states, inputs and time as set)."""
+        dx = np.zeros(self.nx)
+        if self.nx:
+            get = self._model.getContinuousStateDerivatives if self._v3 else self._model.getDerivatives
+            self._call(self._fn("GetDerivatives"), get, dx.ctypes.data_as(_double_p()), self.nx)
+        return dx
+
+    def state_names(self) -> list[str]:
+        """Names of the continuous states, in the FMU's order."""
+        md = self.fmu.model_description
+        return [d.variable.name for d in md.derivatives] if not self._v3 else \
+            [d.variable.derivative.name if d.variable.derivative else d.variable.name for d in md.derivatives]
+
+    def get_state(self):
+        return (self._call(self._fn("GetFMUstate"), self._model.getFMUstate if not self._v3 else self._model.getFMUState),
+                self.time)
+
+    def set_state(self, state) -> None:
+        s, time = state
+        self._call(self._fn("SetFMUstate"), self._model.setFMUstate if not self._v3 else self._model.setFMUState, s)
+        self.time = time
+        if self._solver is not None:
+            self._solver.reset(time)
+
+    def free_state(self, state) -> None:
+        self._call(self._fn("FreeFMUstate"), self._model.freeFMUstate if not self._v3 else self._model.freeFMUState,
+                   state[0])
+
+    def terminate(self) -> None:
+        self._call(self._fn("Terminate"), self._model.terminate)
+
+    def free(self) -> None:
+        if self._model is not None:
+            self._solver = None
+            self._model.freeInstance()
+            self._model = None
+
+
+def _double_p():
+    import ctypes
+
+    return ctypes.POINTER(ctypes.c_double)
