@@ -240,6 +240,8 @@ class BatchMaster:
                 if limit is not None and (k & 1023) == 0 and time.perf_counter() - wall0 > limit:
                     stop(alive.copy(), Status.TIMEOUT, t + h, f"wall-clock limit of {limit} s reached at t = {t + h:.6g}", r)
                     break
+        if any(st in (Status.TERMINATED, Status.FMU_ERROR) for st in status):
+            self.plant.discard_instances()  # a reset may not revive them: the next batch starts from new ones
         end_t = t0 + n_steps * h
         wall = time.perf_counter() - wall0
         names = [w.signals[i] for i in rec_slots]

@@ -178,6 +178,15 @@ class FMU:
             md = fmpy.read_model_description(str(self.path), validate=False)
         except Exception as exc:  # fmpy raises plain Exceptions for malformed XML
             raise FMUFormatError(f"{self.path}: cannot read modelDescription.xml: {exc}") from exc
+        self.variables: dict[str, Variable] = {v.name: variable_from_fmpy(v) for v in md.modelVariables}
+        unsupported = [f"{v.name} ({'array' if v.dimensions else v.type if v.kind == 'clock' else 'clocked'})"
+                       for v in self.variables.values() if v.dimensions or v.kind == "clock" or v.clocked]
+        if unsupported:
+            raise FMUFormatError(
+                f"{self.path} uses what pyco does not support yet: array and clock variables "
+                f"({', '.join(unsupported[:8])}{', ...' if len(unsupported) > 8 else ''}); pyco runs scalar "
+                "Float/Int/UInt/Boolean/String/Enumeration/Binary variables without clocks"
+            )
         self.fmi_version: int = 3 if version.startswith("3.") else 2
         has = {"cs": md.coSimulation is not None, "me": md.modelExchange is not None}
         if interface is None:
@@ -218,15 +227,6 @@ class FMU:
                     f"{self.path} has no binary for {fmpy.platform} and no sources to build one "
                     f"(it has: {', '.join(platforms) or 'none'})"
                 )
-        self.variables: dict[str, Variable] = {v.name: variable_from_fmpy(v) for v in md.modelVariables}
-        unsupported = [f"{v.name} ({'array' if v.dimensions else v.type if v.kind == 'clock' else 'clocked'})"
-                       for v in self.variables.values() if v.dimensions or v.kind == "clock" or v.clocked]
-        if unsupported:
-            raise FMUFormatError(
-                f"{self.path} uses what pyco does not support yet: array and clock variables "
-                f"({', '.join(unsupported[:8])}{', ...' if len(unsupported) > 8 else ''}); pyco runs scalar "
-                "Float/Int/UInt/Boolean/String/Enumeration/Binary variables without clocks"
-            )
         if not self.path.is_dir() and self._tmp is None:
             self._extract()
 
@@ -339,9 +339,10 @@ class Instance:
     def _call(self, name: str, fn, *args):
         try:
             return fn(*args)
-        except Exception as exc:  # fmpy raises on non-OK status
-            status = getattr(exc, "status", 3)
-            raise FMUError(name, status, self.log) from exc
+        except Exception as exc:  # fmpy raises FMICallException (with a status) on a failing call
+            if not hasattr(exc, "status"):
+                raise  # a bug on this side of the call, not the FMU's: never report it as an FMI error
+            raise FMUError(name, exc.status, self.log) from exc
 
     def setup_experiment(self, start_time: float = 0.0, tolerance: float | None = None,
                          stop_time: float | None = None) -> None:
@@ -429,7 +430,7 @@ def fmi2_set_values(owner, fmu2, variables: Sequence[Variable], values: Sequence
         call, method = _FMI2_SET[kind]
         vals = [values[i] for i in idx]
         if kind == "str":
-            vals = [v.encode() for v in vals]
+            vals = [str(v) for v in vals]  # fmpy encodes them
         elif kind == "float":
             vals = [float(v) for v in vals]
         elif kind == "int":

@@ -345,7 +345,7 @@ def begin_instance(plant: Plant, inst: Instance, settings: RunSettings) -> None:
     inst.enter_initialization_mode()
 
 
-def typed_input_error(blocks: Sequence[Block], w: _Wiring, exc: VariableValueError, t: float) -> WiringError:
+def typed_input_error(blocks: Sequence[Block], w: _Wiring, exc: VariableValueError, t: float) -> ValueError:
     """A block output that does not fit the plant input it is wired to: the error names the block."""
     for slot, var in (*w.plant_inputs, *w.param_writes):
         if str(exc).startswith(f"{var.name} ("):
@@ -353,7 +353,7 @@ def typed_input_error(blocks: Sequence[Block], w: _Wiring, exc: VariableValueErr
                 if slot in w.block_out[b]:
                     return WiringError(f"block {blk.name} gives plant variable {var.name} a value it cannot take "
                                        f"at t = {t:.6g}: {exc}")
-    return WiringError(f"a plant variable gets a value it cannot take at t = {t:.6g}: {exc}")
+    return exc  # a start value (parameter, initial state): its own message says it all
 
 
 def checked_outputs(block: Block, out) -> list:
@@ -476,6 +476,7 @@ class Master:
         try:
             start_instance(self.plant, inst, settings, inputs_at_start)
         except FMUError as exc:
+            self.plant.discard_instances()
             return self._result(Status.FMU_ERROR, t0, np.empty((0, len(rec_slots))), [], rec_slots, h,
                                 f"initialization failed: {exc}", {}, wall0, tag)
         except VariableValueError as exc:
@@ -573,6 +574,8 @@ class Master:
             status, message = Status.FMU_ERROR, f"at t = {t:.6g}: {exc}"
         except VariableValueError as exc:
             raise typed_input_error(blocks, w, exc, t) from None
+        if status in (Status.TERMINATED, Status.FMU_ERROR):
+            self.plant.discard_instances()  # a reset may not revive it: the next run starts from a new instance
         return self._result(status, t, rec[:r], times[:r], rec_slots, h, message, states, wall0, tag)
 
     def _result(self, status, t, rec, times, rec_slots, h, message, states, wall0, tag) -> Result:

@@ -108,8 +108,10 @@ class MEInstance:
     def _call(self, name: str, fn, *args):
         try:
             return fn(*args)
-        except Exception as exc:  # fmpy raises on non-OK status
-            raise FMUError(name, getattr(exc, "status", 3), self.log) from exc
+        except Exception as exc:  # fmpy raises FMICallException (with a status) on a failing call
+            if not hasattr(exc, "status"):
+                raise  # a bug on this side of the call, not the FMU's: never report it as an FMI error
+            raise FMUError(name, exc.status, self.log) from exc
 
     def _fn(self, name: str) -> str:
         return ("fmi3" if self._v3 else "fmi2") + name

@@ -169,6 +169,21 @@ class Plant:
             self._extra.append(self.fmu.instantiate(f"{self.name}#{len(self._extra) + 1}"))
         return [self.instance, *self._extra[: n - 1]]
 
+    def discard_instances(self) -> None:
+        """Free every instance; the next run instantiates afresh.
+
+        The masters call this after a run the FMU ended or failed: ``fmi2Reset`` is not always
+        enough to bring such an FMU back (the Reference FMUs keep their terminate flag across it).
+        """
+        for inst in [*self._extra, *([self._instance] if self._instance is not None else [])]:
+            try:
+                inst.terminate()
+            except Exception:  # an instance in error state may refuse; it is freed anyway
+                pass
+            inst.free()
+        self._extra = []
+        self._instance = None
+
     def variable(self, role_or_name: str) -> Variable:
         """The FMU variable behind a role name (or an FMU variable name itself)."""
         for section in _SECTIONS:

@@ -19,3 +19,31 @@ def dfjm_fmu() -> Path:
 @pytest.fixture(scope="session")
 def pendulum_fmu() -> Path:
     return FMUS / "Pendulum.fmu"
+
+
+@pytest.fixture(scope="session")
+def reference_fmus(tmp_path_factory):
+    """Build the Modelica Reference FMUs from tests/fmus/reference/ (gcc, ~8 s, once per session).
+
+    Returns a function ``(model, fmi_version=2, interfaces=("me", "cs")) -> Path``; the
+    ME-only and CS-only variants strip the other interface from the model description.
+    """
+    import shutil
+    import sys
+
+    if shutil.which("gcc") is None:
+        pytest.skip("building the Reference FMUs needs gcc")
+    sys.path.insert(0, str(ROOT / "tests" / "fmus"))
+    from build_reference import build
+
+    out = tmp_path_factory.mktemp("reference-fmus")
+    cache: dict = {}
+
+    def get(model: str, fmi_version: int = 2, interfaces: tuple[str, ...] = ("me", "cs")) -> Path:
+        key = (model, fmi_version, tuple(interfaces))
+        if key not in cache:
+            suffix = "" if set(interfaces) == {"me", "cs"} else "_" + "_".join(interfaces)
+            cache[key] = build(model, fmi_version, out / f"{fmi_version}.0", tuple(interfaces), suffix=suffix)
+        return cache[key]
+
+    return get

@@ -44,7 +44,10 @@ def _strip_interface(xml: str, keep: tuple[str, ...], fmi_version: int) -> str:
     tags = {"me": "ModelExchange", "cs": "CoSimulation"}
     for key, tag in tags.items():
         if key not in keep:
-            xml = re.sub(rf"\s*<{tag}\b.*?(</{tag}>|/>)", "", xml, count=1, flags=re.S)
+            if f"</{tag}>" in xml:
+                xml = re.sub(rf"\s*<{tag}\b.*?</{tag}>", "", xml, count=1, flags=re.S)
+            else:
+                xml = re.sub(rf"\s*<{tag}\b[^>]*/>", "", xml, count=1, flags=re.S)
     return xml
 
 

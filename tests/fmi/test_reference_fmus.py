@@ -1,0 +1,260 @@
+"""The Modelica Reference FMUs through pyco's real paths, each compared with an independent reference.
+
+The six cases of issue 9's "Why" (each failed before this test file existed), then the done-when:
+every FMI 2.0 / 3.0 Co-Simulation Reference FMU without arrays or clocks gives fmpy.simulate_fmu's
+trajectories through `pyco simulate`, and the ME-only VanDerPol and BouncingBall match fmpy's own
+Model Exchange simulation to 1e-6 relative.
+"""
+
+from __future__ import annotations
+
+import fmpy
+import numpy as np
+import pandas as pd
+import pytest
+
+from pyco import BatchMaster, Constant, Master, Plant, RunSettings, Status, WiringError
+from pyco.blocks import Block, BlockContractError
+from pyco.cli import main
+from pyco.fmi import FMU, FMUFormatError
+from pyco.variables import VariableValueError
+
+CS_MODELS = ["BouncingBall", "Dahlquist", "Feedthrough", "Resource", "Stair", "VanDerPol"]
+
+
+def _fmpy(path, **kw):
+    return fmpy.simulate_fmu(str(path), **kw)
+
+
+# -- the six cases under "Why" ----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("model", ["Feedthrough", "Resource"])
+def test_simulate_defaults_without_step_size_do_not_crash(reference_fmus, tmp_path, capsys, model):
+    # the default experiment has stopTime but no stepSize; fmpy keeps stopTime as a string
+    path = reference_fmus(model)
+    out = tmp_path / "f.csv"
+    assert main(["simulate", str(path), "--output-file", str(out)]) == 0
+    data = pd.read_csv(out)
+    ref = _fmpy(path)
+    assert len(data) == len(ref) and np.allclose(data["time"], ref["time"], rtol=0, atol=1e-12)
+
+
+def test_integer_boolean_enumeration_string_outputs_are_recorded_typed(reference_fmus):
+    # Feedthrough: every output equals its input (the model's equations), set here before the run
+    with Plant(reference_fmus("Feedthrough"), fmu_names=True) as plant:
+        settings = RunSettings(stop_time=0.1, step=0.05, parameters={
+            "Int32_input": 3, "Boolean_input": True, "Enumeration_input": 2, "String_input": "hello",
+            "Float64_discrete_input": 1.25})
+        res = Master(plant).run(settings)
+    d = res.data
+    assert res.ok and len(d) == 3
+    assert d["Int32_output"].dtype == np.int64 and (d["Int32_output"] == 3).all()
+    assert d["Boolean_output"].dtype == bool and d["Boolean_output"].all()
+    assert d["Enumeration_output"].dtype == np.int64 and (d["Enumeration_output"] == 2).all()
+    assert d["String_output"].dtype == object and (d["String_output"] == "hello").all()
+    assert (d["Float64_discrete_output"] == 1.25).all()
+
+
+def test_stair_integer_output_matches_fmpy(reference_fmus, tmp_path):
+    path = reference_fmus("Stair")
+    out = tmp_path / "s.csv"
+    assert main(["simulate", str(path), "--output-file", str(out)]) == 0  # terminated: data kept, exit 0
+    data = pd.read_csv(out)
+    ref = _fmpy(path)
+    assert list(data.columns) == ["time", "counter"]
+    np.testing.assert_array_equal(data["counter"].to_numpy(), ref["counter"])
+    np.testing.assert_allclose(data["time"].to_numpy(), ref["time"], rtol=0, atol=1e-12)
+
+
+def test_set_integer_and_boolean_parameters_with_type_checks(reference_fmus, tmp_path, capsys):
+    path = reference_fmus("Feedthrough")
+    out = tmp_path / "f.csv"
+    assert main(["simulate", str(path), "--set", "Int32_input=7", "--set", "Boolean_input=true",
+                 "--stop-time", "0.1", "--step", "0.05", "--output-file", str(out)]) == 0
+    data = pd.read_csv(out)
+    assert (data["Int32_output"] == 7).all() and data["Boolean_output"].all()
+    capsys.readouterr()
+    assert main(["simulate", str(path), "--set", "Int32_input=2.5", "--output-file", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "Int32_input (Integer) takes an integer" in err and "Traceback" not in err
+    assert main(["simulate", str(path), "--set", "Boolean_input=maybe", "--output-file", str(out)]) == 2
+    assert "takes true or false" in capsys.readouterr().err
+
+
+def test_discard_terminate_is_its_own_status_with_data_kept(reference_fmus):
+    for version in (2, 3):
+        with Plant(reference_fmus("Stair", version), fmu_names=True) as plant:
+            res = Master(plant).run(RunSettings(stop_time=10.0, step=0.2))
+        assert res.status is Status.TERMINATED and res.completed and not res.ok
+        assert "ended the simulation" in res.message
+        # the counter counts seconds from 1 and the FMU stops the run when it would pass 9
+        t = res.data["time"].to_numpy()
+        np.testing.assert_array_equal(res.data["counter"].to_numpy(), 1 + np.floor(t + 1e-9).astype(int))
+        assert res.stop_time == pytest.approx(9.0) and t[-1] == pytest.approx(9.0)
+
+
+def test_direct_feedthrough_input_is_seen_at_t0(reference_fmus, tmp_path):
+    path = reference_fmus("Feedthrough")
+    out = tmp_path / "f.csv"
+    assert main(["simulate", str(path), "--input", "Float64_continuous_input=3.5", "--stop-time", "0.1",
+                 "--step", "0.05", "--output-file", str(out)]) == 0
+    data = pd.read_csv(out)
+    sig = np.array([(0.0, 3.5), (0.1, 3.5)], dtype=[("time", float), ("Float64_continuous_input", float)])
+    ref = _fmpy(path, stop_time=0.1, output_interval=0.05, input=sig)
+    assert ref["Float64_continuous_output"][0] == 3.5  # fmpy applies inputs in initialization mode
+    np.testing.assert_array_equal(data["Float64_continuous_output"].to_numpy(), ref["Float64_continuous_output"])
+
+
+def test_block_output_naming_nothing_is_an_error_with_a_suggestion(reference_fmus):
+    with Plant(reference_fmus("Feedthrough"), fmu_names=True) as plant:
+        with pytest.raises(WiringError, match="'Float64_continous_input'.*Did you mean 'Float64_continuous_input'"):
+            Master(plant, [Constant("Float64_continous_input", 1.0)])
+    with Plant(reference_fmus("Dahlquist"), fmu_names=True) as plant:
+        with pytest.raises(WiringError, match="writes 'u'.*The plant's inputs: none"):
+            Master(plant, [Constant("u", 1.0)])
+        # declared recorded-only: allowed, and recorded
+        res = Master(plant, [Constant("u", 1.0)], recorded=["u"]).run(RunSettings(stop_time=0.2, step=0.1))
+        assert res.ok and (res.data["u"] == 1.0).all()
+
+
+def test_block_returning_a_bare_number_is_named(reference_fmus):
+    class Bare(Block):
+        outputs = ("Float64_continuous_input",)
+
+        def _outputs(self, t, x, u):
+            return 1.0
+
+    with Plant(reference_fmus("Feedthrough"), fmu_names=True) as plant:
+        with pytest.raises(BlockContractError, match="block Bare: _outputs returned a bare float"):
+            Master(plant, [Bare()]).run(RunSettings(stop_time=0.1, step=0.05))
+
+
+def test_real_value_for_an_integer_input_is_refused_naming_the_block(reference_fmus):
+    with Plant(reference_fmus("Feedthrough"), fmu_names=True) as plant:
+        with pytest.raises(WiringError, match="block Constant gives plant variable Int32_input.*takes an integer"):
+            Master(plant, [Constant("Int32_input", 2.5)]).run(RunSettings(stop_time=0.1, step=0.05))
+        res = Master(plant, [Constant("Int32_input", 4.0)]).run(RunSettings(stop_time=0.1, step=0.05))
+        assert (res.data["Int32_output"] == 4).all()  # an integral float is an integer
+
+
+# -- FMI 3.0, Model Exchange ------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("model", ["BouncingBall", "VanDerPol"])
+def test_me_only_matches_fmpy_me_to_1e6(reference_fmus, model):
+    path = reference_fmus(model, 2, ("me",))
+    with Plant(path, fmu_names=True) as plant:
+        assert plant.fmu.interface == "me"
+        stop = 3.0
+        res = Master(plant).run(RunSettings(stop_time=stop, step=0.01))
+    ref = _fmpy(path, stop_time=stop, output_interval=0.01, fmi_type="ModelExchange", record_events=False)
+    assert res.ok and len(res.data) == len(ref)
+    for name in plant.roles.outputs:
+        np.testing.assert_allclose(res.data[name].to_numpy(), ref[name], rtol=1e-6, atol=1e-9)
+
+
+def test_me_bouncing_ball_bounces_like_the_cs_one(reference_fmus):
+    with Plant(reference_fmus("BouncingBall", 2, ("me",)), fmu_names=True) as plant:
+        me = Master(plant).run(RunSettings(stop_time=3.0, step=0.01))
+    with Plant(reference_fmus("BouncingBall", 2, ("cs",)), fmu_names=True) as plant:
+        cs = Master(plant).run(RunSettings(stop_time=3.0, step=0.01))
+    # analytic first bounce: h = 1 - g t^2 / 2 reaches 0 at t = sqrt(2 / 9.81); v jumps up by e = 0.7
+    v = me.data["v"].to_numpy()
+    k = int(np.argmax(np.diff(v) > 1.0)) + 1
+    assert me.data["time"][k] == pytest.approx(np.sqrt(2 / 9.81), abs=0.011)
+    assert v[k] > 0 and me.data["h"].min() >= -1e-6
+    assert np.sum(np.diff(np.sign(v)) > 0) >= 3 and np.sum(np.diff(np.sign(cs.data["v"].to_numpy())) > 0) >= 3
+    # CS (fixed-step Euler inside the FMU) and ME (CVode) agree to the CS model's own accuracy
+    assert np.abs(me.data["h"] - cs.data["h"]).max() < 0.05
+
+
+def test_fmi3_typed_feedthrough_with_inputs_and_ranges(reference_fmus):
+    with Plant(reference_fmus("Feedthrough", 3), fmu_names=True) as plant:
+        blocks = [Constant("Float32_continuous_input", 0.5), Constant("UInt16_input", 65535.0),
+                  Constant("Boolean_input", True), Constant("Int64_input", -2 ** 40)]
+        res = Master(plant, blocks).run(RunSettings(stop_time=0.1, step=0.05))
+        d = res.data
+        assert res.ok and (d["Float32_continuous_output"] == 0.5).all() and (d["UInt16_output"] == 65535).all()
+        assert d["Boolean_output"].all() and (d["Int64_output"] == -2 ** 40).all()
+        with pytest.raises(VariableValueError, match=r"Int8_input \(Int8\): 300 is outside the type's range"):
+            Master(plant).run(RunSettings(stop_time=0.1, step=0.05, parameters={"Int8_input": 300}))
+
+
+@pytest.mark.parametrize("model", ["Clocks", "StateSpace"])
+def test_fmi3_clocks_and_arrays_are_refused_by_name(reference_fmus, model):
+    what = {"Clocks": r"inClock1 \(Clock\)", "StateSpace": r"A \(array\)"}[model]
+    with pytest.raises(FMUFormatError, match=f"array and clock variables.*{what}"):
+        FMU(reference_fmus(model, 3))
+
+
+# -- done when: every CS Reference FMU as fmpy runs it ------------------------------------------------
+
+
+@pytest.mark.parametrize("version", [2, 3])
+@pytest.mark.parametrize("model", CS_MODELS)
+def test_crosscheck_every_reference_fmu(reference_fmus, capsys, model, version):
+    path = reference_fmus(model, version)
+    assert main(["crosscheck", str(path)]) == 0, capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "agree" in out and "DISAGREE" not in out
+    ref = _fmpy(path)
+    with Plant(path, fmu_names=True) as plant:  # every output a column, typed as its variable
+        outputs = plant.role_variables("outputs")
+    names = [v.name for v in outputs]
+    assert set(n for n in names if n in ref.dtype.names) == set(ref.dtype.names) - {"time"}
+
+
+@pytest.mark.parametrize("model", ["BouncingBall", "VanDerPol", "Stair", "Dahlquist"])
+def test_crosscheck_as_model_exchange(reference_fmus, capsys, model):
+    assert main(["crosscheck", str(reference_fmus(model, 2)), "--interface", "me"]) == 0, capsys.readouterr().out
+    assert main(["crosscheck", str(reference_fmus(model, 3)), "--interface", "me"]) == 0, capsys.readouterr().out
+
+
+def test_crosscheck_fails_past_the_tolerance(reference_fmus, capsys):
+    # ME with a loose integrator tolerance against fmpy's default: the difference shows and exits 1
+    path = reference_fmus("VanDerPol", 2)
+    assert main(["crosscheck", str(path), "--interface", "me", "--rtol", "1e-15", "--atol", "0"]) == 1
+    assert "DISAGREE" in capsys.readouterr().out
+
+
+# -- types, ranges, info ------------------------------------------------------------------------------
+
+
+def test_min_max_refused_unless_overridden(reference_fmus, tmp_path, capsys):
+    path = reference_fmus("Stair")  # counter: Integer, max = 10
+    out = tmp_path / "s.csv"
+    assert main(["simulate", str(path), "--set", "counter=11", "--output-file", str(out)]) == 2
+    assert "outside its declared range [, 10]" in capsys.readouterr().err
+    assert main(["simulate", str(path), "--set", "counter=11", "--allow-out-of-range", "--stop-time", "1",
+                 "--output-file", str(out)]) in (0, 1)
+
+
+def test_info_shows_type_and_range(reference_fmus, capsys):
+    assert main(["info", str(reference_fmus("Stair"))]) == 0
+    out = capsys.readouterr().out
+    line = next(l for l in out.splitlines() if l.startswith("counter"))
+    assert "Integer" in line and "[, 10]" in line
+    assert main(["info", str(reference_fmus("Feedthrough"))]) == 0
+    out = capsys.readouterr().out
+    assert "Enumeration(Option)" in out and "{1=Option 1, 2=Option 2}" in out
+
+
+# -- the batch path on typed plants equals the scalar path --------------------------------------------
+
+
+def test_batch_equals_scalar_on_typed_and_terminating_plants(reference_fmus):
+    with Plant(reference_fmus("Feedthrough"), fmu_names=True) as plant:
+        runs = [[Constant("Int32_input", float(k)), Constant("Float64_continuous_input", 0.5 * k)] for k in range(3)]
+        settings = RunSettings(stop_time=0.2, step=0.05)
+        batch = BatchMaster(plant, runs).run([settings] * 3)
+        for k, b in enumerate(batch):
+            s = Master(plant, runs[k]).run(settings)
+            pd.testing.assert_frame_equal(b.data, s.data)
+    with Plant(reference_fmus("Stair"), fmu_names=True) as plant:
+        settings = RunSettings(stop_time=10.0, step=0.2)
+        b = BatchMaster(plant, [[], []]).run([settings] * 2)
+        s = Master(plant).run(settings)
+        for r in b:
+            assert r.status is Status.TERMINATED and r.stop_time == pytest.approx(s.stop_time)
+            pd.testing.assert_frame_equal(r.data, s.data)
