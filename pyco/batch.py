@@ -21,11 +21,20 @@ import pandas as pd
 from .blocks.base import Block
 from .blocks.stack import stack_blocks
 from .fmi import BatchStepper, FMUError
-from .master import RunSettings, _getter, diverged_message, record_slots, start_instance, wire
+from .master import RunSettings, _getter, diverged_message, record_buffer, record_slots, start_instance, wire
 from .plant import Plant
 from .result import Result, Status
 
 __all__ = ["BatchMaster"]
+
+
+def _charge(charged: np.ndarray, alive: np.ndarray, since: float) -> float:
+    """Share the wall time since ``since`` among the running instances; returns the new reading."""
+    now = time.perf_counter()
+    n = int(alive.sum())
+    if n:
+        charged[alive] += (now - since) / n
+    return now
 
 
 class BatchMaster:
@@ -115,7 +124,9 @@ class BatchMaster:
                          w.block_out[b], xb, constrain))
         in_slots = [s for s, _ in w.plant_inputs]
         n_rec = n_steps // dec + (1 if n_steps % dec else 0) + 1
-        rec = np.empty((n_rec, len(rec_slots), N))
+        rec = record_buffer(n_rec, len(rec_slots), N)
+        charged = np.zeros(N)  # each instance's share of the wall clock: the limit is per run, not per batch
+        last_clock = wall0
         times = np.empty(n_rec)
         r = 0
 
@@ -179,9 +190,13 @@ class BatchMaster:
                 if stepper.failures:
                     failed = alive & (stepper.status > 1)
                     stop(failed, Status.FMU_ERROR, t, lambda i: f"at t = {t:.6g}: {stepper.error(i)}", r)
-                if limit is not None and (k & 1023) == 0 and time.perf_counter() - wall0 > limit:
-                    stop(alive.copy(), Status.TIMEOUT, t + h, f"wall-clock limit of {limit} s reached at t = {t + h:.6g}", r)
-                    break
+                if limit is not None:
+                    last_clock = _charge(charged, alive, last_clock)
+                    over = alive & (charged > limit)
+                    if over.any():
+                        stop(over, Status.TIMEOUT, t + h, f"wall-clock limit of {limit} s reached at t = {t + h:.6g}", r)
+                        if not alive.any():
+                            break
         end_t = t0 + n_steps * h
         wall = time.perf_counter() - wall0
         names = [w.signals[i] for i in rec_slots]

@@ -28,7 +28,7 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 import pandas as pd
 
-from .blocks.base import Block
+from .blocks.base import Block, BlockContractError
 from .fmi import FMUError, Instance, UnknownVariableError
 from .plant import Plant
 from .result import Result, Status
@@ -91,6 +91,8 @@ class RunSettings:
         """The number of communication steps; raises :class:`SettingsError` if the grid is off."""
         if not (self.step > 0) or not math.isfinite(self.step):
             raise SettingsError(f"the communication step must be positive and finite, got {self.step}")
+        if not (math.isfinite(self.start_time) and math.isfinite(self.stop_time)):
+            raise SettingsError(f"start and stop time must be finite, got {self.start_time} and {self.stop_time}")
         span = self.stop_time - self.start_time
         if not (span > 0):
             raise SettingsError(f"stop time {self.stop_time} must be after start time {self.start_time}")
@@ -207,6 +209,25 @@ def diverged_message(plant: Plant, t: float, y: Sequence[float], bound: float) -
     return f"plant output left the bound +/-{bound:g} at t = {t:.6g}: {', '.join(bad)}"
 
 
+def error_message(t: float, exc: BaseException) -> str:
+    """How a run that raised ``exc`` at ``t`` is reported (status ``error``), the same in every path."""
+    return f"at t = {t:.6g}: {type(exc).__name__}: {exc}"
+
+
+def record_buffer(rows: int, columns: int, runs: int = 1) -> np.ndarray:
+    """The array recording a run, or :class:`SettingsError` naming its size when it cannot be had."""
+    shape = (rows, columns) if runs == 1 else (rows, columns, runs)
+    try:
+        return np.empty(shape)
+    except (MemoryError, ValueError) as exc:
+        raise SettingsError(
+            f"recording {rows} communication points of {columns} signals"
+            + (f" for {runs} runs" if runs > 1 else "")
+            + f" needs {rows * columns * runs * 8 / 1e9:.3g} GB ({type(exc).__name__}): use fewer steps, a larger step "
+            "or decimation"
+        ) from None
+
+
 def record_slots(w: _Wiring, settings: RunSettings) -> list[int]:
     """Signal slots to record: ``settings.record`` or all plant and block outputs."""
     if settings.record is None:
@@ -280,6 +301,9 @@ class Master:
         dec = settings.decimation
         limit = settings.wall_clock_limit
         wall0 = time.perf_counter()
+        # checked after every step against a precomputed deadline: one clock read per step costs
+        # about what the old every-1024-steps test did, and a slow step cannot overshoot by 1023 more
+        deadline, clock = (wall0 + limit if limit is not None else None), time.perf_counter
 
         inst = self.plant.instance
         try:
@@ -314,7 +338,7 @@ class Master:
         in_get = _getter([s for s, _ in w.plant_inputs])
         rec_get = _getter(rec_slots)
         n_rec = n // dec + (1 if n % dec else 0) + 1
-        rec = np.empty((n_rec, len(rec_slots)))
+        rec = record_buffer(n_rec, len(rec_slots))
         times = np.empty(n_rec)
         r = 0
         n_out = w.n_out
@@ -375,13 +399,17 @@ class Master:
                     message = self._nonfinite_input_message(t, sig)
                     break
                 y = stepper.step(t, h, u_plant)
-                if limit is not None and (k & 1023) == 0 and time.perf_counter() - wall0 > limit:
+                if deadline is not None and clock() > deadline:
                     status = Status.TIMEOUT
                     message = f"wall-clock limit of {limit} s reached at t = {t + h:.6g}"
                     t = t + h
                     break
         except FMUError as exc:
             status, message = Status.FMU_ERROR, f"at t = {t:.6g}: {exc}"
+        except BlockContractError:
+            raise  # a block that breaks its declaration is a configuration error, not a failing run
+        except Exception as exc:  # one run's failure (ZeroDivisionError in a controller, ...) is its status
+            status, message = Status.ERROR, error_message(t, exc)
         return self._result(status, t, rec[:r], times[:r], rec_slots, h, message, states, wall0, tag)
 
     def _result(self, status, t, rec, times, rec_slots, h, message, states, wall0, tag) -> Result:

@@ -19,6 +19,7 @@ class Status(str, Enum):
     DIVERGED = "diverged"  # a signal became non-finite or left the configured bound
     FMU_ERROR = "fmu_error"  # an FMI call failed (or the worker running it died)
     TIMEOUT = "timeout"  # the wall-clock limit was reached
+    ERROR = "error"  # a block (or the run's own code) raised an exception; the message names it
 
     def __str__(self) -> str:
         return self.value

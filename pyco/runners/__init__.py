@@ -25,13 +25,26 @@ def __getattr__(name: str):
     raise AttributeError(name)
 
 
-def make_runner(workers: int = 1, scheduler: str | None = None) -> Runner:
-    """The runner a command line asks for: ``--scheduler`` (Dask), ``--workers N`` (processes), else serial."""
+def make_runner(workers: int = 1, scheduler: str | None = None, isolate: bool = False) -> Runner:
+    """The runner a command line asks for: ``--scheduler`` (Dask), ``--workers N`` (processes), else serial.
+
+    Parameters
+    ----------
+    workers:
+        Local worker processes; 1 runs in this process unless ``isolate``.
+    scheduler:
+        A Dask scheduler's address (takes precedence).
+    isolate:
+        Run in worker processes even for ``workers=1``, so a crashing or hanging FMU fails its
+        run, not the caller (what studies want).
+    """
     if scheduler:
         from .dask import DaskRunner
 
         return DaskRunner(address=scheduler)
-    if workers and workers > 1:
+    if workers < 1:
+        raise ValueError(f"--workers must be at least 1, got {workers}")
+    if workers > 1 or isolate:
         return ProcessRunner(workers=workers)
     return SerialRunner()
 

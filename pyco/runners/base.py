@@ -125,15 +125,30 @@ def execute_many(specs: Sequence[RunSpec], cache: PlantCache, batch_size: int = 
             results[idx[0]] = execute(specs[idx[0]], cache)
             continue
         group = [specs[i] for i in idx]
-        master = BatchMaster(cache.get(group[0].plant), [s.blocks for s in group])
-        for i, spec, res in zip(idx, group, master.run([s.settings for s in group], [s.tag for s in group])):
-            results[i] = _finish(spec, res)
+        try:
+            master = BatchMaster(cache.get(group[0].plant), [s.blocks for s in group])
+            batch = master.run([s.settings for s in group], [s.tag for s in group])
+        except Exception:
+            # an exception the batch cannot pin on one run (a block raising on arrays): each run
+            # alone gets the status the scalar path gives it (configuration errors raise there)
+            batch = [None] * len(group)
+        for i, spec, res in zip(idx, group, batch):
+            if res is None or (res.status is Status.DIVERGED and res.message.startswith(_BLOCK_NONFINITE)):
+                results[i] = execute(spec, cache)
+            else:
+                results[i] = _finish(spec, res)
     return results  # type: ignore[return-value]
 
 
-def failed(spec: RunSpec, message: str) -> Result:
-    """The result of a run that could not be carried out (its worker died, say)."""
-    result = Result(status=Status.FMU_ERROR, stop_time=spec.settings.start_time, data=pd.DataFrame({"time": []}),
+# On arrays a division by zero gives inf where the scalar path raises ZeroDivisionError: a run the
+# batch stopped for a non-finite block value is re-run alone, so it gets the scalar path's status
+# (``error`` naming the exception, or the same ``diverged`` bit for bit). Messages of pyco.batch.
+_BLOCK_NONFINITE = ("a block state became non-finite", "non-finite plant input")
+
+
+def failed(spec: RunSpec, message: str, status: Status = Status.FMU_ERROR) -> Result:
+    """The result of a run that could not be carried out (its worker died, or was killed past its limit)."""
+    result = Result(status=status, stop_time=spec.settings.start_time, data=pd.DataFrame({"time": []}),
                     message=message, step=spec.settings.step, tag=spec.tag)
     if spec.reduce is not None:
         result.summary = spec.reduce(result)

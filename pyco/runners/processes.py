@@ -11,17 +11,41 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 import signal
+import threading
+import time
 import traceback
 from multiprocessing.connection import wait
 from typing import Sequence
 
-from ..result import Result
+from ..result import Result, Status
 from .base import DEFAULT_BATCH, PlantCache, Runner, RunSpec, execute_many, failed, progress_bar, worker_chunks
 
 __all__ = ["ProcessRunner"]
 
 
-def _worker(conn) -> None:
+def _watch_parent(parent: int, poll: float = 0.5) -> None:
+    """Exit when the process that started this worker is gone (SIGKILL, SIGTERM: no clean-up ran).
+
+    Runs in a thread: ctypes releases the GIL around FMI calls, so this works while the main
+    thread is stuck in an FMU's native code.
+    """
+    ppid = os.getppid()
+    while True:
+        time.sleep(poll)
+        try:
+            os.kill(parent, 0)
+        except ProcessLookupError:
+            os._exit(1)
+        except PermissionError:  # the pid was reused by someone else's process: ours is gone
+            os._exit(1)
+        if os.getppid() != ppid:  # re-parented: whoever started us (parent or forkserver) died
+            os._exit(1)
+
+
+def _worker(conn, parent: int) -> None:
+    # Ctrl-C reaches the whole process group; the parent decides what to do with its workers
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
     cache = PlantCache()
     try:
         while True:
@@ -42,10 +66,28 @@ def _worker(conn) -> None:
 class _Worker:
     def __init__(self, ctx):
         self.conn, child = ctx.Pipe()
-        self.process = ctx.Process(target=_worker, args=(child,), daemon=True)
+        self.process = ctx.Process(target=_worker, args=(child, os.getpid()), daemon=True)
         self.process.start()
         child.close()
         self.job: tuple[int, ...] | None = None
+        self.deadline: float | None = None  # time.monotonic() past which the job counts as hung
+
+    def kill(self) -> None:
+        self.process.kill()
+        self.process.join()
+        self.conn.close()
+
+
+def _job_deadline(specs: Sequence[RunSpec], grace: float) -> float | None:
+    """When a job's worker is killed: the sum of its runs' wall-clock limits plus ``grace``.
+
+    A batch charges each run its share of the wall time (see :mod:`pyco.batch`), so a batch of n
+    runs ends within n limits unless a run is stuck in native code, where no check can run.
+    """
+    limits = [s.settings.wall_clock_limit for s in specs]
+    if not limits or any(lim is None for lim in limits):
+        return None
+    return time.monotonic() + sum(limits) + grace
 
 
 def _death(exitcode: int | None) -> str:
@@ -58,7 +100,13 @@ def _death(exitcode: int | None) -> str:
 
 
 class ProcessRunner(Runner):
-    """Parallel runs on this machine.
+    """Parallel runs on this machine, each worker a separate process (the runner to use where a
+    crashing or hanging FMU must not take the study down).
+
+    A run whose worker dies fails alone (``fmu_error``); a run with a ``wall_clock_limit`` whose
+    worker does not answer within the limit plus ``grace`` (an FMU stuck in native code, where the
+    master's own check cannot run) is killed with its worker and reported ``timeout``; a fresh
+    worker takes the place of either. Workers exit when this process exits, however it exits.
 
     Parameters
     ----------
@@ -68,11 +116,18 @@ class ProcessRunner(Runner):
         multiprocessing start method; ``forkserver`` keeps workers free of the parent's threads
         and loaded FMU libraries (so, as with any non-fork start method, a script that creates
         a ProcessRunner needs the ``if __name__ == "__main__":`` guard).
+    batch_size:
+        Largest lockstep chunk sent to one worker.
+    grace:
+        Seconds beyond the runs' wall-clock limits before a silent worker is killed (it covers
+        loading the plant and the master's own last step).
     """
 
-    def __init__(self, workers: int | None = None, start_method: str = "forkserver", batch_size: int = DEFAULT_BATCH):
+    def __init__(self, workers: int | None = None, start_method: str = "forkserver", batch_size: int = DEFAULT_BATCH,
+                 grace: float = 10.0):
         self.n_workers = max(1, workers or os.cpu_count() or 1)
         self.batch_size = batch_size
+        self.grace = grace
         self._ctx = mp.get_context(start_method)
         self._workers: list[_Worker] = []
 
@@ -90,14 +145,39 @@ class ProcessRunner(Runner):
             def dispatch(w: _Worker) -> None:
                 if pending and error is None:
                     w.job = pending.pop()
-                    w.conn.send((w.job, [specs[i] for i in w.job]))
+                    job_specs = [specs[i] for i in w.job]
+                    w.deadline = _job_deadline(job_specs, self.grace)
+                    w.conn.send((w.job, job_specs))
+
+            def replace_worker(w: _Worker) -> None:
+                self._workers.remove(w)
+                fresh = _Worker(self._ctx)
+                self._workers.append(fresh)
+                dispatch(fresh)
 
             for w in self._workers:
                 dispatch(w)
             while any(w.job is not None for w in self._workers):
                 busy = [w for w in self._workers if w.job is not None]
-                ready = wait([w.conn for w in busy] + [w.process.sentinel for w in busy])
+                deadlines = [w.deadline for w in busy if w.deadline is not None]
+                timeout = max(0.0, min(deadlines) - time.monotonic()) if deadlines else None
+                ready = wait([w.conn for w in busy] + [w.process.sentinel for w in busy], timeout)
+                now = time.monotonic()
                 for w in busy:
+                    if w.conn not in ready and w.process.sentinel not in ready and w.deadline is not None \
+                            and now >= w.deadline:
+                        w.kill()  # stuck where no check runs (native code): the limit holds anyway
+                        job = w.job
+                        if len(job) > 1:  # which run hung? run them one by one
+                            pending.extend((i,) for i in reversed(job))
+                        else:
+                            lim = specs[job[0]].settings.wall_clock_limit
+                            results[job[0]] = failed(
+                                specs[job[0]], f"wall-clock limit of {lim} s reached: the worker did not answer within "
+                                               f"{lim + self.grace:g} s and was killed", Status.TIMEOUT)
+                            bar.update()
+                        replace_worker(w)
+                        continue
                     if w.conn in ready:
                         try:
                             job, ok, payload = w.conn.recv()
@@ -123,17 +203,18 @@ class ProcessRunner(Runner):
                                 specs[job[0]], f"the worker process running this run died ({_death(w.process.exitcode)})"
                             )
                             bar.update()
-                        self._workers.remove(w)
-                        fresh = _Worker(self._ctx)
-                        self._workers.append(fresh)
-                        dispatch(fresh)
+                        replace_worker(w)
         if error is not None:
             exc, tb = error
             raise RuntimeError(f"a run failed with an exception in its worker:\n{tb}") from exc
         return results  # type: ignore[return-value]
 
     def close(self) -> None:
+        """Stop the workers: idle ones are asked to exit, busy ones (an interrupted batch) killed."""
         for w in self._workers:
+            if w.job is not None:
+                w.process.kill()
+                continue
             try:
                 w.conn.send(None)
             except (BrokenPipeError, OSError):
@@ -142,4 +223,5 @@ class ProcessRunner(Runner):
             w.process.join(timeout=5)
             if w.process.is_alive():
                 w.process.kill()
+                w.process.join()
         self._workers = []

@@ -13,6 +13,10 @@ __all__ = ["SerialRunner"]
 class SerialRunner(Runner):
     """The default runner: no processes, no pickling; plants stay open between batches.
 
+    Runs share this process, so an FMU that segfaults or hangs in native code takes the caller
+    down with it (a wall-clock limit is checked only between steps): where that must not happen,
+    in studies, use :class:`~pyco.runners.ProcessRunner`, which survives both.
+
     Parameters
     ----------
     batch_size:
