@@ -1,0 +1,74 @@
+"""One failure stays one failure: the same mixed batch gets the same statuses on every path."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pyco import RunSettings, Status
+from pyco.runners import ProcessRunner, RunSpec, SerialRunner
+
+from .blocks import Feedback
+
+GOOD = [0.5, 2.0, 0.1, 0.05]
+SETTINGS = RunSettings(stop_time=0.5, bound=100.0)
+
+
+def mixed(fmu) -> tuple[list[RunSpec], list[Status]]:
+    """Runs that finish, raise (two ways), make the FMU fail and diverge, with their expected status."""
+    cases = [
+        (Feedback(GOOD), SETTINGS, Status.OK),
+        (Feedback(GOOD, divisor=0.0), SETTINGS, Status.ERROR),  # ZeroDivisionError (scalar), inf (arrays)
+        (Feedback([0.7, 2.0, 0.1, 0.05]), SETTINGS, Status.OK),
+        (Feedback(GOOD, trip=0.25), SETTINGS, Status.ERROR),  # raises, on arrays for the whole batch
+        (Feedback(GOOD), RunSettings(stop_time=0.5, bound=100.0, parameters={"J_eq": 1e-300}), Status.FMU_ERROR),
+        (Feedback([-50.0, -50.0, -5.0, -5.0]), SETTINGS, Status.DIVERGED),
+        (Feedback([1.5, 2.0, 0.1, 0.05]), SETTINGS, Status.OK),
+    ]
+    return [RunSpec(str(fmu), [b], s, tag=i) for i, (b, s, _) in enumerate(cases)], [st for _, _, st in cases]
+
+
+@pytest.fixture(scope="module")
+def scalar(dfjm_fmu):
+    specs, expected = mixed(dfjm_fmu)
+    with SerialRunner(batch_size=1) as runner:
+        results = runner.run(specs, progress=False)
+    assert [r.status for r in results] == expected
+    return results
+
+
+def _same(a, b):
+    assert [r.tag for r in b] == [r.tag for r in a]
+    for x, y in zip(a, b):
+        assert (x.status, x.stop_time) == (y.status, y.stop_time), x.tag
+        assert np.array_equal(x.data.to_numpy(), y.data.to_numpy()), x.tag
+        if x.status is Status.ERROR:
+            assert y.message == x.message
+
+
+def test_scalar_path_names_the_exception(scalar):
+    assert "ZeroDivisionError" in scalar[1].message
+    assert scalar[3].message == "at t = 0.25: RuntimeError: tripped at t = 0.25"
+    assert 0.249 < scalar[3].stop_time < 0.251
+
+
+def test_batched_path_agrees(dfjm_fmu, scalar):
+    specs, _ = mixed(dfjm_fmu)
+    with SerialRunner() as runner:
+        _same(scalar, runner.run(specs, progress=False))
+
+
+def test_process_path_agrees_and_loses_no_other_run(dfjm_fmu, scalar):
+    specs, _ = mixed(dfjm_fmu)
+    with ProcessRunner(workers=2) as runner:
+        _same(scalar, runner.run(specs, progress=False))
+
+
+def test_dask_path_agrees(dfjm_fmu, scalar):
+    distributed = pytest.importorskip("distributed")
+    from pyco.runners import DaskRunner
+
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None,
+                                  silence_logs=50) as cluster, distributed.Client(cluster) as client:
+        specs, _ = mixed(dfjm_fmu)
+        _same(scalar, DaskRunner(client=client).run(specs, progress=False))

@@ -1,0 +1,114 @@
+"""Wall-clock limits that hold: checked by time, per run in a batch, and enforced on hung workers."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+from pyco import Constant, RunSettings, Status
+from pyco.batch import BatchMaster
+from pyco.master import Master
+from pyco.plant import Plant
+from pyco.runners import ProcessRunner, RunSpec
+
+from conftest import ROOT
+
+from .blocks import Hang, Sleepy
+
+
+def test_scalar_limit_is_checked_by_time_not_every_1024_steps(dfjm_fmu):
+    # 2000 steps of 20 ms would take 40 s; a check every 1024 steps would let 20 s pass
+    t0 = time.perf_counter()
+    with Master(str(dfjm_fmu), [Sleepy(0.02)]) as master:
+        res = master.run(RunSettings(stop_time=2.0, wall_clock_limit=0.2))
+    assert res.status is Status.TIMEOUT
+    assert time.perf_counter() - t0 < 2.0
+    assert 0.005 < res.stop_time < 0.05  # about ten steps of 1 ms
+
+
+def test_batch_limit_is_per_run(dfjm_fmu):
+    # each run costs ~20 us per step, alone or in a batch; the batch of 20 as a whole takes ~20x
+    # longer (past 1024 steps, where the old check looked once)
+    n, settings = 20, RunSettings(stop_time=1.1, wall_clock_limit=0.25)
+    with Plant(dfjm_fmu) as plant:
+        t0 = time.perf_counter()
+        results = BatchMaster(plant, [[Sleepy(20e-6)] for _ in range(n)]).run([settings] * n)
+        wall = time.perf_counter() - t0
+    assert wall > settings.wall_clock_limit  # the batch exceeded one run's limit ...
+    assert all(r.status is Status.OK for r in results)  # ... but no run did
+
+
+def test_batch_stops_runs_past_their_limit(dfjm_fmu):
+    with Plant(dfjm_fmu) as plant:
+        results = BatchMaster(plant, [[Sleepy(0.01)] for _ in range(3)]).run(
+            [RunSettings(stop_time=5.0, wall_clock_limit=0.3)] * 3)
+    assert all(r.status is Status.TIMEOUT for r in results)
+    assert all(r.stop_time < 0.1 for r in results)
+
+
+def test_process_runner_kills_a_hung_worker_and_goes_on(dfjm_fmu):
+    settings = RunSettings(stop_time=0.1, wall_clock_limit=0.3)
+    specs = [RunSpec(str(dfjm_fmu), [Constant("u", 0.0)], settings, tag="a"),
+             RunSpec(str(dfjm_fmu), [Hang()], settings, tag="hang"),
+             RunSpec(str(dfjm_fmu), [Constant("u", 0.0)], settings, tag="b")]
+    with ProcessRunner(workers=1, grace=1.0) as runner:
+        t0 = time.perf_counter()
+        results = runner.run(specs, progress=False)
+        assert time.perf_counter() - t0 < 20
+        assert [r.status for r in results] == [Status.OK, Status.TIMEOUT, Status.OK]
+        assert "killed" in results[1].message
+        assert all(w.process.is_alive() for w in runner._workers)  # a fresh worker took its place
+
+
+PARENT = textwrap.dedent("""
+    import sys
+    sys.path[:0] = [{tests!r}, {root!r}]
+    from pyco import RunSettings
+    from pyco.runners import ProcessRunner, RunSpec
+    from runners.blocks import Hang
+
+    if __name__ == "__main__":
+        runner = ProcessRunner(workers=1)
+        runner._ensure()
+        print(runner._workers[0].process.pid, flush=True)
+        runner.run([RunSpec({fmu!r}, [Hang()], RunSettings(stop_time=0.1))], progress=False)
+""")
+
+
+def _gone(pid: int, within: float) -> bool:
+    end = time.monotonic() + within
+    while True:
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return True
+        if time.monotonic() >= end:
+            return False
+        time.sleep(0.1)
+
+
+def _parent_dies(dfjm_fmu, tmp_path, sig) -> None:
+    script = tmp_path / "parent.py"
+    script.write_text(PARENT.format(tests=str(ROOT / "tests"), root=str(ROOT), fmu=str(dfjm_fmu)))
+    proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    worker = int(proc.stdout.readline())
+    time.sleep(1.0)  # the worker is now stuck in its run
+    os.kill(proc.pid, sig)
+    proc.wait(timeout=20)
+    try:
+        assert _gone(worker, 10), "the worker outlived its parent"
+    finally:
+        if not _gone(worker, 0):
+            os.kill(worker, signal.SIGKILL)
+
+
+def test_sigterm_to_the_parent_takes_its_workers_down(dfjm_fmu, tmp_path):
+    _parent_dies(dfjm_fmu, tmp_path, signal.SIGTERM)
+
+
+def test_sigint_to_the_parent_takes_its_workers_down(dfjm_fmu, tmp_path):
+    _parent_dies(dfjm_fmu, tmp_path, signal.SIGINT)
