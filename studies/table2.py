@@ -1,11 +1,15 @@
 """Table 2, Figs. 7-12: NSGA-II tuning of ARSMC-FBL and FBL through the FMU co-simulation.
 
     python studies/table2.py [--budget smoke|default|paper] [--workers N] [--scheduler ADDRESS]
-                             [--resume] [--out results/table2] [--seed 1]
+                             [--resume] [--out results/table2] [--seed 1] [--stop-after N]
 
 For each controller, NSGA-II minimises (f1, f2) over its design variables (Section 7 bounds; K0 and
 phi0 bounds chosen here, see BOUNDS), evaluating every population as one batch through the master's
-runners. A checkpoint is written after every generation; ``--resume`` continues from it. Then:
+runners (in worker processes, so a crashing or hanging run fails alone). A checkpoint is written
+after every generation; ``--resume`` continues it only if it was written with the same settings
+(budget, population, generations, seed, bounds, scenario, plant, pyco version), else it refuses,
+naming what differs. A run without ``--resume`` starts afresh. One study at a time per ``--out``
+directory. Ctrl-C stops it with one line saying how to resume. Then:
 
 * ``front_arsmc-fbl.csv``, ``front_fbl.csv``: the non-dominated finished evaluations;
 * points A (least f1), B (least f2), C (the compromise: nearest the utopia point in objectives
@@ -23,7 +27,7 @@ import argparse
 import json
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -34,6 +38,8 @@ sys.path.insert(0, str(ROOT))
 
 from pyco.dfjm import DESIGN_VARIABLES  # noqa: E402
 from pyco.optim import ControllerProblem, run_checkpointed  # noqa: E402
+from pyco.optim.checkpoint import CheckpointError, DirectoryLocked, identity, plant_identity  # noqa: E402
+from pyco.optim.session import interrupt_on_sigterm, positive, resume_command, study_directory  # noqa: E402
 from pyco.result import plot_results  # noqa: E402
 from pyco.runners import make_runner, run_many  # noqa: E402
 from pyco.dfjm.scenario import Scenario, controller_variables  # noqa: E402
@@ -76,26 +82,68 @@ BUDGETS = {
 }
 
 
-def optimise(controller: str, budget: Budget, runner, out: Path, seed: int, resume: bool) -> ControllerProblem:
+class StopStudy(Exception):
+    """``--stop-after N`` reached: the checkpoint is written, the study ends as if interrupted."""
+
+
+@dataclass
+class Progress:
+    """Where the study is, for the one line an interruption prints."""
+
+    controller: str = ""
+    done: int = 0
+    total: int = 0
+
+
+def checkpoint_identity(study: str, controller: str, budget_name: str, budget: Budget, scenario: Scenario) -> dict:
+    """Everything that decides one controller's search, beside the generations and seed run_checkpointed adds."""
+    fields = {k: v for k, v in asdict(scenario).items() if k != "plant"}  # the plant by content, not by path
+    names = controller_variables(controller)
+    return identity(study=study, budget=budget_name, population=budget.pop,
+                    bounds={n: BOUNDS[n] for n in names}, scenario=fields, **plant_identity(scenario.plant))
+
+
+def optimise(controller: str, budget: Budget, runner, out: Path, seed: int, resume: bool, budget_name: str = "",
+             progress: Progress | None = None, stop_after: int | None = None) -> ControllerProblem:
     from pymoo.algorithms.moo.nsga2 import NSGA2
     from tqdm.auto import tqdm
 
     names = controller_variables(controller)
     lo, hi = zip(*(BOUNDS[n] for n in names))
-    problem = ControllerProblem(Scenario(controller=controller), names, lo, hi, ("f1", "f2"), runner=runner)
-    bar = tqdm(total=budget.gens, desc=f"NSGA-II {controller}", unit="gen", dynamic_ncols=True)
+    scenario = Scenario(controller=controller)
+    problem = ControllerProblem(scenario, names, lo, hi, ("f1", "f2"), runner=runner)
+    ident = checkpoint_identity("table2", controller, budget_name, budget, scenario)
+    progress = progress or Progress()
+    progress.controller, progress.done, progress.total = controller, 0, budget.gens
+    # the bar is opened by the first generation (or the resume): a refused checkpoint leaves no bar behind
+    bar = tqdm(total=budget.gens, desc=f"NSGA-II {controller}", unit="gen", dynamic_ncols=True, delay=1e9)
     t0 = time.time()
+
+    def show(done):
+        progress.done = bar.n = done
+        if bar.delay:
+            bar.delay = 0
+            bar.refresh()
+
+    def resumed(done):
+        show(done)
+        tqdm.write(f"{controller}: resumed at generation {done} of {budget.gens}")
+        bar.refresh()
 
     def report(alg, done):
         p = alg.problem
-        bar.n = done
+        show(done)
         bar.set_postfix(evals=p.n_evaluated, failed=p.n_failed, s=f"{time.time() - t0:.0f}")
         bar.refresh()
+        if stop_after is not None and done >= stop_after and done < budget.gens:
+            raise StopStudy
 
-    alg = run_checkpointed(NSGA2(pop_size=budget.pop), problem, budget.gens, out / f"checkpoint_{controller}.pkl",
-                           seed=seed, resume=resume, on_generation=report)
-    bar.n = budget.gens
-    bar.close()
+    try:
+        alg = run_checkpointed(NSGA2(pop_size=budget.pop), problem, budget.gens, out / f"checkpoint_{controller}.pkl",
+                               seed=seed, resume=resume, on_generation=report, ident=ident, on_resume=resumed)
+        bar.n = budget.gens
+    finally:
+        bar.close()
     return alg.problem
 
 
@@ -125,26 +173,49 @@ def hypervolume(F: np.ndarray) -> float:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--budget", choices=list(BUDGETS), default="default")
-    parser.add_argument("--workers", type=int, default=2, help="local worker processes (1: serial)")
+    parser.add_argument("--workers", type=int, default=2, help="local worker processes (1: one, still isolated)")
     parser.add_argument("--scheduler", help="Dask scheduler address: evaluate on that cluster instead")
     parser.add_argument("--resume", action="store_true", help="continue from the checkpoints in --out")
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "table2")
     parser.add_argument("--seed", type=int, default=1)
-    parser.add_argument("--generations", type=int, help="override the budget's number of generations")
-    parser.add_argument("--population", type=int, help="override the budget's population size")
+    parser.add_argument("--generations", type=positive, help="override the budget's number of generations")
+    parser.add_argument("--population", type=positive, help="override the budget's population size")
+    parser.add_argument("--stop-after", type=positive, metavar="N",
+                        help="stop after generation N of each search, as if interrupted (continue with --resume)")
     args = parser.parse_args(argv)
+    if args.workers < 1:
+        parser.error(f"--workers must be at least 1, got {args.workers}")
     budget = BUDGETS[args.budget]
-    if args.generations or args.population:
+    if args.generations is not None or args.population is not None:
         budget = Budget(pop=args.population or budget.pop, gens=args.generations or budget.gens,
                         note=f"{args.budget} budget with overrides")
     out = args.out
-    out.mkdir(parents=True, exist_ok=True)
+    progress = Progress()
+    interrupt_on_sigterm()
+    try:
+        with study_directory(out, "Table 2 study", args.resume, "checkpoint_*.pkl"):
+            return run_study(args, budget, out, progress)
+    except StopStudy:
+        print(f"stopped after generation {progress.done} of {progress.total} ({progress.controller}) as asked; "
+              f"continue with: {resume_command('studies/table2.py', argv)}", file=sys.stderr)
+        return 0
+    except KeyboardInterrupt:
+        print(f"\ninterrupted at generation {progress.done} of {progress.total} ({progress.controller}); "
+              f"resume with: {resume_command('studies/table2.py', argv)}", file=sys.stderr)
+        return 130
+    except (CheckpointError, DirectoryLocked, OSError) as exc:
+        print(f"table2: error: {exc}", file=sys.stderr)
+        return 2
+
+
+def run_study(args, budget: Budget, out: Path, progress: Progress) -> int:
     t_start = time.time()
     print(f"Table 2 study, budget {args.budget}: population {budget.pop}, {budget.gens} generations ({budget.note})")
 
-    runner = make_runner(args.workers, args.scheduler)
+    runner = make_runner(args.workers, args.scheduler, isolate=True)
     try:
-        problems = {c: optimise(c, budget, runner, out, args.seed, args.resume) for c in ("arsmc-fbl", "fbl")}
+        problems = {c: optimise(c, budget, runner, out, args.seed, args.resume, args.budget, progress, args.stop_after)
+                    for c in ("arsmc-fbl", "fbl")}
         fronts = {}
         for c, p in problems.items():
             X, F = p.front()

@@ -1,33 +1,202 @@
-"""Run a pymoo algorithm generation by generation, checkpointing after each one.
+"""Checkpoints that know what they belong to, one study per directory, and pymoo run generation by generation.
 
-The checkpoint is the pickled algorithm (its population, archive and random generator); the
-problem's runner is left out of it and re-attached on resume.  Writes are atomic (a temporary
-file renamed over the old one), so an interrupted study resumes from its last complete generation
-and a resumed study gives the same result as an uninterrupted one.
+A checkpoint is a pickle of ``{"format", "identity", "state"}``. The *identity* is a flat mapping
+of everything that decides the result (study, controller, budget, population, seed, bounds, the
+plant's GUID and content hash, pyco's version, ...): :func:`load_checkpoint` continues only a
+checkpoint whose identity equals the one asked for and otherwise raises
+:class:`CheckpointMismatch` naming every field that differs, so ``--resume`` can never continue
+another study's search under this one's label. Writes go to a uniquely named temporary file in
+the same directory, renamed over the old checkpoint (atomic), so an interrupted study resumes from
+its last complete step and gives the same result as an uninterrupted one.
+
+:class:`DirectoryLock` keeps a second study out of a directory another one is writing.
+
+:func:`run_checkpointed` drives a pymoo algorithm with all of this; other searches (the DFJM's
+sample searches, a tuning command) use :func:`identity`, :func:`save_checkpoint` and
+:func:`load_checkpoint` directly.
 """
 
 from __future__ import annotations
 
+import errno
+import fcntl
+import hashlib
+import json
 import os
 import pickle
+import tempfile
+from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable, Mapping
 
 from pymoo.core.algorithm import Algorithm
 from pymoo.core.problem import Problem
 
-__all__ = ["run_checkpointed"]
+__all__ = ["run_checkpointed", "identity", "plant_identity", "save_checkpoint", "load_checkpoint",
+           "CheckpointError", "CheckpointMismatch", "DirectoryLock", "DirectoryLocked"]
+
+FORMAT = 2  # version 1 was the bare pickled state, without identity
 
 
-def _save(path: Path, algorithm: Algorithm, done: int) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    with open(tmp, "wb") as f:
-        pickle.dump({"algorithm": algorithm, "generations_done": done}, f)
-    os.replace(tmp, path)
+class CheckpointError(ValueError):
+    """A checkpoint that cannot be read (corrupt, truncated, not a pyco checkpoint)."""
+
+
+class CheckpointMismatch(CheckpointError):
+    """A checkpoint written for other settings than the ones asked to resume with."""
+
+
+class DirectoryLocked(RuntimeError):
+    """Another process holds the directory's lock (a second study in the same output directory)."""
+
+
+def _pyco_version() -> str:
+    try:
+        return version("pyco")
+    except PackageNotFoundError:  # run from a source tree that was never installed
+        return "unknown"
+
+
+def _plain(value: Any) -> Any:
+    """``value`` as JSON would give it back (tuples as lists, numpy scalars as numbers), so equal means equal."""
+    return json.loads(json.dumps(value, default=lambda v: v.item() if hasattr(v, "item") else str(v)))
+
+
+def file_digest(path: str | Path) -> str:
+    """SHA-256 of a file's bytes."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def plant_identity(path: str | Path) -> dict[str, str]:
+    """The plant's part of an identity: its FMU's GUID and the hash of its FMU and role file.
+
+    ``path`` is the plant's ``.fmu`` (with an optional ``.toml`` of the same stem beside it) or its
+    ``.toml``; a changed FMU or changed roles change the identity.
+    """
+    import fmpy
+
+    path = Path(path)
+    if path.suffix == ".toml":
+        from ..plant import PlantRoles
+
+        toml, (_, named) = path, PlantRoles.from_toml(path)
+        fmu = named or path.with_suffix(".fmu")
+    else:
+        fmu, toml = path, path.with_suffix(".toml")
+    h = hashlib.sha256(file_digest(fmu).encode())
+    if toml.exists():
+        h.update(file_digest(toml).encode())
+    return {"plant": fmu.name, "plant_guid": fmpy.read_model_description(str(fmu), validate=False).guid,
+            "plant_sha256": h.hexdigest()}
+
+
+def identity(**fields: Any) -> dict[str, Any]:
+    """What a checkpoint belongs to: ``fields`` (JSON-like values) plus pyco's version.
+
+    Every field that decides the result belongs here; two identities are equal only if every
+    field is.
+    """
+    return _plain({**fields, "pyco_version": _pyco_version()})
+
+
+def _describe(value: Any) -> str:
+    text = json.dumps(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def save_checkpoint(path: str | Path, ident: Mapping[str, Any], state: Any) -> None:
+    """Write ``state`` with its identity to ``path`` atomically (a unique temporary file renamed over it)."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            pickle.dump({"format": FORMAT, "identity": _plain(dict(ident)), "state": state}, f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:  # an interrupt mid-write leaves no stray temporary file
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def load_checkpoint(path: str | Path, ident: Mapping[str, Any]) -> Any:
+    """The state saved at ``path`` if it belongs to ``ident``; ``None`` if there is no checkpoint.
+
+    Raises :class:`CheckpointError` for an unreadable file and :class:`CheckpointMismatch`, naming
+    each differing field (theirs and ours), for a checkpoint of other settings.
+    """
+    path = Path(path)
+    if not path.exists():
+        return None
+    hint = "delete it, or run without --resume to start afresh"
+    try:
+        with open(path, "rb") as f:
+            data = pickle.load(f)
+    except Exception as exc:  # pickle raises anything from EOFError to UnpicklingError to ValueError
+        raise CheckpointError(f"checkpoint {path} cannot be read ({type(exc).__name__}: {exc}): {hint}") from None
+    if not isinstance(data, dict) or data.get("format") != FORMAT or "identity" not in data:
+        raise CheckpointError(f"checkpoint {path} was written by an older pyco and does not say which settings it "
+                              f"belongs to: {hint}")
+    theirs, ours = data["identity"], _plain(dict(ident))
+    if theirs != ours:
+        diff = [f"{k} {_describe(theirs.get(k))} there, {_describe(ours.get(k))} here"
+                for k in sorted(set(theirs) | set(ours)) if theirs.get(k) != ours.get(k)]
+        raise CheckpointMismatch(f"checkpoint {path} belongs to other settings ({'; '.join(diff)}): resume with the "
+                                 f"settings it was written with, or {hint}")
+    return data["state"]
+
+
+class DirectoryLock:
+    """An exclusive lock on a directory for as long as a study writes there.
+
+    An advisory ``flock`` on ``<directory>/.pyco.lock``: the kernel releases it when the process
+    ends however it ends (SIGKILL included), so a stale lock cannot block the next study.
+
+    Parameters
+    ----------
+    directory:
+        The directory to lock (created if missing).
+    what:
+        How the holder is named in the refusal (e.g. ``"Table 2 study"``).
+    """
+
+    def __init__(self, directory: str | Path, what: str = "study"):
+        self.directory = Path(directory)
+        self.what = what
+        self._fd: int | None = None
+
+    def __enter__(self) -> "DirectoryLock":
+        self.directory.mkdir(parents=True, exist_ok=True)
+        path = self.directory / ".pyco.lock"
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as exc:
+            holder = os.pread(fd, 64, 0).decode(errors="replace").strip() or "unknown"
+            os.close(fd)
+            if exc.errno in (errno.EAGAIN, errno.EACCES):
+                raise DirectoryLocked(f"another {self.what} (pid {holder}) is writing to {self.directory}: wait for it "
+                                      "to finish or choose another output directory") from None
+            raise
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        self._fd = fd
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._fd is not None:
+            os.close(self._fd)  # closing releases the lock
+            self._fd = None
 
 
 def run_checkpointed(algorithm: Algorithm, problem: Problem, n_gen: int, path: str | Path, seed: int,
-                     resume: bool = False, on_generation: Callable[[Algorithm, int], None] | None = None) -> Algorithm:
+                     resume: bool = False, on_generation: Callable[[Algorithm, int], None] | None = None,
+                     ident: Mapping[str, Any] | None = None,
+                     on_resume: Callable[[int], None] | None = None) -> Algorithm:
     """Run ``algorithm`` on ``problem`` for ``n_gen`` generations with a checkpoint at ``path``.
 
     A generation is one ``algorithm.next()`` (the first evaluates the initial population). The
@@ -47,24 +216,31 @@ def run_checkpointed(algorithm: Algorithm, problem: Problem, n_gen: int, path: s
     seed:
         Random seed of a fresh run.
     resume:
-        Continue from ``path`` if it exists (else start fresh).
+        Continue from ``path`` if it exists and belongs to ``ident`` (else start fresh; a
+        checkpoint of other settings raises :class:`CheckpointMismatch`).
     on_generation:
         Called as ``on_generation(algorithm, generations_done)`` after every generation.
+    ident:
+        What the checkpoint belongs to (:func:`identity`); ``n_gen`` and ``seed`` are added.
+    on_resume:
+        Called as ``on_resume(generations_done)`` when a checkpoint is continued.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    done = 0
-    if resume and path.exists():
-        with open(path, "rb") as f:
-            state = pickle.load(f)
+    ident = {**(ident or identity()), "generations": n_gen, "seed": seed}
+    state = load_checkpoint(path, ident) if resume else None
+    if state is not None:
         algorithm, done = state["algorithm"], state["generations_done"]
         algorithm.problem.runner = problem.runner
+        if on_resume is not None:
+            on_resume(done)
     else:
+        done = 0
         algorithm.setup(problem, termination=("n_gen", 10**9), seed=seed, verbose=False)
     while done < n_gen:
         algorithm.next()
         done += 1
-        _save(path, algorithm, done)
+        save_checkpoint(path, ident, {"algorithm": algorithm, "generations_done": done})
         if on_generation is not None:
             on_generation(algorithm, done)
     return algorithm
