@@ -1,7 +1,11 @@
 """Optimal samples (GA-PSO), Figs. 4-6, the three estimators and Table 4.
 
     python studies/table4.py [--budget smoke|default] [--workers N] [--scheduler ADDRESS] [--resume]
-                             [--out results/table4] [--seed 1]
+                             [--out results/table4] [--seed 1] [--stop-after N]
+
+The searches run in worker processes; ``--resume`` continues a checkpoint only if it was written
+with the same settings (else it refuses, naming what differs); a run without it starts afresh; one
+study at a time per ``--out`` directory; Ctrl-C stops with one line saying how to resume.
 
 1. For each (m, h) of a uniform grid over m in [0.38285, 0.42315], h in [0.057, 0.063] (10 x 6 = 60
    points at the default budget), GA-PSO minimises f3 (Eq. 74) of ARSMC-FBL over its 9 coefficients
@@ -37,7 +41,9 @@ from pyco.dfjm.estimate import ANFISPSO, ANNF, WeightingFunction, rmse  # noqa: 
 from pyco.dfjm.samples import optimise_samples  # noqa: E402
 from pyco.runners import make_runner  # noqa: E402
 from pyco.dfjm.scenario import Scenario  # noqa: E402
-from table2 import BOUNDS  # noqa: E402
+from pyco.optim.checkpoint import CheckpointError, DirectoryLocked  # noqa: E402
+from pyco.optim.session import interrupt_on_sigterm, positive, resume_command, study_directory  # noqa: E402
+from table2 import BOUNDS, StopStudy  # noqa: E402
 
 M_RANGE = (0.38285, 0.42315)
 H_RANGE = (0.057, 0.063)
@@ -124,10 +130,32 @@ def main(argv=None) -> int:
     parser.add_argument("--resume", action="store_true")
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "table4")
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--stop-after", type=positive, metavar="N",
+                        help="stop after iteration N of the searches, as if interrupted (continue with --resume)")
     args = parser.parse_args(argv)
+    if args.workers < 1:
+        parser.error(f"--workers must be at least 1, got {args.workers}")
+    progress = {"step": 0, "total": 1 + BUDGETS[args.budget].ga + BUDGETS[args.budget].pso}
+    interrupt_on_sigterm()
+    try:
+        with study_directory(args.out, "Table 4 study", args.resume, "checkpoint_samples.pkl"):
+            return run_study(args, progress)
+    except StopStudy:
+        print(f"stopped after iteration {progress['step']} of {progress['total']} as asked; continue with: "
+              f"{resume_command('studies/table4.py', argv)}", file=sys.stderr)
+        return 0
+    except KeyboardInterrupt:
+        print(f"\ninterrupted at iteration {progress['step']} of {progress['total']}; resume with: "
+              f"{resume_command('studies/table4.py', argv)}", file=sys.stderr)
+        return 130
+    except (CheckpointError, DirectoryLocked, OSError) as exc:
+        print(f"table4: error: {exc}", file=sys.stderr)
+        return 2
+
+
+def run_study(args, progress: dict) -> int:
     budget = BUDGETS[args.budget]
     out = args.out
-    out.mkdir(parents=True, exist_ok=True)
     t0 = time.time()
     points = grid(budget.grid)
     print(f"Table 4 study, budget {args.budget}: {len(points)} samples ({budget.note})")
@@ -135,18 +163,26 @@ def main(argv=None) -> int:
     from tqdm.auto import tqdm
 
     lo, hi = zip(*(BOUNDS[v] for v in DESIGN_VARIABLES))
-    bar = tqdm(total=1 + budget.ga + budget.pso, desc="GA-PSO (all samples in lockstep)", unit="iter")
+    bar = tqdm(total=progress["total"], desc="GA-PSO (all samples in lockstep)", unit="iter")
 
-    def report(step, total, searches):
-        bar.n = step
-        bar.set_postfix(median_best_f3=f"{np.median([s.best[1] for s in searches]):.4g}")
+    def resumed(step, total):
+        progress["step"] = bar.n = step
+        tqdm.write(f"resumed at iteration {step} of {total}")
         bar.refresh()
 
-    runner = make_runner(args.workers, args.scheduler)
+    def report(step, total, searches):
+        progress["step"] = bar.n = step
+        bar.set_postfix(median_best_f3=f"{np.median([s.best[1] for s in searches]):.4g}")
+        bar.refresh()
+        if args.stop_after is not None and args.stop_after <= step < total:
+            raise StopStudy
+
+    runner = make_runner(args.workers, args.scheduler, isolate=True)
     try:
         searches = optimise_samples(points, Scenario(controller="arsmc-fbl"), DESIGN_VARIABLES, lo, hi, runner,
                                     out / "checkpoint_samples.pkl", budget.pop, budget.ga, budget.pso, seed=args.seed,
-                                    resume=args.resume, on_iteration=report)
+                                    resume=args.resume, on_iteration=report, on_resume=resumed,
+                                    ident={"study": "table4", "budget": args.budget})
     finally:
         runner.close()
         bar.close()
