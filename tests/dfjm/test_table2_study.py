@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import json
+import signal
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pandas as pd
@@ -70,11 +72,84 @@ def _run(out, *extra):
     return json.loads((out / "hypervolume.json").read_text())
 
 
-def test_an_interrupted_study_resumes_to_the_same_result(study, tmp_path):
-    """Stopped after 2 of 3 generations, then resumed: the same fronts as the uninterrupted run."""
-    first = _run(tmp_path, "--workers", "1", "--generations", "2")
-    assert first["evaluations"]["arsmc-fbl"] == 24
-    resumed = _run(tmp_path, "--workers", "1", "--resume")
-    assert resumed["evaluations"]["arsmc-fbl"] == 36  # only the third generation was run
+def _fronts_equal(a, b):
     for c in ("arsmc-fbl", "fbl"):
-        pd.testing.assert_frame_equal(pd.read_csv(study / f"front_{c}.csv"), pd.read_csv(tmp_path / f"front_{c}.csv"))
+        assert (a / f"front_{c}.csv").read_bytes() == (b / f"front_{c}.csv").read_bytes()
+
+
+def test_an_interrupted_study_resumes_to_the_same_result(study, tmp_path):
+    """Ctrl-C after the first generation, then the same command with --resume: the same fronts, byte for byte."""
+    cmd = [sys.executable, str(ROOT / "studies" / "table2.py"), "--budget", "smoke", "--out", str(tmp_path),
+           "--workers", "1"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    end = time.monotonic() + 300
+    while not (tmp_path / "checkpoint_arsmc-fbl.pkl").exists() and proc.poll() is None and time.monotonic() < end:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err[-2000:]
+    assert "Traceback" not in err
+    last = err.strip().splitlines()[-1]
+    assert last.startswith("interrupted at generation ") and last.endswith("--resume"), last
+    assert not list(tmp_path.glob(".*.tmp"))  # no temporary checkpoint left behind
+    resumed = subprocess.run(cmd + ["--resume"], capture_output=True, text=True, timeout=600)
+    assert resumed.returncode == 0, resumed.stderr[-3000:]
+    assert "arsmc-fbl: resumed at generation " in resumed.stdout
+    assert json.loads((tmp_path / "hypervolume.json").read_text())["evaluations"]["arsmc-fbl"] == 36
+    _fronts_equal(study, tmp_path)
+
+
+@pytest.fixture(scope="module")
+def small_checkpoint(tmp_path_factory):
+    """A study stopped after its first generation of four runs: a checkpoint to resume, or refuse."""
+    out = tmp_path_factory.mktemp("table2-small")
+    proc = subprocess.run([sys.executable, str(ROOT / "studies" / "table2.py"), "--budget", "smoke", "--out", str(out),
+                           *SMALL, "--stop-after", "1"], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "stopped after generation 1 of 2" in proc.stderr
+    return out
+
+
+SMALL = ["--workers", "1", "--population", "4", "--generations", "2"]
+
+
+def _refused(out, *args):
+    proc = subprocess.run([sys.executable, str(ROOT / "studies" / "table2.py"), "--budget", "smoke", "--out", str(out),
+                           *args], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    assert "Traceback" not in proc.stderr
+    return proc.stderr.strip().splitlines()[-1]
+
+
+def test_resume_with_another_seed_is_refused_naming_it(small_checkpoint):
+    line = _refused(small_checkpoint, *SMALL, "--seed", "2", "--resume")
+    assert line.startswith("table2: error: checkpoint ") and "seed 1 there, 2 here" in line, line
+
+
+def test_resume_of_another_budget_is_refused(small_checkpoint):
+    line = _refused(small_checkpoint, "--workers", "1", "--budget", "default", "--resume")
+    assert 'budget "smoke" there, "default" here' in line and "population 4 there, 100 here" in line
+
+
+def test_a_second_study_in_the_same_directory_is_refused(small_checkpoint):
+    from pyco.optim.checkpoint import DirectoryLock
+
+    with DirectoryLock(small_checkpoint):
+        line = _refused(small_checkpoint, *SMALL, "--resume")
+    assert "another study (pid " in line or "another Table 2 study (pid " in line
+    assert "is writing to" in line
+
+
+def test_a_corrupt_checkpoint_is_one_line(tmp_path):
+    (tmp_path / "checkpoint_arsmc-fbl.pkl").write_bytes(b"\x80\x04garbage")
+    line = _refused(tmp_path, *SMALL, "--resume")
+    assert "cannot be read" in line and "checkpoint_arsmc-fbl.pkl" in line
+
+
+def test_a_negative_number_of_generations_is_refused(tmp_path):
+    assert "--generations: must be at least 1, got -1" in _refused(tmp_path, "--generations", "-1")
+
+
+def test_an_unwritable_output_directory_is_refused(tmp_path):
+    (tmp_path / "file").write_text("")
+    assert "is a file" in _refused(tmp_path / "file", *SMALL)
