@@ -176,14 +176,15 @@ class DirectoryLock:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError as exc:
-            holder = os.pread(fd, 64, 0).decode(errors="replace").strip() or "unknown"
+            pid, _, what = os.pread(fd, 200, 0).decode(errors="replace").strip().partition(" ")
             os.close(fd)
             if exc.errno in (errno.EAGAIN, errno.EACCES):
-                raise DirectoryLocked(f"another {self.what} (pid {holder}) is writing to {self.directory}: wait for it "
-                                      "to finish or choose another output directory") from None
+                raise DirectoryLocked(f"another {what or 'study'} (pid {pid or 'unknown'}) is writing to "
+                                      f"{self.directory}: wait for it to finish or choose another output "
+                                      "directory") from None
             raise
         os.ftruncate(fd, 0)
-        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        os.pwrite(fd, f"{os.getpid()} {self.what}\n".encode(), 0)
         self._fd = fd
         return self
 
