@@ -6,13 +6,16 @@
 * Cases built on pyco add their own commands through the ``pyco.commands`` entry point (the DFJM's
   ``pyco evaluate``, :mod:`pyco.dfjm.cli`).
 
-Errors in what was asked (a missing file, an unknown name) print one line naming the problem and
-exit with status 2; a simulation that stops early still writes what it computed and exits 1.
+Errors in what was asked (a missing file, an unknown name, an output path that would overwrite an
+input) print one line naming the problem and exit with status 2, before anything runs; a
+simulation that stops early still writes what it computed and exits 1, as does a write that fails
+(a full disk). Outputs are written to a temporary file and renamed, never left half-written.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from importlib.metadata import entry_points
 from pathlib import Path
@@ -36,9 +39,15 @@ def pairs(items: Sequence[str], flag: str) -> dict[str, float]:
 
 def _cmd_info(args) -> int:
     from .fmi import FMU
+
+    with FMU(args.fmu, compile_sources=args.compile) as fmu:
+        _info(args, fmu)
+    return 0
+
+
+def _info(args, fmu) -> None:
     from .plant import PlantRoles
 
-    fmu = FMU(args.fmu, compile_sources=args.compile)
     md = fmu.model_description
     kinds = [k for k, v in (("Co-Simulation", md.coSimulation), ("Model Exchange", md.modelExchange)) if v]
     print(f"model        {md.modelName}")
@@ -64,19 +73,26 @@ def _cmd_info(args) -> int:
             mapping = getattr(roles, section)
             if mapping:
                 print(f"  [{section}] " + ", ".join(k if k == v else f"{k}={v}" for k, v in mapping.items()))
-    fmu.close()
-    return 0
 
 
 def _cmd_simulate(args) -> int:
-    from .blocks import Constant
-    from .master import Master, RunSettings
+    from .outputs import check_outputs
     from .plant import Plant
-    from .result import plot_results
 
     parameters = pairs(args.set, "--set")
     inputs = pairs(args.input, "--input")
-    plant = Plant(args.fmu, compile_sources=args.compile, fmu_names=True)
+    fmu_path = Path(args.fmu)
+    check_outputs({"--output-file": args.output_file, "--plot": args.plot}, [fmu_path, fmu_path.with_suffix(".toml")])
+    with Plant(args.fmu, compile_sources=args.compile, fmu_names=True) as plant:
+        return _simulate(args, plant, parameters, inputs)
+
+
+def _simulate(args, plant, parameters: dict[str, float], inputs: dict[str, float]) -> int:
+    from .blocks import Constant
+    from .master import Master, RunSettings
+    from .outputs import write_atomic
+    from .result import plot_results
+
     missing = [n for n in inputs if n not in plant.roles.inputs]
     if missing:
         from .fmi import UnknownVariableError
@@ -95,11 +111,10 @@ def _cmd_simulate(args) -> int:
     with Master(plant, [Constant(n, v) for n, v in inputs.items()]) as master:
         result = master.run(settings)
     out = Path(args.output_file)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    result.data.to_csv(out, index=False, float_format="%.17g")
+    write_atomic(out, lambda tmp: result.data.to_csv(tmp, index=False, float_format="%.17g"))
     if args.plot:
-        plot_results(result, list(plant.roles.outputs), labels=[plant.name], path=args.plot,
-                     title=f"{plant.name}: open loop")
+        write_atomic(args.plot, lambda tmp: plot_results(result, list(plant.roles.outputs), labels=[plant.name],
+                                                         path=tmp, title=f"{plant.name}: open loop"))
     print(f"{result.status.value}: {len(result.data)} rows to {out}" + (f", plot {args.plot}" if args.plot else ""))
     if not result.ok:
         print(f"stopped early at t = {result.stop_time:g}: {result.message}", file=sys.stderr)
@@ -143,10 +158,21 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     try:
         return args.func(args)
+    except BrokenPipeError:
+        # the reader went away (`pyco info X.fmu | head`): nothing is wrong, nothing more to say
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 1
     except (FMUFormatError, UnknownVariableError, PlantConfigError, SettingsError, WiringError, FMUError,
             ValueError) as exc:
         print(f"pyco {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # the disk is full, a file went away during the run: the run failed
+        print(f"pyco {args.command}: error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"pyco {args.command}: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -22,6 +22,7 @@ import os
 import shutil
 import subprocess
 import tempfile
+import weakref
 import zipfile
 from collections import deque
 from dataclasses import dataclass
@@ -110,6 +111,27 @@ def _fmi_version(path: Path) -> str:
     return root.get("fmiVersion", "")
 
 
+MAX_EXTRACT_BYTES = 1 << 30  # default limit on an FMU's extracted size (PYCO_MAX_EXTRACT_BYTES overrides)
+
+
+def check_archive(path: Path, entries: Sequence[zipfile.ZipInfo], limit: int | None = None) -> None:
+    """Refuse an archive with entries outside its directory or a declared size above ``limit`` bytes.
+
+    The check uses the sizes the archive declares; :mod:`zipfile` never extracts more than an
+    entry declares (it fails the entry's checksum instead), so the limit holds for what lands on disk.
+    """
+    if limit is None:
+        limit = int(os.environ.get("PYCO_MAX_EXTRACT_BYTES") or MAX_EXTRACT_BYTES)
+    for e in entries:
+        parts = e.filename.replace("\\", "/").split("/")
+        if e.filename.startswith(("/", "\\")) or ".." in parts or ":" in parts[0]:
+            raise FMUFormatError(f"{path} is not a safe FMU: entry {e.filename!r} points outside the archive")
+    total = sum(e.file_size for e in entries)
+    if total > limit:
+        raise FMUFormatError(f"{path} would extract to {total / 2**20:.1f} MiB, over the limit of {limit / 2**20:.0f} MiB "
+                             "(set PYCO_MAX_EXTRACT_BYTES to allow more)")
+
+
 class FMU:
     """An FMI 2.0 Co-Simulation FMU on disk: checked, extracted once, its variables indexed.
 
@@ -120,13 +142,17 @@ class FMU:
     compile_sources:
         When the FMU has no binary for this platform but carries ``sources/``, build one with
         fmpy's ``build_platform_binary`` (needs cmake and a C compiler) instead of failing.
+    max_extract_bytes:
+        Refuse an FMU whose entries declare more than this many bytes (default:
+        ``PYCO_MAX_EXTRACT_BYTES`` or 1 GiB).
     """
 
-    def __init__(self, path: str | Path, compile_sources: bool = False):
+    def __init__(self, path: str | Path, compile_sources: bool = False, max_extract_bytes: int | None = None):
         self.path = Path(path)
         if not self.path.exists():
             raise FMUFormatError(f"{self.path}: no such file")
         self._tmp: str | None = None
+        self._cleanup: weakref.finalize | None = None
         if self.path.is_dir():
             self.unzip_dir = self.path
         else:
@@ -134,6 +160,7 @@ class FMU:
                 raise FMUFormatError(f"{self.path} is not an FMU: it is not a zip archive")
             with zipfile.ZipFile(self.path) as zf:
                 names = set(zf.namelist())
+                check_archive(self.path, zf.infolist(), max_extract_bytes)
                 bad = zf.testzip()
             if bad is not None:
                 raise FMUFormatError(f"{self.path} is corrupt: {bad} fails its checksum")
@@ -172,6 +199,9 @@ class FMU:
                 build = Path(tempfile.mkdtemp(prefix="pyco-build-"))
                 try:
                     build_platform_binary(self.unzip_dir, build_dir=build)
+                except BaseException:
+                    self.close()  # no extracted directory left behind by a failed build
+                    raise
                 finally:
                     shutil.rmtree(build, ignore_errors=True)
             elif "c-code" in platforms:
@@ -196,7 +226,13 @@ class FMU:
     def _extract(self) -> None:
         if self._tmp is None and not self.path.is_dir():
             self._tmp = tempfile.mkdtemp(prefix=f"pyco-{self.path.stem}-")
-            fmpy.extract(str(self.path), unzipdir=self._tmp)
+            # removed by close(), or when the FMU is collected or the interpreter exits
+            self._cleanup = weakref.finalize(self, shutil.rmtree, self._tmp, ignore_errors=True)
+            try:
+                fmpy.extract(str(self.path), unzipdir=self._tmp)
+            except OSError as exc:  # a full or unwritable temp directory
+                self.close()
+                raise FMUFormatError(f"{self.path}: cannot extract it to {tempfile.gettempdir()}: {exc}") from None
             self.unzip_dir = Path(self._tmp)
 
     # -- names ---------------------------------------------------------------------------------
@@ -224,9 +260,11 @@ class FMU:
         return Instance(self, name)
 
     def close(self) -> None:
-        if self._tmp is not None:
-            shutil.rmtree(self._tmp, ignore_errors=True)
-            self._tmp = None
+        """Remove the extracted directory (the FMU cannot be instantiated afterwards)."""
+        if self._cleanup is not None:
+            self._cleanup()
+            self._cleanup = None
+        self._tmp = None
 
     def __enter__(self) -> "FMU":
         return self
@@ -244,8 +282,11 @@ class Instance:
     def __init__(self, fmu: FMU, name: str = "pyco"):
         self.fmu = fmu
         self.log: deque[str] = deque(maxlen=200)
-        self._slave = FMU2Slave(guid=fmu.guid, unzipDirectory=str(fmu.unzip_dir),
-                                modelIdentifier=fmu.model_identifier, instanceName=name)
+        try:
+            self._slave = FMU2Slave(guid=fmu.guid, unzipDirectory=str(fmu.unzip_dir),
+                                    modelIdentifier=fmu.model_identifier, instanceName=name)
+        except (OSError, AttributeError) as exc:  # not a shared library, or one without the FMI functions
+            raise FMUFormatError(f"{fmu.path}: its binary for {fmpy.platform} cannot be loaded: {exc}") from None
         self._callbacks = fmi2CallbackFunctions()
         # The message arrives unformatted when an FMU passes printf arguments (ctypes cannot read
         # C varargs). fmpy's addLoggerProxy would format it, but it keeps one global slot for the

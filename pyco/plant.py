@@ -127,7 +127,11 @@ class Plant:
         self.role_file = toml_path
         self._instance: Instance | None = None
         self._extra: list[Instance] = []  # more instances for lockstep batches
-        self._validate()
+        try:
+            self._validate()
+        except BaseException:
+            self.fmu.close()  # a plant that fails its checks leaves no extracted directory behind
+            raise
 
     @property
     def instance(self) -> Instance:

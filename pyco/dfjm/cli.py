@@ -7,14 +7,20 @@ the generic CLI never imports the case.
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 from ..cli import pairs
 
 __all__ = ["register"]
 
 
+# signals the metrics read (pyco.dfjm.metrics): a plant without them cannot be evaluated
+METRIC_SIGNALS = ("theta", "alpha")
+
+
 def _cmd_evaluate(args) -> int:
     import json
+    import math
 
     from ..runners import PlantCache, execute
     from .scenario import DEFAULT_PLANT, Scenario, controller_variables
@@ -25,9 +31,20 @@ def _cmd_evaluate(args) -> int:
     scenario = Scenario(controller=args.controller, plant=str(args.plant or DEFAULT_PLANT), stop_time=args.stop_time,
                         step=args.step, disturbance=args.disturbance, parameters=plant_params, reading=args.reading,
                         wall_clock_limit=None)
+    try:
+        spec = scenario.spec(design, keep_data=True)
+    except ArithmeticError as exc:  # lam=1e200: the controller's coefficients overflow
+        raise ValueError(f"controller {args.controller} cannot be built from these values: "
+                         f"{type(exc).__name__}: {exc}") from None
     cache = PlantCache()
     try:
-        result = execute(scenario.spec(design, keep_data=True), cache)
+        plant = cache.get(spec.plant)
+        needed = [s for s in METRIC_SIGNALS if s not in plant.roles.outputs]
+        if needed:
+            raise ValueError(f"{Path(spec.plant).name} has no output {', '.join(map(repr, needed))}, which the DFJM "
+                             f"metrics need (its outputs: {', '.join(plant.roles.outputs) or 'none'}): evaluate runs "
+                             "the DFJM plant, or a plant with its roles")
+        result = execute(spec, cache)
     finally:
         cache.close()
     m = result.summary  # the spec's reduce computed the metrics
@@ -37,7 +54,9 @@ def _cmd_evaluate(args) -> int:
     if result.message:
         out["message"] = result.message
     if args.json:
-        print(json.dumps(out))
+        # strict JSON: a metric that is not a number (a run that did not finish) is null, never NaN
+        print(json.dumps({k: None if isinstance(v, float) and not math.isfinite(v) else v for k, v in out.items()},
+                         allow_nan=False))
     else:
         for k, v in out.items():
             print(f"{k:22s} {v}")
