@@ -17,11 +17,14 @@ from __future__ import annotations
 
 import ctypes
 import difflib
+import functools
 import hashlib
 import os
+import shlex
 import shutil
 import subprocess
 import tempfile
+import warnings
 import weakref
 import zipfile
 from collections import deque
@@ -418,27 +421,85 @@ class Stepper:
 # -- batches ---------------------------------------------------------------------------------------
 
 
-def _batch_helper() -> ctypes.CDLL | None:
-    """The compiled batch loop (``pyco/c/step_batch.c``), built once per source version and cached.
+def private_cache_dir(*parts: str) -> Path:
+    """A per-user cache directory only its owner can enter (mode 0700), created if missing.
 
-    Returns ``None`` when no C compiler is available; :class:`BatchStepper` then loops in Python.
+    ``PYCO_CACHE_DIR`` (else ``$XDG_CACHE_HOME/pyco``, else ``~/.cache/pyco``) joined with
+    ``parts``. A directory that exists but belongs to someone else, or that others can write, is
+    refused (``PermissionError``): what sits in it could have been planted.
+    """
+    root = Path(os.environ.get("PYCO_CACHE_DIR") or Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "pyco")
+    path = root.joinpath(*parts)
+    path.mkdir(mode=0o700, parents=True, exist_ok=True)
+    for d in [root, *(root.joinpath(*parts[: i + 1]) for i in range(len(parts)))]:
+        st = d.stat()
+        if st.st_uid != os.getuid():
+            raise PermissionError(f"cache directory {d} belongs to another user; set PYCO_CACHE_DIR to a directory of yours")
+        if st.st_mode & 0o077:
+            os.chmod(d, 0o700)  # ours but open to others: close it (what is already inside gets verified)
+    return path
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _build_helper(cc: list[str], src: Path, lib: Path) -> str | None:
+    """Compile the helper to ``lib`` (with its hash beside it); the failure's reason, or ``None``."""
+    tmp = lib.with_name(f".{lib.name}.{os.getpid()}.tmp")
+    try:
+        proc = subprocess.run([*cc, "-O2", "-shared", "-fPIC", "-o", str(tmp), str(src)], capture_output=True, text=True)
+    except OSError as exc:
+        return f"{shlex.join(cc)} could not be run: {exc}"
+    if proc.returncode != 0:
+        tmp.unlink(missing_ok=True)
+        return f"{shlex.join(cc)} failed: {(proc.stderr or proc.stdout).strip().splitlines()[-1:] or ['no output']}"
+    digest = lib.with_suffix(".sha256")
+    digest.write_text(_sha256(tmp) + "\n")
+    os.replace(tmp, lib)
+    return None
+
+
+@functools.lru_cache(maxsize=None)
+def _batch_helper() -> ctypes.CDLL | None:
+    """The compiled batch loop (``pyco/c/step_batch.c``), built once per source version and compiler.
+
+    It lives in a private cache (:func:`private_cache_dir`) with its SHA-256 beside it, checked
+    before every load: a truncated, tampered or foreign library is rebuilt, never loaded. ``CC``
+    may carry flags (``CC="gcc -O2"``). Returns ``None`` when it cannot be built (no compiler, a
+    failing build), with one warning saying why and what it costs; :class:`BatchStepper` then
+    loops in Python.
     """
     src = Path(__file__).with_name("c") / "step_batch.c"
-    code = src.read_bytes()
-    digest = hashlib.sha256(code).hexdigest()[:16]
-    cache = Path(os.environ.get("PYCO_CACHE_DIR") or Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "pyco")
-    lib = cache / f"step_batch-{digest}.so"
-    if not lib.exists():
-        cc = os.environ.get("CC", "gcc")
-        if shutil.which(cc) is None:
-            return None
-        cache.mkdir(parents=True, exist_ok=True)
-        tmp = cache / f".step_batch-{digest}-{os.getpid()}.so"
-        proc = subprocess.run([cc, "-O2", "-shared", "-fPIC", "-o", str(tmp), str(src)], capture_output=True, text=True)
-        if proc.returncode != 0:
-            return None
-        os.replace(tmp, lib)
-    return ctypes.CDLL(str(lib))
+    cc = shlex.split(os.environ.get("CC") or "gcc")
+    digest = hashlib.sha256(src.read_bytes() + "\0".join(cc).encode()).hexdigest()[:16]
+    try:
+        lib = private_cache_dir() / f"step_batch-{digest}.so"
+    except OSError as exc:
+        return _no_helper(f"no private cache directory: {exc}")
+    if not cc or shutil.which(cc[0]) is None:
+        return _no_helper(f"no C compiler ({shlex.join(cc) or 'CC is empty'} not found; set CC)")
+    for attempt in range(2):
+        recorded = lib.with_suffix(".sha256")
+        if lib.exists() and recorded.exists() and recorded.read_text().strip() == _sha256(lib):
+            try:
+                helper = ctypes.CDLL(str(lib))
+                helper.pyco_step_batch, helper.pyco_get_batch  # noqa: B018 (a library without them is not ours)
+                return helper
+            except (OSError, AttributeError):
+                pass
+        if attempt == 0:
+            lib.unlink(missing_ok=True)
+            why = _build_helper(cc, src, lib)
+            if why is not None:
+                return _no_helper(why)
+    return _no_helper(f"the library built at {lib} does not load")
+
+
+def _no_helper(why: str) -> None:
+    warnings.warn(f"pyco: the compiled batch helper is not available ({why}); batches step in a Python loop "
+                  "instead, about 4.5x slower per batch step", RuntimeWarning, stacklevel=3)
+    return None
 
 
 class BatchStepper:

@@ -1,8 +1,8 @@
 """Runs on a Dask cluster (``dask.distributed``): point pyco at a scheduler and go wide.
 
 The plant's files (FMU and role TOML) travel inside each task (one task per lockstep chunk of runs)
-and are unpacked into each worker's local cache keyed by their hash, so workers need no shared
-filesystem.
+and are unpacked into each worker's private cache keyed by their hash (and verified against it
+before use), so workers need no shared filesystem and trust nothing already on their disk.
 Each worker opens each plant once and keeps it for later batches.  A run whose worker dies is
 retried by Dask on another worker up to ``distributed.scheduler.allowed-failures`` times, then
 once more alone (Dask also blames the runs that were queued on the dying worker); if it kills its
@@ -44,19 +44,35 @@ def _plant_files(path: Path) -> dict[str, bytes]:
     return files
 
 
+def _materialise(digest: str, files: dict[str, bytes]) -> Path:
+    """The plant's files in this worker's private cache, each verified against its hash.
+
+    The folder is the user's own (mode 0700, :func:`pyco.fmi.private_cache_dir`), not a predictable
+    path in the shared temp directory, and a file whose content does not hash to what the client
+    sent (planted, truncated, from another version) is replaced before anything loads it.
+    """
+    from ..fmi import private_cache_dir
+
+    folder = private_cache_dir("dask", digest)
+    for name, data in files.items():
+        target = folder / name
+        want = hashlib.sha256(data).hexdigest()
+        if target.is_file() and not target.is_symlink() and hashlib.sha256(target.read_bytes()).hexdigest() == want:
+            continue
+        fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{name}.", suffix=".part")
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, target)
+    return folder
+
+
 def _run_on_worker(specs: list[RunSpec], entry: str, digest: str, files: dict[str, bytes]) -> list[Result]:
     from distributed import get_worker
 
     worker = get_worker()
     cache: PlantCache = getattr(worker, "_pyco_plants", None) or PlantCache()
     worker._pyco_plants = cache
-    folder = Path(tempfile.gettempdir()) / "pyco-dask" / digest
-    if not (folder / entry).exists():
-        folder.mkdir(parents=True, exist_ok=True)
-        for name, data in files.items():
-            tmp = folder / f"{name}.{os.getpid()}.part"
-            tmp.write_bytes(data)
-            tmp.replace(folder / name)
+    folder = _materialise(digest, files)
     return execute_many([replace(spec, plant=str(folder / entry)) for spec in specs], cache)
 
 
@@ -94,7 +110,7 @@ class DaskRunner(Runner):
             key = str(Path(spec.plant).resolve())
             if key not in blobs:
                 files = _plant_files(Path(key))
-                digest = hashlib.sha256(b"".join(files[n] for n in sorted(files))).hexdigest()[:16]
+                digest = hashlib.sha256(b"".join(hashlib.sha256(files[n]).digest() for n in sorted(files))).hexdigest()
                 blobs[key] = (Path(key).name, digest, files)
 
         def submit(idx: Sequence[int]):

@@ -72,3 +72,15 @@ def test_dask_path_agrees(dfjm_fmu, scalar):
                                   silence_logs=50) as cluster, distributed.Client(cluster) as client:
         specs, _ = mixed(dfjm_fmu)
         _same(scalar, DaskRunner(client=client).run(specs, progress=False))
+
+
+def test_dask_workers_replace_planted_files_before_loading(tmp_path, monkeypatch, dfjm_fmu):
+    from pyco.runners.dask import _materialise
+
+    monkeypatch.setenv("PYCO_CACHE_DIR", str(tmp_path / "cache"))
+    files = {"DFJM.fmu": dfjm_fmu.read_bytes()}
+    folder = _materialise("d1", files)
+    assert oct(folder.stat().st_mode & 0o777) == "0o700"
+    (folder / "DFJM.fmu").write_bytes(b"planted")  # someone else's FMU in its place
+    assert _materialise("d1", files) == folder
+    assert (folder / "DFJM.fmu").read_bytes() == files["DFJM.fmu"]
