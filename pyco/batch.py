@@ -21,13 +21,22 @@ import pandas as pd
 from .blocks.base import Block
 from .blocks.stack import stack_blocks
 from .fmi import BatchStepper, FMUError
-from .master import (RunSettings, _getter, _plain, begin_instance, diverged_message, record_slots, typed_frame,
-                     typed_input_error, wire)
+from .master import (RunSettings, _getter, _plain, begin_instance, diverged_message, record_buffer, record_slots,
+                     typed_frame, typed_input_error, wire)
 from .variables import VariableValueError
 from .plant import Plant
 from .result import Result, Status
 
 __all__ = ["BatchMaster"]
+
+
+def _charge(charged: np.ndarray, alive: np.ndarray, since: float) -> float:
+    """Share the wall time since ``since`` among the running instances; returns the new reading."""
+    now = time.perf_counter()
+    n = int(alive.sum())
+    if n:
+        charged[alive] += (now - since) / n
+    return now
 
 
 class BatchMaster:
@@ -153,7 +162,9 @@ class BatchMaster:
         ending = np.zeros(N, bool)  # the FMU ended the run at the next grid point: record it, then stop
         n_rec = n_steps // dec + (1 if n_steps % dec else 0) + 1
         text = any(w.kinds[i] in ("str", "bytes") for i in rec_slots)
-        rec = np.empty((n_rec, len(rec_slots), N), dtype=object if text else float)
+        rec = record_buffer(n_rec, len(rec_slots), N, dtype=object if text else float)
+        charged = np.zeros(N)  # each instance's share of the wall clock: the limit is per run, not per batch
+        last_clock = wall0
         times = np.empty(n_rec)
         r = 0
 
@@ -237,9 +248,13 @@ class BatchMaster:
                         # ended between grid points: stopped at this row (the scalar master adds one at its time)
                         stop(ended & ~on_grid, Status.TERMINATED, t, lambda i: str(stepper.error(i)), r)
                     stop(failed & ~ended, Status.FMU_ERROR, t, lambda i: f"at t = {t:.6g}: {stepper.error(i)}", r)
-                if limit is not None and (k & 1023) == 0 and time.perf_counter() - wall0 > limit:
-                    stop(alive.copy(), Status.TIMEOUT, t + h, f"wall-clock limit of {limit} s reached at t = {t + h:.6g}", r)
-                    break
+                if limit is not None:
+                    last_clock = _charge(charged, alive, last_clock)
+                    over = alive & (charged > limit)
+                    if over.any():
+                        stop(over, Status.TIMEOUT, t + h, f"wall-clock limit of {limit} s reached at t = {t + h:.6g}", r)
+                        if not alive.any():
+                            break
         if any(st in (Status.TERMINATED, Status.FMU_ERROR) for st in status):
             self.plant.discard_instances()  # a reset may not revive them: the next batch starts from new ones
         end_t = t0 + n_steps * h

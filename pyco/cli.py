@@ -10,19 +10,22 @@
 * Cases built on pyco add their own commands through the ``pyco.commands`` entry point (the DFJM's
   ``pyco evaluate``, :mod:`pyco.dfjm.cli`).
 
-Errors in what was asked (a missing file, an unknown name) print one line naming the problem and
-exit with status 2; a simulation that stops early still writes what it computed and exits 1.
+Errors in what was asked (a missing file, an unknown name, an output path that would overwrite an
+input) print one line naming the problem and exit with status 2, before anything runs; a
+simulation that stops early still writes what it computed and exits 1, as does a write that fails
+(a full disk). Outputs are written to a temporary file and renamed, never left half-written.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Sequence
 
-__all__ = ["main", "pairs"]
+__all__ = ["main", "pairs", "number_pairs"]
 
 
 def pairs(items: Sequence[str], flag: str) -> dict[str, str]:
@@ -36,11 +39,28 @@ def pairs(items: Sequence[str], flag: str) -> dict[str, str]:
     return out
 
 
+def number_pairs(items: Sequence[str], flag: str) -> dict[str, float]:
+    """``NAME=VALUE`` arguments whose values must all be numbers (a command's design values, say)."""
+    out = {}
+    for name, value in pairs(items, flag).items():
+        try:
+            out[name] = float(value)
+        except ValueError:
+            raise ValueError(f"{flag} {name}={value}: {value!r} is not a number") from None
+    return out
+
+
 def _cmd_info(args) -> int:
     from .fmi import FMU
+
+    with FMU(args.fmu, compile_sources=args.compile, interface=getattr(args, "interface", None)) as fmu:
+        _info(args, fmu)
+    return 0
+
+
+def _info(args, fmu) -> None:
     from .plant import PlantRoles
 
-    fmu = FMU(args.fmu, compile_sources=args.compile, interface=getattr(args, "interface", None))
     md = fmu.model_description
     kinds = [k for k, v in (("Co-Simulation", md.coSimulation), ("Model Exchange", md.modelExchange)) if v]
     print(f"model        {md.modelName}")
@@ -68,8 +88,6 @@ def _cmd_info(args) -> int:
             mapping = getattr(roles, section)
             if mapping:
                 print(f"  [{section}] " + ", ".join(k if k == v else f"{k}={v}" for k, v in mapping.items()))
-    fmu.close()
-    return 0
 
 
 def _open_loop(args):
@@ -82,33 +100,36 @@ def _open_loop(args):
 
     check = not args.allow_out_of_range
     plant = Plant(args.fmu, compile_sources=args.compile, fmu_names=True, interface=args.interface)
-    texts = pairs(args.input, "--input")
-    missing = [n for n in texts if n not in plant.roles.inputs]
-    if missing:
-        plant.close()
-        raise UnknownVariableError(
-            f"{plant.fmu.path.name} has no input named {', '.join(map(repr, missing))}. "
-            f"Its inputs: {', '.join(plant.roles.inputs) or 'none'}"
-        )
-    inputs = {n: plant.variable(n).parse(v, check_range=check) for n, v in texts.items()}
-    parameters = {n: plant.variable(n).parse(v, check_range=check) for n, v in pairs(args.set, "--set").items()}
-    ex = plant.fmu.experiment()
-    start = ex.start or 0.0
-    stop = args.stop_time if args.stop_time is not None else (ex.stop if ex.stop is not None else start + 1.0)
-    if args.step is not None:
-        step = args.step
-    else:
-        # fmpy's default output interval, so `simulate` and fmpy.simulate_fmu meet on one grid
-        fixed = getattr(plant.fmu.kind, "fixedInternalStepSize", None)
-        step = float(fixed) if plant.fmu.interface == "cs" and fixed else ex.step if ex.step else None
-        if step is not None and step > 0:
-            while (stop - start) / step > 1000:
-                step *= 2
+    try:
+        texts = pairs(args.input, "--input")
+        missing = [n for n in texts if n not in plant.roles.inputs]
+        if missing:
+            raise UnknownVariableError(
+                f"{plant.fmu.path.name} has no input named {', '.join(map(repr, missing))}. "
+                f"Its inputs: {', '.join(plant.roles.inputs) or 'none'}"
+            )
+        inputs = {n: plant.variable(n).parse(v, check_range=check) for n, v in texts.items()}
+        parameters = {n: plant.variable(n).parse(v, check_range=check) for n, v in pairs(args.set, "--set").items()}
+        ex = plant.fmu.experiment()
+        start = ex.start or 0.0
+        stop = args.stop_time if args.stop_time is not None else (ex.stop if ex.stop is not None else start + 1.0)
+        if args.step is not None:
+            step = args.step
         else:
-            step = float(auto_interval(stop - start)) if stop > start else 1.0
-    settings = RunSettings(stop_time=float(stop), step=float(step), start_time=float(start), parameters=parameters,
-                           record=list(plant.roles.outputs), tolerance=args.tolerance,
-                           allow_out_of_range=args.allow_out_of_range)
+            # fmpy's default output interval, so `simulate` and fmpy.simulate_fmu meet on one grid
+            fixed = getattr(plant.fmu.kind, "fixedInternalStepSize", None)
+            step = float(fixed) if plant.fmu.interface == "cs" and fixed else ex.step if ex.step else None
+            if step is not None and step > 0:
+                while (stop - start) / step > 1000:
+                    step *= 2
+            else:
+                step = float(auto_interval(stop - start)) if stop > start else 1.0
+        settings = RunSettings(stop_time=float(stop), step=float(step), start_time=float(start), parameters=parameters,
+                               record=list(plant.roles.outputs), tolerance=args.tolerance,
+                               allow_out_of_range=args.allow_out_of_range)
+    except BaseException:
+        plant.close()  # a bad value must not leave the extracted FMU behind
+        raise
     return plant, inputs, settings
 
 
@@ -121,19 +142,23 @@ def _run_open_loop(plant, inputs, settings):
 
 
 def _cmd_simulate(args) -> int:
+    from .outputs import check_outputs, write_atomic
     from .result import Status, plot_results
 
+    fmu_path = Path(args.fmu)
+    # checked before anything runs: a long simulation must not end in an unwritable path
+    check_outputs({"--output-file": args.output_file, "--plot": args.plot}, [fmu_path, fmu_path.with_suffix(".toml")])
     plant, inputs, settings = _open_loop(args)
     try:
         result = _run_open_loop(plant, inputs, settings)
     finally:
         plant.close()
     out = Path(args.output_file)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    result.data.to_csv(out, index=False, float_format="%.17g")
+    write_atomic(out, lambda tmp: result.data.to_csv(tmp, index=False, float_format="%.17g"))
     if args.plot:
         numeric = [c for c in result.data.columns[1:] if result.data[c].dtype != object]
-        plot_results(result, numeric, labels=[plant.name], path=args.plot, title=f"{plant.name}: open loop")
+        write_atomic(args.plot, lambda tmp: plot_results(result, numeric, labels=[plant.name], path=tmp,
+                                                         title=f"{plant.name}: open loop"))
     print(f"{result.status.value}: {len(result.data)} rows to {out}" + (f", plot {args.plot}" if args.plot else ""))
     if result.status is Status.TERMINATED:
         print(f"the FMU ended the simulation at t = {result.stop_time:g}: {result.message}", file=sys.stderr)
@@ -209,10 +234,21 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     try:
         return args.func(args)
+    except BrokenPipeError:
+        # the reader went away (`pyco info X.fmu | head`): nothing is wrong, nothing more to say
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 1
     except (FMUFormatError, UnknownVariableError, PlantConfigError, SettingsError, WiringError, FMUError,
             ValueError) as exc:
         print(f"pyco {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # the disk is full, a file went away during the run: the run failed
+        print(f"pyco {args.command}: error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"pyco {args.command}: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

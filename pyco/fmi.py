@@ -25,11 +25,15 @@ from __future__ import annotations
 
 import ctypes
 import difflib
+import functools
 import hashlib
 import os
+import shlex
 import shutil
 import subprocess
 import tempfile
+import warnings
+import weakref
 import zipfile
 from collections import deque
 from dataclasses import dataclass
@@ -123,6 +127,27 @@ def _fmi_version(path: Path) -> str:
     return root.get("fmiVersion", "")
 
 
+MAX_EXTRACT_BYTES = 1 << 30  # default limit on an FMU's extracted size (PYCO_MAX_EXTRACT_BYTES overrides)
+
+
+def check_archive(path: Path, entries: Sequence[zipfile.ZipInfo], limit: int | None = None) -> None:
+    """Refuse an archive with entries outside its directory or a declared size above ``limit`` bytes.
+
+    The check uses the sizes the archive declares; :mod:`zipfile` never extracts more than an
+    entry declares (it fails the entry's checksum instead), so the limit holds for what lands on disk.
+    """
+    if limit is None:
+        limit = int(os.environ.get("PYCO_MAX_EXTRACT_BYTES") or MAX_EXTRACT_BYTES)
+    for e in entries:
+        parts = e.filename.replace("\\", "/").split("/")
+        if e.filename.startswith(("/", "\\")) or ".." in parts or ":" in parts[0]:
+            raise FMUFormatError(f"{path} is not a safe FMU: entry {e.filename!r} points outside the archive")
+    total = sum(e.file_size for e in entries)
+    if total > limit:
+        raise FMUFormatError(f"{path} would extract to {total / 2**20:.1f} MiB, over the limit of {limit / 2**20:.0f} MiB "
+                             "(set PYCO_MAX_EXTRACT_BYTES to allow more)")
+
+
 @dataclass(frozen=True)
 class Experiment:
     """An FMU's default experiment: start, stop, step size and tolerance, ``None`` where not given."""
@@ -147,15 +172,20 @@ class FMU:
         ``"cs"`` (Co-Simulation: the FMU steps itself), ``"me"`` (Model Exchange: pyco integrates
         it, :mod:`pyco.modelexchange`) or ``None``: Co-Simulation when the FMU has it, else Model
         Exchange.
+    max_extract_bytes:
+        Refuse an FMU whose entries declare more than this many bytes (default:
+        ``PYCO_MAX_EXTRACT_BYTES`` or 1 GiB).
     """
 
-    def __init__(self, path: str | Path, compile_sources: bool = False, interface: str | None = None):
+    def __init__(self, path: str | Path, compile_sources: bool = False, interface: str | None = None,
+                 max_extract_bytes: int | None = None):
         self.path = Path(path)
         if not self.path.exists():
             raise FMUFormatError(f"{self.path}: no such file")
         if interface not in (None, "cs", "me"):
             raise FMUFormatError(f"interface must be 'cs' or 'me', got {interface!r}")
         self._tmp: str | None = None
+        self._cleanup: weakref.finalize | None = None
         if self.path.is_dir():
             self.unzip_dir = self.path
         else:
@@ -163,6 +193,7 @@ class FMU:
                 raise FMUFormatError(f"{self.path} is not an FMU: it is not a zip archive")
             with zipfile.ZipFile(self.path) as zf:
                 names = set(zf.namelist())
+                check_archive(self.path, zf.infolist(), max_extract_bytes)
                 bad = zf.testzip()
             if bad is not None:
                 raise FMUFormatError(f"{self.path} is corrupt: {bad} fails its checksum")
@@ -214,6 +245,9 @@ class FMU:
                 build = Path(tempfile.mkdtemp(prefix="pyco-build-"))
                 try:
                     build_platform_binary(self.unzip_dir, build_dir=build)
+                except BaseException:
+                    self.close()  # no extracted directory left behind by a failed build
+                    raise
                 finally:
                     shutil.rmtree(build, ignore_errors=True)
             elif "c-code" in platforms:
@@ -233,7 +267,13 @@ class FMU:
     def _extract(self) -> None:
         if self._tmp is None and not self.path.is_dir():
             self._tmp = tempfile.mkdtemp(prefix=f"pyco-{self.path.stem}-")
-            fmpy.extract(str(self.path), unzipdir=self._tmp)
+            # removed by close(), or when the FMU is collected or the interpreter exits
+            self._cleanup = weakref.finalize(self, shutil.rmtree, self._tmp, ignore_errors=True)
+            try:
+                fmpy.extract(str(self.path), unzipdir=self._tmp)
+            except OSError as exc:  # a full or unwritable temp directory
+                self.close()
+                raise FMUFormatError(f"{self.path}: cannot extract it to {tempfile.gettempdir()}: {exc}") from None
             self.unzip_dir = Path(self._tmp)
 
     # -- names ---------------------------------------------------------------------------------
@@ -292,9 +332,11 @@ class FMU:
         return Instance(self, name)
 
     def close(self) -> None:
-        if self._tmp is not None:
-            shutil.rmtree(self._tmp, ignore_errors=True)
-            self._tmp = None
+        """Remove the extracted directory (the FMU cannot be instantiated afterwards)."""
+        if self._cleanup is not None:
+            self._cleanup()
+            self._cleanup = None
+        self._tmp = None
 
     def __enter__(self) -> "FMU":
         return self
@@ -312,8 +354,11 @@ class Instance:
     def __init__(self, fmu: FMU, name: str = "pyco"):
         self.fmu = fmu
         self.log: deque[str] = deque(maxlen=200)
-        self._slave = FMU2Slave(guid=fmu.guid, unzipDirectory=str(fmu.unzip_dir),
-                                modelIdentifier=fmu.model_identifier, instanceName=name)
+        try:
+            self._slave = FMU2Slave(guid=fmu.guid, unzipDirectory=str(fmu.unzip_dir),
+                                    modelIdentifier=fmu.model_identifier, instanceName=name)
+        except (OSError, AttributeError) as exc:  # not a shared library, or one without the FMI functions
+            raise FMUFormatError(f"{fmu.path}: its binary for {fmpy.platform} cannot be loaded: {exc}") from None
         self._callbacks = fmi2CallbackFunctions()
         # The message arrives unformatted when an FMU passes printf arguments (ctypes cannot read
         # C varargs). fmpy's addLoggerProxy would format it, but it keeps one global slot for the
@@ -584,27 +629,85 @@ def _scalar(v):
 # -- batches ---------------------------------------------------------------------------------------
 
 
-def _batch_helper() -> ctypes.CDLL | None:
-    """The compiled batch loop (``pyco/c/step_batch.c``), built once per source version and cached.
+def private_cache_dir(*parts: str) -> Path:
+    """A per-user cache directory only its owner can enter (mode 0700), created if missing.
 
-    Returns ``None`` when no C compiler is available; :class:`BatchStepper` then loops in Python.
+    ``PYCO_CACHE_DIR`` (else ``$XDG_CACHE_HOME/pyco``, else ``~/.cache/pyco``) joined with
+    ``parts``. A directory that exists but belongs to someone else, or that others can write, is
+    refused (``PermissionError``): what sits in it could have been planted.
+    """
+    root = Path(os.environ.get("PYCO_CACHE_DIR") or Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "pyco")
+    path = root.joinpath(*parts)
+    path.mkdir(mode=0o700, parents=True, exist_ok=True)
+    for d in [root, *(root.joinpath(*parts[: i + 1]) for i in range(len(parts)))]:
+        st = d.stat()
+        if st.st_uid != os.getuid():
+            raise PermissionError(f"cache directory {d} belongs to another user; set PYCO_CACHE_DIR to a directory of yours")
+        if st.st_mode & 0o077:
+            os.chmod(d, 0o700)  # ours but open to others: close it (what is already inside gets verified)
+    return path
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _build_helper(cc: list[str], src: Path, lib: Path) -> str | None:
+    """Compile the helper to ``lib`` (with its hash beside it); the failure's reason, or ``None``."""
+    tmp = lib.with_name(f".{lib.name}.{os.getpid()}.tmp")
+    try:
+        proc = subprocess.run([*cc, "-O2", "-shared", "-fPIC", "-o", str(tmp), str(src)], capture_output=True, text=True)
+    except OSError as exc:
+        return f"{shlex.join(cc)} could not be run: {exc}"
+    if proc.returncode != 0:
+        tmp.unlink(missing_ok=True)
+        return f"{shlex.join(cc)} failed: {(proc.stderr or proc.stdout).strip().splitlines()[-1:] or ['no output']}"
+    digest = lib.with_suffix(".sha256")
+    digest.write_text(_sha256(tmp) + "\n")
+    os.replace(tmp, lib)
+    return None
+
+
+@functools.lru_cache(maxsize=None)
+def _batch_helper() -> ctypes.CDLL | None:
+    """The compiled batch loop (``pyco/c/step_batch.c``), built once per source version and compiler.
+
+    It lives in a private cache (:func:`private_cache_dir`) with its SHA-256 beside it, checked
+    before every load: a truncated, tampered or foreign library is rebuilt, never loaded. ``CC``
+    may carry flags (``CC="gcc -O2"``). Returns ``None`` when it cannot be built (no compiler, a
+    failing build), with one warning saying why and what it costs; :class:`BatchStepper` then
+    loops in Python.
     """
     src = Path(__file__).with_name("c") / "step_batch.c"
-    code = src.read_bytes()
-    digest = hashlib.sha256(code).hexdigest()[:16]
-    cache = Path(os.environ.get("PYCO_CACHE_DIR") or Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "pyco")
-    lib = cache / f"step_batch-{digest}.so"
-    if not lib.exists():
-        cc = os.environ.get("CC", "gcc")
-        if shutil.which(cc) is None:
-            return None
-        cache.mkdir(parents=True, exist_ok=True)
-        tmp = cache / f".step_batch-{digest}-{os.getpid()}.so"
-        proc = subprocess.run([cc, "-O2", "-shared", "-fPIC", "-o", str(tmp), str(src)], capture_output=True, text=True)
-        if proc.returncode != 0:
-            return None
-        os.replace(tmp, lib)
-    return ctypes.CDLL(str(lib))
+    cc = shlex.split(os.environ.get("CC") or "gcc")
+    digest = hashlib.sha256(src.read_bytes() + "\0".join(cc).encode()).hexdigest()[:16]
+    try:
+        lib = private_cache_dir() / f"step_batch-{digest}.so"
+    except OSError as exc:
+        return _no_helper(f"no private cache directory: {exc}")
+    if not cc or shutil.which(cc[0]) is None:
+        return _no_helper(f"no C compiler ({shlex.join(cc) or 'CC is empty'} not found; set CC)")
+    for attempt in range(2):
+        recorded = lib.with_suffix(".sha256")
+        if lib.exists() and recorded.exists() and recorded.read_text().strip() == _sha256(lib):
+            try:
+                helper = ctypes.CDLL(str(lib))
+                helper.pyco_step_batch, helper.pyco_get_batch  # noqa: B018 (a library without them is not ours)
+                return helper
+            except (OSError, AttributeError):
+                pass
+        if attempt == 0:
+            lib.unlink(missing_ok=True)
+            why = _build_helper(cc, src, lib)
+            if why is not None:
+                return _no_helper(why)
+    return _no_helper(f"the library built at {lib} does not load")
+
+
+def _no_helper(why: str) -> None:
+    warnings.warn(f"pyco: the compiled batch helper is not available ({why}); batches step in a Python loop "
+                  "instead, about 4.5x slower per batch step", RuntimeWarning, stacklevel=3)
+    return None
 
 
 class BatchStepper:

@@ -110,6 +110,8 @@ class RunSettings:
         """The number of communication steps; raises :class:`SettingsError` if the grid is off."""
         if not (self.step > 0) or not math.isfinite(self.step):
             raise SettingsError(f"the communication step must be positive and finite, got {self.step}")
+        if not (math.isfinite(self.start_time) and math.isfinite(self.stop_time)):
+            raise SettingsError(f"start and stop time must be finite, got {self.start_time} and {self.stop_time}")
         span = self.stop_time - self.start_time
         if not (span > 0):
             raise SettingsError(f"stop time {self.stop_time} must be after start time {self.start_time}")
@@ -284,6 +286,32 @@ def diverged_message(plant: Plant, t: float, y: Sequence[float], bound: float) -
     return f"plant output left the bound +/-{bound:g} at t = {t:.6g}: {', '.join(bad)}"
 
 
+class _BlockFailure(Exception):
+    """A block raised while the plant was in initialization mode (the cause is the block's exception)."""
+
+
+def error_message(t: float, exc: BaseException) -> str:
+    """How a run that raised ``exc`` at ``t`` is reported (status ``error``), the same in every path."""
+    return f"at t = {t:.6g}: {type(exc).__name__}: {exc}"
+
+
+def record_buffer(rows: int, columns: int, runs: int = 1, dtype=float) -> np.ndarray:
+    """The array recording a run, or :class:`SettingsError` naming its size when it cannot be had.
+
+    ``dtype`` is ``object`` when a recorded signal is text (String variables).
+    """
+    shape = (rows, columns) if runs == 1 else (rows, columns, runs)
+    try:
+        return np.empty(shape, dtype=dtype)
+    except (MemoryError, ValueError) as exc:
+        raise SettingsError(
+            f"recording {rows} communication points of {columns} signals"
+            + (f" for {runs} runs" if runs > 1 else "")
+            + f" needs {rows * columns * runs * 8 / 1e9:.3g} GB ({type(exc).__name__}): use fewer steps, a larger step "
+            "or decimation"
+        ) from None
+
+
 def record_slots(w: _Wiring, settings: RunSettings) -> list[int]:
     """Signal slots to record: ``settings.record`` or all plant and block outputs."""
     if settings.record is None:
@@ -426,6 +454,9 @@ class Master:
         dec = settings.decimation
         limit = settings.wall_clock_limit
         wall0 = time.perf_counter()
+        # checked after every step against a precomputed deadline: one clock read per step costs
+        # about what the old every-1024-steps test did, and a slow step cannot overshoot by 1023 more
+        deadline, clock = (wall0 + limit if limit is not None else None), time.perf_counter
 
         inst = self.plant.instance
         stepper = inst.stepper([v for _, v in w.plant_inputs], w.outputs)
@@ -465,10 +496,15 @@ class Master:
                 return
             sig[0:n_out] = stepper.read()
             refresh_params()
-            for b, outputs, _, get_in, out_slots, xb, _ in plan:
-                out = checked_outputs(blocks[b], outputs(t0, xb, get_in(sig)))
-                for j, v in zip(out_slots, out):
-                    sig[j] = v
+            try:
+                for b, outputs, _, get_in, out_slots, xb, _ in plan:
+                    out = checked_outputs(blocks[b], outputs(t0, xb, get_in(sig)))
+                    for j, v in zip(out_slots, out):
+                        sig[j] = v
+            except BlockContractError:
+                raise
+            except Exception as exc:  # the block's own failure, not a configuration error: the run's status
+                raise _BlockFailure(exc) from exc
             u0 = in_get(sig)
             if all(isinstance(v, (int, float)) and math.isfinite(v) for v in u0 if not isinstance(v, (str, bytes))):
                 stepper.write(u0)
@@ -481,13 +517,17 @@ class Master:
                                 f"initialization failed: {exc}", {}, wall0, tag)
         except VariableValueError as exc:
             raise typed_input_error(blocks, w, exc, t0) from None
+        except _BlockFailure as failure:  # a block raising at t0 (in initialization mode) fails this run alone
+            self.plant.discard_instances()  # left in initialization mode: the next run starts from a new one
+            return self._result(Status.ERROR, t0, np.empty((0, len(rec_slots))), [], rec_slots, h,
+                                error_message(t0, failure.__cause__), {}, wall0, tag)
 
         refresh_params()
         last_param = [math.nan] * len(w.param_writes)
         rec_get = _getter(rec_slots)
         n_rec = n // dec + (1 if n % dec else 0) + 1
         text = any(w.kinds[i] in ("str", "bytes") for i in rec_slots)
-        rec = np.empty((n_rec, len(rec_slots)), dtype=object if text else float)
+        rec = record_buffer(n_rec, len(rec_slots), dtype=object if text else float)
         times = np.empty(n_rec)
         r = 0
         status, message, t = Status.OK, "", t0
@@ -565,7 +605,7 @@ class Master:
                     if not ended.time > t:  # ended before reaching a new point: nothing new to record
                         status, message = Status.TERMINATED, str(ended)
                         break
-                if limit is not None and (k & 1023) == 0 and time.perf_counter() - wall0 > limit:
+                if deadline is not None and clock() > deadline:
                     status = Status.TIMEOUT
                     message = f"wall-clock limit of {limit} s reached at t = {t + h:.6g}"
                     t = t + h
@@ -574,6 +614,10 @@ class Master:
             status, message = Status.FMU_ERROR, f"at t = {t:.6g}: {exc}"
         except VariableValueError as exc:
             raise typed_input_error(blocks, w, exc, t) from None
+        except BlockContractError:
+            raise  # a block that breaks its declaration is a configuration error, not a failing run
+        except Exception as exc:  # one run's failure (ZeroDivisionError in a controller, ...) is its status
+            status, message = Status.ERROR, error_message(t, exc)
         if status in (Status.TERMINATED, Status.FMU_ERROR):
             self.plant.discard_instances()  # a reset may not revive it: the next run starts from a new instance
         return self._result(status, t, rec[:r], times[:r], rec_slots, h, message, states, wall0, tag)

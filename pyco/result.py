@@ -20,6 +20,7 @@ class Status(str, Enum):
     FMU_ERROR = "fmu_error"  # an FMI call failed (or the worker running it died)
     TIMEOUT = "timeout"  # the wall-clock limit was reached
     TERMINATED = "terminated"  # the FMU ended the simulation itself (fmi2Discard + fmi2Terminated, terminateSimulation)
+    ERROR = "error"  # a block (or the run's own code) raised an exception; the message names it
 
     def __str__(self) -> str:
         return self.value
