@@ -3,6 +3,10 @@
 * ``pyco info FMU`` lists the variables (causality, variability, unit, start) and the roles.
 * ``pyco simulate FMU --stop-time T --step H [--set NAME=VALUE]... [--input NAME=VALUE]...
   --output-file OUT.csv [--plot OUT.png]`` runs any FMI 2.0 CS FMU open loop.
+* ``pyco tune STUDY.toml [--budget smoke|default] [--out DIR] [--resume] [--workers N]
+  [--scheduler ADDRESS]`` tunes a controller for a plant FMU from a study file (:mod:`pyco.tune`).
+* ``pyco linearize FMU [--set NAME=VALUE]... [--input NAME=VALUE]... [--at-time T] [--json]``
+  prints A, B, C, D, poles and whether the point is an equilibrium (:mod:`pyco.linearize`).
 * Cases built on pyco add their own commands through the ``pyco.commands`` entry point (the DFJM's
   ``pyco evaluate``, :mod:`pyco.dfjm.cli`).
 
@@ -107,6 +111,67 @@ def _cmd_simulate(args) -> int:
     return 0
 
 
+def _cmd_tune(args) -> int:
+    from .tune.report import write_report
+    from .tune.run import tune
+    from .tune.study import load_study
+
+    study = load_study(args.study)  # every check happens here, before any run
+    budget = study.optimiser.budget(args.budget)
+    if args.workers is not None and args.workers < 1:
+        raise ValueError(f"--workers must be at least 1, got {args.workers}")
+    out = Path(args.out) if args.out else Path("results") / "tune" / study.path.stem
+    print(f"tuning {study.controller.kind} on {study.plant.fmu.name}: {', '.join(study.objectives)} over "
+          f"{', '.join(study.variable_names)}; budget {budget.name} ({budget.population} x {budget.generations})")
+    outcome = tune(study, budget, out, resume=args.resume, workers=args.workers or 1, scheduler=args.scheduler)
+    files = write_report(outcome, out)
+    n, failed = len(outcome.evaluations), int((outcome.evaluations["status"] != "ok").sum())
+    print(f"{n} runs, {failed} failed, front of {len(outcome.front)} designs in {outcome.seconds:.1f} s")
+    print(f"results in {out}: {files['report.md'].name}, {files['front.csv'].name}, {files['evaluations.csv'].name}"
+          + (", front.png, response.png" if "front.png" in files else ""))
+    if not len(outcome.front):
+        print("no design finished: see evaluations.csv for why the runs failed", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _add_tune_parser(sub) -> None:
+    tn = sub.add_parser("tune", help="tune a controller for a plant FMU from a study file")
+    tn.add_argument("study", help="the study file (TOML; see docs/tune.md)")
+    # checked by the study (one line, exit 2) rather than by argparse's choices
+    tn.add_argument("--budget", default="default", help="smoke (a quick check) or default (the study's own)")
+    tn.add_argument("--out", help="output folder (default: results/tune/<study name>)")
+    tn.add_argument("--resume", action="store_true", help="continue from the checkpoint in --out")
+    tn.add_argument("--workers", type=int, help="local worker processes (default 1: this process)")
+    tn.add_argument("--scheduler", help="Dask scheduler address: evaluate on that cluster")
+    tn.set_defaults(func=_cmd_tune)
+
+
+def _cmd_linearize(args) -> int:
+    import json
+
+    from .linearize import format_model, linearize
+
+    model = linearize(args.fmu, parameters=pairs(args.set, "--set"), inputs=pairs(args.input, "--input"),
+                      at_time=args.at_time)
+    if args.json:
+        print(json.dumps(model.as_dict()))
+    else:
+        print(format_model(model))
+    return 0
+
+
+def _add_linearize_parser(sub) -> None:
+    ln = sub.add_parser("linearize", help="A, B, C, D of an FMU (Model Exchange) at an operating point")
+    ln.add_argument("fmu", help="an FMI 2.0 FMU with a Model Exchange interface")
+    ln.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                    help="a start value (parameter, initial state parameter) set before initialisation")
+    ln.add_argument("--input", action="append", default=[], metavar="NAME=VALUE", help="an input at the point")
+    ln.add_argument("--at-time", type=float, help="simulate to this time (inputs held) and linearise there")
+    ln.add_argument("--json", action="store_true", help="print one JSON object")
+    ln.set_defaults(func=_cmd_linearize)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="pyco", description="Co-simulation of FMI 2.0 plant FMUs with Python blocks")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -127,6 +192,9 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--plot", help="also write a PNG of the outputs")
     sim.add_argument("--compile", action="store_true", help="build a binary from sources/ if the FMU has none here")
     sim.set_defaults(func=_cmd_simulate)
+
+    _add_tune_parser(sub)
+    _add_linearize_parser(sub)
 
     # commands of cases built on pyco (the DFJM's `evaluate`) plug in through an entry point
     for ep in entry_points(group="pyco.commands"):

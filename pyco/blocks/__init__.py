@@ -3,6 +3,8 @@
 from .base import Block, BlockContractError
 from .estimator import EstimatorBlock
 from .linear import Gain, StateFeedback
+from .lqr import LQR
+from .pid import PID
 from .sources import Constant, Schedule, SineBurst, Step
 
-__all__ = ["Block", "BlockContractError", "EstimatorBlock", "Constant", "Step", "SineBurst", "Schedule", "StateFeedback", "Gain"]
+__all__ = ["Block", "BlockContractError", "EstimatorBlock", "Constant", "Step", "SineBurst", "Schedule", "StateFeedback", "Gain", "PID", "LQR"]

@@ -4,6 +4,9 @@ Each population is evaluated as one batch through :func:`pyco.runners` — seria
 or Dask — so the optimiser knows nothing of FMUs and the master knows nothing of optimisers.  A run
 that does not finish (diverged, FMU error, timeout) gets the penalty objective values and a
 violated constraint, so NSGA-II ranks it behind every run that finished and the study goes on.
+A measure that is infinite for a finished run (a settling time when it never settles) enters the
+optimiser as :data:`pyco.metrics.PENALTY` (a crowding distance cannot be computed with inf); the
+archive keeps every summary as computed.
 """
 
 from __future__ import annotations
@@ -13,6 +16,7 @@ from typing import Any, Mapping, Protocol, Sequence
 import numpy as np
 from pymoo.core.problem import Problem
 
+from ..metrics import PENALTY
 from ..runners import Runner, RunSpec, SerialRunner
 
 __all__ = ["ControllerProblem", "SpecFactory"]
@@ -60,6 +64,9 @@ class ControllerProblem(Problem):
         self.archive_X: list[np.ndarray] = []
         self.archive_F: list[np.ndarray] = []
         self.archive_ok: list[bool] = []
+        self.archive_summaries: list = []  # each evaluation's summary, as its reduce made it
+        self.archive_batch: list[int] = []  # which batch (generation) each evaluation was in
+        self.n_batches = 0
 
     def __getstate__(self):
         # a checkpoint holds the optimiser's state, not the worker processes or cluster client
@@ -75,25 +82,34 @@ class ControllerProblem(Problem):
 
     def _evaluate(self, X, out, *args, **kwargs):
         ms = self.evaluate_vectors(np.atleast_2d(X))
-        out["F"] = np.array([[getattr(m, o) for o in self.objectives] for m in ms], dtype=float)
+        F = np.array([[getattr(m, o) for o in self.objectives] for m in ms], dtype=float)
+        out["F"] = np.where(np.isposinf(F), PENALTY, F)
         out["G"] = np.array([[0.0 if not m.penalised else 1.0] for m in ms])
         self.n_evaluated += len(ms)
         self.n_failed += sum(m.penalised for m in ms)
         self.archive_X.extend(np.atleast_2d(X).copy())
         self.archive_F.extend(out["F"].copy())
         self.archive_ok.extend(not m.penalised for m in ms)
+        self.archive_summaries.extend(ms)
+        self.archive_batch.extend([self.n_batches] * len(ms))
+        self.n_batches += 1
 
     def front(self) -> tuple[np.ndarray, np.ndarray]:
         """The non-dominated finished evaluations of the whole search: (X, F), sorted by the first objective."""
+        idx = self.front_indices()
+        if not len(idx):
+            return np.empty((0, self.n_var)), np.empty((0, self.n_obj))
+        return np.array(self.archive_X)[idx], np.array(self.archive_F)[idx]
+
+    def front_indices(self) -> np.ndarray:
+        """Archive indices of :meth:`front`'s points, in its order (one per distinct objective vector)."""
         from pymoo.util.nds.non_dominated_sorting import NonDominatedSorting
 
-        ok = np.array(self.archive_ok, bool)
-        if not ok.any():
-            return np.empty((0, self.n_var)), np.empty((0, self.n_obj))
-        X, F = np.array(self.archive_X)[ok], np.array(self.archive_F)[ok]
-        F_unique, idx = np.unique(F, axis=0, return_index=True)
-        X = X[idx]
+        ok = np.nonzero(np.array(self.archive_ok, bool))[0]
+        if not len(ok):
+            return np.empty(0, int)
+        F = np.array(self.archive_F)[ok]
+        F_unique, first = np.unique(F, axis=0, return_index=True)
         nd = NonDominatedSorting().do(F_unique, only_non_dominated_front=True)
-        X, F = X[nd], F_unique[nd]
-        order = np.argsort(F[:, 0])
-        return X[order], F[order]
+        F_nd, idx = F_unique[nd], ok[first[nd]]
+        return idx[np.argsort(F_nd[:, 0])]

@@ -1,0 +1,124 @@
+"""``pyco tune``'s engine: a checked study, searched with a pymoo algorithm, then reported.
+
+The search is :func:`pyco.optim.run_checkpointed` on :func:`pyco.tune.problem.make_problem`: the
+same engine the DFJM's Table 2 study runs on. A checkpoint is written after every generation
+(``DIR/checkpoint.pkl``); ``resume`` continues from it. Then the picked points and the open loop
+are re-simulated with their time series for the report (:mod:`pyco.tune.report`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pandas as pd
+
+from ..optim import ControllerProblem, run_checkpointed
+from ..result import Result
+from ..runners import make_runner, run_many
+from .front import evaluations_table, front_table, pick_points
+from .problem import TuneScenario, make_problem, make_scenario
+from .study import Budget, Study
+
+__all__ = ["TuneOutcome", "tune", "study_identity", "make_algorithm"]
+
+
+@dataclass
+class TuneOutcome:
+    """What a study produced (the files are written by :func:`pyco.tune.report.write_report`)."""
+
+    study: Study
+    budget: Budget
+    scenario: TuneScenario
+    problem: ControllerProblem
+    evaluations: pd.DataFrame
+    front: pd.DataFrame
+    picks: dict[str, int]
+    runs: dict[str, Result] = field(default_factory=dict)  # re-simulated picks and the open loop
+    seconds: float = 0.0
+
+
+def make_algorithm(study: Study, budget: Budget):
+    """The pymoo algorithm the study names, sized by the budget."""
+    if study.optimiser.algorithm == "ga":
+        from pymoo.algorithms.soo.nonconvex.ga import GA
+
+        return GA(pop_size=budget.population, eliminate_duplicates=True)
+    from pymoo.algorithms.moo.nsga2 import NSGA2
+
+    return NSGA2(pop_size=budget.population)
+
+
+def file_hash(path: Path) -> str:
+    """SHA-256 of a file."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def study_identity(study: Study, budget: Budget) -> str:
+    """A digest of what a checkpoint belongs to: the resolved study, the budget and the plant's bytes."""
+    import json
+
+    text = json.dumps({"study": study.as_dict(), "budget": [budget.population, budget.generations],
+                       "plant": file_hash(study.plant.fmu)}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def tune(study: Study, budget: Budget, out: Path, resume: bool = False, workers: int = 1,
+         scheduler: str | None = None, progress: bool = True) -> TuneOutcome:
+    """Search the study's design space and re-simulate its picked points.
+
+    Parameters
+    ----------
+    study:
+        A checked study (:func:`pyco.tune.study.load_study`).
+    budget:
+        Population and generations.
+    out:
+        Output folder (the checkpoint goes there).
+    resume:
+        Continue from ``out/checkpoint.pkl`` if it is there.
+    workers:
+        Local worker processes (1: this process).
+    scheduler:
+        A Dask scheduler address: evaluate there instead.
+    progress:
+        Show a progress bar over generations.
+    """
+    from tqdm.auto import tqdm
+
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.time()
+    scenario = make_scenario(study)
+    runner = make_runner(workers, scheduler)
+    try:
+        problem = make_problem(study, runner, scenario)
+        bar = tqdm(total=budget.generations, desc=f"tune {study.path.stem}", unit="gen", dynamic_ncols=True,
+                   disable=not progress)
+
+        def report(alg, done):
+            p = alg.problem
+            bar.n = done
+            bar.set_postfix(runs=p.n_evaluated, failed=p.n_failed)
+            bar.refresh()
+
+        alg = run_checkpointed(make_algorithm(study, budget), problem, budget.generations, out / "checkpoint.pkl",
+                               seed=study.optimiser.seed, resume=resume, on_generation=report)
+        bar.close()
+        problem = alg.problem  # a resumed search carries its whole archive
+        evaluations = evaluations_table(problem, scenario)
+        front = front_table(problem, scenario)
+        picks = pick_points(front, study.objectives)
+        specs = [scenario.run_spec({v: float(front.at[i, v]) for v in scenario.variables}, tag=name)
+                 for name, i in picks.items()]
+        specs.append(scenario.open_loop_spec())
+        runs = {r.tag: r for r in run_many(specs, runner, progress=False)}
+    finally:
+        runner.close()
+    return TuneOutcome(study=study, budget=budget, scenario=scenario, problem=problem, evaluations=evaluations,
+                       front=front, picks=picks, runs=runs, seconds=time.time() - t0)
