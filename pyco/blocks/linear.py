@@ -54,18 +54,19 @@ class StateFeedback(Block):
         self.offset = float(offset)
         self.setpoints = [float(v) for v in setpoints] if setpoints is not None else [0.0] * len(self.gains)
         # names (not numbers) so that blocks batched together share them (pyco.blocks.stack); the
-        # index of each measured signal's reference among the inputs, or -1 for its setpoint
+        # index of each measured signal's reference among the inputs, if it has one
         self.references = tuple(sorted(references.items()))
+        # (a dict: pyco.blocks.stack turns sequences of numbers into arrays, this must stay as it is)
         n = len(self.gains)
-        self._ref_index = tuple(n + ref_signals.index(references[m]) if m in references else -1 for m in measured)
+        self._ref_index = {i: n + ref_signals.index(references[m]) for i, m in enumerate(measured) if m in references}
         self.lower, self.upper = float(lower), float(upper)
         self._limited = math.isfinite(self.lower) or math.isfinite(self.upper)
 
     def _outputs(self, t, x, u):
         acc = self.offset
         for i, (k, v) in enumerate(zip(self.gains, u)):
-            j = self._ref_index[i]
-            acc = acc - k * (v - (u[j] if j >= 0 else self.setpoints[i]))
+            j = self._ref_index.get(i)
+            acc = acc - k * (v - (u[j] if j is not None else self.setpoints[i]))
         if self._limited:
             if isinstance(acc, float):
                 acc = min(max(acc, self.lower), self.upper)

@@ -237,6 +237,9 @@ def check_study(study: Study) -> None:
     if not p.fmu.exists():
         raise StudyError(f"[plant] fmu: {p.fmu}: no such file")
     try:
+        if p.fmu.suffix.lower() == ".toml":  # Plant() would follow a role file to its FMU; a study names the FMU
+            raise FMUFormatError(f"{p.fmu} is not an FMU but a TOML file: name the .fmu (its roles are read from "
+                                 "the TOML of the same name beside it)")
         plant = Plant(p.fmu)
     except (FMUFormatError, PlantConfigError, UnknownVariableError) as exc:
         raise StudyError(f"[plant] {exc}") from None

@@ -76,14 +76,17 @@ def _md_table(df: pd.DataFrame) -> str:
 
 def picked_table(outcome: TuneOutcome) -> pd.DataFrame:
     """One row per picked point: its name, the design values, every measure of its re-simulation."""
+    def measures(m) -> dict:  # a failed run has no measures (its penalties are for the optimiser)
+        return {k: (math.nan if m.penalised else getattr(m, k)) for k in MEASURES}
+
     rows = []
     for name, i in outcome.picks.items():
         m = outcome.runs[name].summary
         rows.append({"point": name, **{v: float(outcome.front.at[i, v]) for v in outcome.scenario.variables},
-                     **{k: getattr(m, k) for k in MEASURES}, "status": m.status})
+                     **measures(m), "status": m.status})
     m = outcome.runs["open loop"].summary
-    rows.append({"point": "open loop", **{v: math.nan for v in outcome.scenario.variables},
-                 **{k: getattr(m, k) for k in MEASURES}, "status": m.status})
+    rows.append({"point": "open loop", **{v: math.nan for v in outcome.scenario.variables}, **measures(m),
+                 "status": m.status if not m.penalised else f"{m.status} at t = {m.stop_time:g} s"})
     return pd.DataFrame(rows, columns=["point", *outcome.scenario.variables, *MEASURES, "status"])
 
 

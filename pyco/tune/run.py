@@ -61,11 +61,17 @@ def file_hash(path: Path) -> str:
 
 
 def study_identity(study: Study, budget: Budget) -> str:
-    """A digest of what a checkpoint belongs to: the resolved study, the budget and the plant's bytes."""
+    """A digest of what a checkpoint belongs to: the resolved study, the population and the plant's bytes.
+
+    The numbers of generations are left out: resuming a search to run it longer is the same search.
+    """
     import json
 
-    text = json.dumps({"study": study.as_dict(), "budget": [budget.population, budget.generations],
-                       "plant": file_hash(study.plant.fmu)}, sort_keys=True)
+    d = study.as_dict()
+    d["optimiser"].pop("generations")
+    d["optimiser"]["smoke"] = d["optimiser"]["smoke"][0]
+    text = json.dumps({"study": d, "population": budget.population, "plant": file_hash(study.plant.fmu)},
+                      sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
 
 

@@ -1,0 +1,280 @@
+"""`pyco tune` as a user runs it: the front agrees with an independent loop, bad studies fail first.
+
+The independent loop drives the plant FMU with fmpy's own FMU2Slave and a PID typed from the
+issue's formula, and computes the objectives with numpy's trapezoid: none of pyco's master,
+blocks or metrics is involved.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+ISSUE_STUDY = """\
+[plant]
+fmu = "fmus/Pendulum.fmu"            # relative to the study file
+parameters = { b = 0.1 }             # optional, set before each run
+[scenario]
+stop_time = 5.0
+step = 0.01
+reference = { output = "phi", kind = "step", value = 0.5, at = 0.0 }
+[controller]
+kind = "pid"                         # pid | state-feedback | lqr | "package.module:BlockClass"
+measure = "phi"
+actuate = "tau"
+limits = [-2.0, 2.0]                 # actuator saturation (optional)
+[variables]                          # design variables: name = [lower, upper]
+kp = [0.0, 50.0]
+ki = [0.0, 20.0]
+kd = [0.0, 5.0]
+[objectives]
+minimise = ["iae", "effort"]
+[optimiser]
+algorithm = "nsga2"                  # any pymoo algorithm you wire in; nsga2 at least
+population = 40
+generations = 30
+seed = 1
+"""
+
+
+def pyco(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "pyco", *map(str, args)], capture_output=True, text=True, cwd=cwd)
+
+
+def independent_pid_run(fmu: Path, params: dict, kp, ki, kd, r_value, stop, h, lo, hi):
+    """The closed loop by hand: fmpy's FMU2Slave, the issue's PID formula, numpy's trapezoid."""
+    import fmpy
+    from fmpy.fmi2 import FMU2Slave
+
+    md = fmpy.read_model_description(str(fmu))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    unzip = fmpy.extract(str(fmu))
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
+                      instanceName="independent")
+    slave.instantiate()
+    try:
+        slave.setupExperiment(startTime=0.0)
+        slave.setReal([vr[k] for k in params], list(params.values()))
+        slave.enterInitializationMode()
+        slave.exitInitializationMode()
+        n = round(stop / h)
+        t = np.arange(n + 1) * h
+        e_hist, u_hist = np.zeros(n + 1), np.zeros(n + 1)
+        integral, e_prev = 0.0, None
+        for k in range(n + 1):
+            y = slave.getReal([vr["phi"]])[0]
+            e = r_value - y
+            de = 0.0 if e_prev is None else (e - e_prev) / h
+            raw = kp * e + ki * integral + kd * de
+            u = min(max(raw, lo), hi)
+            if not ((raw > hi and e > 0) or (raw < lo and e < 0)):
+                integral += h * e
+            e_prev = e
+            e_hist[k], u_hist[k] = e, u
+            if k < n:
+                slave.setReal([vr["tau"]], [u])
+                slave.doStep(currentCommunicationPoint=k * h, communicationStepSize=h)
+    finally:
+        slave.terminate()
+        slave.freeInstance()
+        shutil.rmtree(unzip, ignore_errors=True)
+    return {"iae": float(np.trapezoid(np.abs(e_hist), t)), "effort": float(np.trapezoid(np.abs(u_hist), t)),
+            "ise": float(np.trapezoid(e_hist ** 2, t))}
+
+
+@pytest.fixture(scope="module")
+def pendulum_smoke(tmp_path_factory):
+    out = tmp_path_factory.mktemp("tune") / "pendulum"
+    res = pyco("tune", ROOT / "studies" / "tune_pendulum.toml", "--budget", "smoke", "--out", out)
+    assert res.returncode == 0, res.stderr
+    return out, res
+
+
+def test_every_front_point_agrees_with_an_independent_loop(pendulum_smoke):
+    out, _ = pendulum_smoke
+    front = pd.read_csv(out / "front.csv")
+    assert list(front.columns) == ["kp", "ki", "kd", "iae", "effort"]
+    assert len(front) >= 3
+    for row in front.itertuples():
+        ref = independent_pid_run(ROOT / "fmus" / "Pendulum.fmu", {"b": 0.1, "phi0": 0.0}, row.kp, row.ki, row.kd,
+                                  r_value=0.5, stop=5.0, h=0.01, lo=-2.0, hi=2.0)
+        assert row.iae == pytest.approx(ref["iae"], rel=1e-9)
+        assert row.effort == pytest.approx(ref["effort"], rel=1e-9)
+
+
+def test_outputs_of_a_study(pendulum_smoke):
+    out, res = pendulum_smoke
+    assert f"results in {out}" in res.stdout
+    ev = pd.read_csv(out / "evaluations.csv")
+    assert len(ev) == 8 * 3 and set(ev["status"]) == {"ok"}  # the smoke budget: 8 designs x 3 generations
+    assert list(ev["generation"].unique()) == [0, 1, 2]
+    front = pd.read_csv(out / "front.csv")
+    # the front is the non-dominated part of the finished evaluations, checked by hand
+    F = ev[["iae", "effort"]].to_numpy()
+    nd = [i for i in range(len(F)) if not any((F[j] <= F[i]).all() and (F[j] < F[i]).any() for j in range(len(F)))]
+    assert sorted(map(tuple, F[nd])) == sorted(map(tuple, front[["iae", "effort"]].to_numpy()))
+    picked = pd.read_csv(out / "picked.csv")
+    assert list(picked["point"]) == ["least_iae", "least_effort", "knee", "open loop"]
+    assert picked.loc[0, "iae"] == front["iae"].min() and picked.loc[1, "effort"] == front["effort"].min()
+    # the open loop holds tau = 0 from phi = 0: e = 0.5 throughout
+    assert picked.loc[3, "iae"] == pytest.approx(2.5, rel=1e-12) and picked.loc[3, "effort"] == 0
+    info = json.loads((out / "study.json").read_text())
+    import fmpy
+
+    assert info["plant"]["guid"] == fmpy.read_model_description(str(ROOT / "fmus" / "Pendulum.fmu")).guid
+    import hashlib
+
+    assert info["plant"]["sha256"] == hashlib.sha256((ROOT / "fmus" / "Pendulum.fmu").read_bytes()).hexdigest()
+    assert info["seed"] == 1 and info["budget"] == {"name": "smoke", "population": 8, "generations": 3}
+    assert info["study"]["variables"][0] == {"name": "kp", "lower": 0.0, "upper": 50.0, "log": False}
+    report = (out / "report.md").read_text()
+    assert "![front](front.png)" in report and "24 runs, 0 failed" in report
+    for png in ("front.png", "response.png"):
+        assert (out / png).stat().st_size > 20_000
+
+
+def test_the_issue_study_runs_as_written(tmp_path):
+    (tmp_path / "fmus").mkdir()
+    shutil.copy(ROOT / "fmus" / "Pendulum.fmu", tmp_path / "fmus")
+    shutil.copy(ROOT / "fmus" / "Pendulum.toml", tmp_path / "fmus")
+    (tmp_path / "study.toml").write_text(ISSUE_STUDY)
+    res = pyco("tune", tmp_path / "study.toml", "--budget", "smoke", "--out", tmp_path / "out")
+    assert res.returncode == 0, res.stderr
+    front = pd.read_csv(tmp_path / "out" / "front.csv")
+    assert list(front.columns) == ["kp", "ki", "kd", "iae", "effort"] and len(front) > 0
+    # the FMU's own names when no role file is beside it
+    (tmp_path / "fmus" / "Pendulum.toml").unlink()
+    res = pyco("tune", tmp_path / "study.toml", "--budget", "smoke", "--out", tmp_path / "out2")
+    assert res.returncode == 0, res.stderr
+
+
+def _study(tmp_path, text: str) -> Path:
+    p = tmp_path / "bad.toml"
+    p.write_text(text)
+    return p
+
+
+BAD = [
+    ("missing plant", ('fmu = "fmus/Pendulum.fmu"', 'fmu = "fmus/Nothing.fmu"'), "no such file"),
+    ("not an FMU", ('fmu = "fmus/Pendulum.fmu"', 'fmu = "fmus/Pendulum.toml"'), "not an FMU"),
+    ("bounds reversed", ("kp = [0.0, 50.0]", "kp = [50.0, 0.0]"), "bounds reversed"),
+    ("unknown output", ('measure = "phi"', 'measure = "phii"'), "'phii' is not a plant output"),
+    ("unknown input", ('actuate = "tau"', 'actuate = "torque"'), "'torque' is not a plant input"),
+    ("unknown variable", ("kd = [0.0, 5.0]", "kdd = [0.0, 5.0]"), "'kdd'"),
+    ("unknown objective", ('minimise = ["iae", "effort"]', 'minimise = ["iae", "energy"]'), "'energy'"),
+    ("unknown parameter", ("parameters = { b = 0.1 }", "parameters = { bb = 0.1 }"), "'bb'"),
+    ("zero population", ("population = 40", "population = 0"), "population must be at least 2"),
+    ("negative generations", ("generations = 30", "generations = -3"), "generations must be at least 1"),
+    ("text population", ("population = 40", 'population = "many"'), "population must be a whole number"),
+    ("unknown algorithm", ('algorithm = "nsga2"', 'algorithm = "magic"'), "not wired in"),
+    ("off-grid horizon", ("stop_time = 5.0", "stop_time = 5.005"), "not a whole number of steps"),
+    ("unknown kind", ('kind = "pid"', 'kind = "fuzzy"'), "not one of pid"),
+    ("user block not importable", ('kind = "pid"', 'kind = "no_such_module:Block"'), "cannot import"),
+]
+
+
+BAD.append(("garbage FMU", ('fmu = "fmus/Pendulum.fmu"', 'fmu = "fmus/Garbage.fmu"'), "not a zip archive"))
+
+
+@pytest.mark.parametrize("name,change,message", BAD, ids=[b[0] for b in BAD])
+def test_a_bad_study_fails_before_any_run_with_one_line(tmp_path, capsys, name, change, message):
+    from pyco.cli import main  # in this process: the same main() as `python -m pyco`, without the start-up
+
+    (tmp_path / "fmus").mkdir()
+    for f in ("Pendulum.fmu", "Pendulum.toml"):
+        shutil.copy(ROOT / "fmus" / f, tmp_path / "fmus")
+    (tmp_path / "fmus" / "Garbage.fmu").write_text("not a zip archive")
+    old, new = change
+    assert old in ISSUE_STUDY
+    study = _study(tmp_path, ISSUE_STUDY.replace(old, new))
+    out = tmp_path / "out"
+    assert main(["tune", str(study), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("pyco tune: error: "), err
+    assert message in lines[0]
+    assert not out.exists()  # nothing ran
+
+
+def test_a_nonsense_budget_fails_with_one_line(tmp_path):
+    res = pyco("tune", ROOT / "studies" / "tune_pendulum.toml", "--budget", "huge", "--out", tmp_path / "out")
+    assert res.returncode == 2 and res.stderr.strip() == "pyco tune: error: budget must be one of smoke, default, got 'huge'"
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_missing_study_file_fails_with_one_line(tmp_path):
+    res = pyco("tune", tmp_path / "nothing.toml")
+    assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1 and "no such study file" in res.stderr
+
+
+UNSTABLE = """\
+[plant]
+fmu = "{fmu}"
+parameters = {{ phi0 = 3.441592653589793 }}
+[scenario]
+stop_time = 2.0
+step = 0.01
+reference = {{ output = "phi", kind = "step", from = 3.441592653589793, value = 3.141592653589793 }}
+bound = 4.5
+[controller]
+kind = "pid"
+measure = "phi"
+actuate = "tau"
+limits = [-0.6, 0.6]
+[variables]
+kp = [0.0, 10.0]
+kd = [0.0, 1.0]
+[objectives]
+minimise = ["iae", "peak_u"]
+[optimiser]
+population = 10
+generations = 2
+seed = 3
+"""
+
+
+def test_an_open_loop_unstable_plant_counts_its_failed_designs(tmp_path):
+    """The inverted pendulum: weak designs let it fall (|phi| > 4.5 rad), are penalised and counted."""
+    study = _study(tmp_path, UNSTABLE.format(fmu=ROOT / "fmus" / "Pendulum.fmu"))
+    res = pyco("tune", study, "--out", tmp_path / "out")
+    assert res.returncode == 0, res.stderr
+    ev = pd.read_csv(tmp_path / "out" / "evaluations.csv")
+    failed = ev[ev["status"] != "ok"]
+    assert 0 < len(failed) < len(ev)
+    assert set(failed["status"]) == {"diverged"} and (failed["iae"] == 1e9).all()
+    assert failed["message"].str.contains("left the bound").all()
+    front = pd.read_csv(tmp_path / "out" / "front.csv")
+    assert len(front) and not set(map(tuple, front[["kp", "kd"]].to_numpy())) & set(
+        map(tuple, failed[["kp", "kd"]].to_numpy()))
+    report = (tmp_path / "out" / "report.md").read_text()
+    assert f"{len(ev)} runs, {len(failed)} failed" in report and f"{len(failed)} diverged" in report
+    assert f"{len(failed)} failed" in res.stdout
+
+
+def test_resume_continues_a_search_to_the_same_result(tmp_path):
+    study = ROOT / "studies" / "tune_pendulum.toml"
+    full = pyco("tune", study, "--budget", "smoke", "--out", tmp_path / "full")
+    assert full.returncode == 0, full.stderr
+    # a search stopped after 2 of 3 generations, then resumed to 3
+    part = tmp_path / "part"
+    part.mkdir()
+    text = study.read_text().replace('fmu = "../fmus/Pendulum.fmu"', f'fmu = "{ROOT / "fmus" / "Pendulum.fmu"}"')
+    two = text.replace("seed = 1", "seed = 1\nsmoke = { population = 8, generations = 2 }")
+    (part / "s.toml").write_text(two)
+    assert pyco("tune", part / "s.toml", "--budget", "smoke", "--out", part / "o").returncode == 0
+    (part / "s.toml").write_text(text)
+    res = pyco("tune", part / "s.toml", "--budget", "smoke", "--out", part / "o", "--resume")
+    assert res.returncode == 0, res.stderr
+    a = pd.read_csv(tmp_path / "full" / "front.csv")
+    b = pd.read_csv(part / "o" / "front.csv")
+    pd.testing.assert_frame_equal(a, b)
+    assert math.isfinite(b["iae"].sum())
