@@ -1,0 +1,62 @@
+"""The generic measures against hand-computed trapezoids and the issue's definitions."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from pyco.metrics import (PENALTY, effort, iae, ise, itae, overshoot, peak_u, settling_time, tracking_metrics,
+                          trapezoid)
+
+T = np.array([0.0, 1.0, 2.0])
+E = np.array([1.0, -1.0, 0.5])
+
+
+def test_integrals_are_trapezoids_by_hand():
+    assert iae(T, E) == 1.75  # (1 + 1)/2 + (1 + 0.5)/2
+    assert ise(T, E) == 1.625  # (1 + 1)/2 + (1 + 0.25)/2
+    assert itae(T, E) == 1.5  # t|e| = 0, 1, 1
+    assert effort(T, np.array([2.0, -2.0, 0.0])) == 3.0
+    assert peak_u(np.array([0.5, -2.5, 1.0])) == 2.5
+    assert trapezoid(np.array([3.0]), np.array([0.0])) == 0.0
+
+
+def test_a_linear_error_integrates_exactly():
+    t = np.linspace(0, 4, 9)
+    assert iae(t, 1 - t / 4) == pytest.approx(2.0, rel=1e-15)
+
+
+def test_overshoot_is_a_fraction_of_the_step_beyond_the_final_reference():
+    t = np.arange(4.0)
+    assert overshoot(t, np.array([0.0, 1.2, 0.9, 1.0]), final=1.0, step=1.0) == pytest.approx(0.2)
+    assert overshoot(t, np.array([0.0, 1.2, 0.9, 1.0]), final=1.0, step=2.0) == pytest.approx(0.1)
+    # a step down overshoots below the final value
+    assert overshoot(t, np.array([1.0, -0.1, 0.05, 0.0]), final=0.0, step=-1.0) == pytest.approx(0.1)
+    assert overshoot(t, np.array([0.0, 0.5, 0.9, 1.0]), final=1.0, step=1.0) == 0.0
+    # before the step nothing counts
+    assert overshoot(t, np.array([5.0, 0.5, 0.9, 1.0]), final=1.0, step=1.0, at=1.0) == 0.0
+
+
+def test_settling_time_within_two_percent_of_the_step():
+    t = np.arange(6.0)
+    e = np.array([1.0, 0.5, 0.03, 0.01, 0.019, 0.0])
+    assert settling_time(t, e, step=1.0) == 3.0  # last outside |e| <= 0.02 at t = 2
+    assert settling_time(t, e, step=2.0) == 2.0  # band 0.04
+    assert settling_time(t, e, step=1.0, at=1.0) == 2.0  # measured from the step
+    assert settling_time(t, np.array([1.0, 0.5, 0.0, 0.0, 0.0, 0.03]), step=1.0) == math.inf
+    assert settling_time(t, np.zeros(6), step=1.0) == 0.0
+
+
+def test_tracking_metrics_use_e_equal_r_minus_y_and_penalise_failures():
+    t = np.array([0.0, 1.0, 2.0])
+    r = np.array([1.0, 1.0, 1.0])
+    y = r - E
+    m = tracking_metrics(t, r, y, np.array([2.0, -2.0, 0.0]), final=1.0, step=1.0)
+    assert (m.iae, m.ise, m.itae, m.effort, m.peak_u) == (1.75, 1.625, 1.5, 3.0, 2.0)
+    assert m.overshoot == pytest.approx(1.0) and m.settling_time == math.inf and not m.penalised
+    bad = tracking_metrics([], [], [], [], status="diverged", stop_time=0.3, message="left the bound")
+    assert bad.penalised and bad.status == "diverged"
+    assert all(getattr(bad, k) == PENALTY for k in ("iae", "ise", "itae", "effort", "peak_u", "overshoot",
+                                                    "settling_time"))
