@@ -123,7 +123,14 @@ def _cmd_tune(args) -> int:
     out = Path(args.out) if args.out else Path("results") / "tune" / study.path.stem
     print(f"tuning {study.controller.kind} on {study.plant.fmu.name}: {', '.join(study.objectives)} over "
           f"{', '.join(study.variable_names)}; budget {budget.name} ({budget.population} x {budget.generations})")
-    outcome = tune(study, budget, out, resume=args.resume, workers=args.workers or 1, scheduler=args.scheduler)
+    if args.stop_after is not None and args.stop_after < 1:
+        raise ValueError(f"--stop-after must be at least 1, got {args.stop_after}")
+    outcome = tune(study, budget, out, resume=args.resume, workers=args.workers or 1, scheduler=args.scheduler,
+                   stop_after=args.stop_after)
+    if outcome is None:
+        print(f"stopped after {args.stop_after} of {budget.generations} generations; continue with "
+              f"pyco tune {args.study} --budget {budget.name} --out {out} --resume")
+        return 0
     files = write_report(outcome, out)
     n, failed = len(outcome.evaluations), int((outcome.evaluations["status"] != "ok").sum())
     print(f"{n} runs, {failed} failed, front of {len(outcome.front)} designs in {outcome.seconds:.1f} s")
@@ -144,6 +151,7 @@ def _add_tune_parser(sub) -> None:
     tn.add_argument("--resume", action="store_true", help="continue from the checkpoint in --out")
     tn.add_argument("--workers", type=int, help="local worker processes (default 1: this process)")
     tn.add_argument("--scheduler", help="Dask scheduler address: evaluate on that cluster")
+    tn.add_argument("--stop-after", type=int, metavar="N", help="stop after N generations (resume with --resume)")
     tn.set_defaults(func=_cmd_tune)
 
 

@@ -38,6 +38,11 @@ class TuneOutcome:
     picks: dict[str, int]
     runs: dict[str, Result] = field(default_factory=dict)  # re-simulated picks and the open loop
     seconds: float = 0.0
+    generations_done: int = 0
+
+
+class _Stop(Exception):
+    """Raised after the checkpoint of the generation a search was asked to stop after."""
 
 
 def make_algorithm(study: Study, budget: Budget):
@@ -75,8 +80,19 @@ def study_identity(study: Study, budget: Budget) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
+def _checkpoint_kwargs(study: Study, budget: Budget) -> dict:
+    """``ident=`` for a run_checkpointed that checks what a checkpoint belongs to (when it does)."""
+    import inspect
+
+    if "ident" not in inspect.signature(run_checkpointed).parameters:
+        return {}
+    from ..optim import checkpoint
+
+    return {"ident": checkpoint.identity(tune_study=study_identity(study, budget), budget=budget.name)}
+
+
 def tune(study: Study, budget: Budget, out: Path, resume: bool = False, workers: int = 1,
-         scheduler: str | None = None, progress: bool = True) -> TuneOutcome:
+         scheduler: str | None = None, progress: bool = True, stop_after: int | None = None) -> TuneOutcome | None:
     """Search the study's design space and re-simulate its picked points.
 
     Parameters
@@ -95,6 +111,8 @@ def tune(study: Study, budget: Budget, out: Path, resume: bool = False, workers:
         A Dask scheduler address: evaluate there instead.
     progress:
         Show a progress bar over generations.
+    stop_after:
+        Stop after this many generations (checkpointed; ``resume`` continues) and return ``None``.
     """
     from tqdm.auto import tqdm
 
@@ -112,10 +130,17 @@ def tune(study: Study, budget: Budget, out: Path, resume: bool = False, workers:
             bar.n = done
             bar.set_postfix(runs=p.n_evaluated, failed=p.n_failed)
             bar.refresh()
+            if stop_after is not None and done >= stop_after and done < budget.generations:
+                raise _Stop  # the checkpoint of this generation is already written
 
-        alg = run_checkpointed(make_algorithm(study, budget), problem, budget.generations, out / "checkpoint.pkl",
-                               seed=study.optimiser.seed, resume=resume, on_generation=report)
-        bar.close()
+        try:
+            alg = run_checkpointed(make_algorithm(study, budget), problem, budget.generations, out / "checkpoint.pkl",
+                                   seed=study.optimiser.seed, resume=resume, on_generation=report,
+                                   **_checkpoint_kwargs(study, budget))
+        except _Stop:
+            return None
+        finally:
+            bar.close()
         problem = alg.problem  # a resumed search carries its whole archive
         evaluations = evaluations_table(problem, scenario)
         front = front_table(problem, scenario)

@@ -55,6 +55,7 @@ def test_lqr_holds_the_inverted_pendulum(pendulum_fmu):
     assert abs(fall.data["phi"].iloc[-1] - math.pi) > 1.0  # open loop it falls
 
 
+@pytest.mark.slow
 def test_the_lqr_example_study_runs_at_smoke_budget(tmp_path):
     import subprocess
     import sys

@@ -8,7 +8,6 @@ blocks or metrics is involved.
 from __future__ import annotations
 
 import json
-import math
 import shutil
 import subprocess
 import sys
@@ -264,17 +263,13 @@ def test_resume_continues_a_search_to_the_same_result(tmp_path):
     study = ROOT / "studies" / "tune_pendulum.toml"
     full = pyco("tune", study, "--budget", "smoke", "--out", tmp_path / "full")
     assert full.returncode == 0, full.stderr
-    # a search stopped after 2 of 3 generations, then resumed to 3
+    # the same search stopped after 2 of its 3 generations, then resumed
     part = tmp_path / "part"
-    part.mkdir()
-    text = study.read_text().replace('fmu = "../fmus/Pendulum.fmu"', f'fmu = "{ROOT / "fmus" / "Pendulum.fmu"}"')
-    two = text.replace("seed = 1", "seed = 1\nsmoke = { population = 8, generations = 2 }")
-    (part / "s.toml").write_text(two)
-    assert pyco("tune", part / "s.toml", "--budget", "smoke", "--out", part / "o").returncode == 0
-    (part / "s.toml").write_text(text)
-    res = pyco("tune", part / "s.toml", "--budget", "smoke", "--out", part / "o", "--resume")
+    stop = pyco("tune", study, "--budget", "smoke", "--out", part, "--stop-after", "2")
+    assert stop.returncode == 0 and "stopped after 2 of 3 generations" in stop.stdout, stop.stderr
+    assert not (part / "front.csv").exists()
+    res = pyco("tune", study, "--budget", "smoke", "--out", part, "--resume")
     assert res.returncode == 0, res.stderr
-    a = pd.read_csv(tmp_path / "full" / "front.csv")
-    b = pd.read_csv(part / "o" / "front.csv")
-    pd.testing.assert_frame_equal(a, b)
-    assert math.isfinite(b["iae"].sum())
+    for name in ("front.csv", "evaluations.csv"):
+        pd.testing.assert_frame_equal(pd.read_csv(tmp_path / "full" / name), pd.read_csv(part / name))
+    assert len(pd.read_csv(part / "evaluations.csv")) == 24
