@@ -47,10 +47,15 @@ class _Stop(Exception):
 
 def make_algorithm(study: Study, budget: Budget):
     """The pymoo algorithm the study names, sized by the budget."""
-    if study.optimiser.algorithm == "ga":
-        from pymoo.algorithms.soo.nonconvex.ga import GA
+    # (pymoo's GA is not wired in: its selection holds a closure, so its state cannot be checkpointed)
+    if study.optimiser.algorithm == "de":
+        from pymoo.algorithms.soo.nonconvex.de import DE
 
-        return GA(pop_size=budget.population, eliminate_duplicates=True)
+        return DE(pop_size=budget.population)
+    if study.optimiser.algorithm == "pso":
+        from pymoo.algorithms.soo.nonconvex.pso import PSO
+
+        return PSO(pop_size=budget.population)
     from pymoo.algorithms.moo.nsga2 import NSGA2
 
     return NSGA2(pop_size=budget.population)

@@ -43,7 +43,8 @@ from ..metrics import MEASURES
 __all__ = ["StudyError", "PlantSpec", "Reference", "ScenarioSpec", "ControllerSpec", "DesignVariable",
            "OptimiserSpec", "Study", "load_study", "parse_study", "BUDGETS", "ALGORITHMS", "Budget"]
 
-ALGORITHMS = ("nsga2", "ga")  # pymoo's NSGA-II (any number of objectives) and GA (one objective)
+ALGORITHMS = ("nsga2", "de", "pso")  # pymoo's NSGA-II (any number of objectives); DE and PSO (one objective)
+SINGLE_OBJECTIVE = ("de", "pso")
 BUDGETS = ("smoke", "default")
 SMOKE = (8, 3)  # population, generations of the smoke budget unless the study sets [optimiser.smoke]
 
@@ -419,9 +420,9 @@ def parse_study(data: Mapping[str, Any], path: Path) -> Study:
     algorithm = opt.get("algorithm", "nsga2")
     if algorithm not in ALGORITHMS:
         raise StudyError(f"[optimiser] algorithm {algorithm!r} is not wired in; choose one of {', '.join(ALGORITHMS)}")
-    if algorithm == "ga" and len(objectives) != 1:
-        raise StudyError(f"[optimiser] algorithm ga minimises one objective; the study has {len(objectives)}: "
-                         "use nsga2")
+    if algorithm in SINGLE_OBJECTIVE and len(objectives) != 1:
+        raise StudyError(f"[optimiser] algorithm {algorithm} minimises one objective; the study has "
+                         f"{len(objectives)}: use nsga2")
     pop = _integer("[optimiser] population", opt.get("population", 40), 2)
     gens = _integer("[optimiser] generations", opt.get("generations", 30), 1)
     seed = _integer("[optimiser] seed", opt.get("seed", 1), 0)
