@@ -216,7 +216,7 @@ def write_report(outcome: TuneOutcome, out: Path) -> dict[str, Path]:
         "runs": len(outcome.evaluations), "failed": failed, "status": by_status, "front": len(outcome.front),
         "seconds": round(outcome.seconds, 1),
     }
-    files["study.json"].write_text(json.dumps(info, indent=2) + "\n")
+    files["study.json"].write_text(json.dumps(info, indent=2, default=str) + "\n")  # (TOML dates as text)
 
     c, r = study.controller, study.scenario.reference
     y_u, u_u = units.get(r.output), units.get(c.actuate)

@@ -110,6 +110,14 @@ def test_every_front_point_agrees_with_an_independent_loop(pendulum_smoke):
         assert row.effort == pytest.approx(ref["effort"], rel=1e-9)
 
 
+@pytest.mark.slow
+def test_worker_processes_give_the_same_front(pendulum_smoke, tmp_path):
+    out, _ = pendulum_smoke
+    res = pyco("tune", ROOT / "studies" / "tune_pendulum.toml", "--budget", "smoke", "--out", tmp_path, "--workers", 2)
+    assert res.returncode == 0, res.stderr
+    assert (tmp_path / "front.csv").read_bytes() == (out / "front.csv").read_bytes()
+
+
 def test_outputs_of_a_study(pendulum_smoke):
     out, res = pendulum_smoke
     assert f"results in {out}" in res.stdout
