@@ -55,15 +55,11 @@ def test_lqr_holds_the_inverted_pendulum(pendulum_fmu):
     assert abs(fall.data["phi"].iloc[-1] - math.pi) > 1.0  # open loop it falls
 
 
-@pytest.mark.slow
 def test_the_lqr_example_study_runs_at_smoke_budget(tmp_path):
-    import subprocess
-    import sys
+    from pyco.cli import main
 
     out = tmp_path / "lqr"
-    res = subprocess.run([sys.executable, "-m", "pyco", "tune", ROOT / "studies" / "tune_pendulum_lqr.toml",
-                          "--budget", "smoke", "--out", out], capture_output=True, text=True)
-    assert res.returncode == 0, res.stderr
+    assert main(["tune", str(ROOT / "studies" / "tune_pendulum_lqr.toml"), "--budget", "smoke", "--out", str(out)]) == 0
     front = pd.read_csv(out / "front.csv")
     assert list(front.columns) == ["q_phi", "q_omega", "r_tau", "itae", "effort"] and len(front)
     # the weights are reported as weights (searched in log10) within their bounds

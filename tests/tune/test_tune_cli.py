@@ -46,7 +46,15 @@ seed = 1
 
 
 def pyco(*args, cwd=None):
+    """The command as a user runs it, in a process of its own."""
     return subprocess.run([sys.executable, "-m", "pyco", *map(str, args)], capture_output=True, text=True, cwd=cwd)
+
+
+def pyco_here(*args) -> int:
+    """The same main() in this process (no start-up cost), for the tests that run many commands."""
+    from pyco.cli import main
+
+    return main([str(a) for a in args])
 
 
 def independent_pid_run(fmu: Path, params: dict, kp, ki, kd, r_value, stop, h, lo, hi):
@@ -154,14 +162,13 @@ def test_the_issue_study_runs_as_written(tmp_path):
     shutil.copy(ROOT / "fmus" / "Pendulum.fmu", tmp_path / "fmus")
     shutil.copy(ROOT / "fmus" / "Pendulum.toml", tmp_path / "fmus")
     (tmp_path / "study.toml").write_text(ISSUE_STUDY)
-    res = pyco("tune", tmp_path / "study.toml", "--budget", "smoke", "--out", tmp_path / "out")
-    assert res.returncode == 0, res.stderr
+    assert pyco_here("tune", tmp_path / "study.toml", "--budget", "smoke", "--out", tmp_path / "out") == 0
     front = pd.read_csv(tmp_path / "out" / "front.csv")
     assert list(front.columns) == ["kp", "ki", "kd", "iae", "effort"] and len(front) > 0
-    # the FMU's own names when no role file is beside it
+    # the FMU's own names when no role file is beside it: the same signals, the same front
     (tmp_path / "fmus" / "Pendulum.toml").unlink()
-    res = pyco("tune", tmp_path / "study.toml", "--budget", "smoke", "--out", tmp_path / "out2")
-    assert res.returncode == 0, res.stderr
+    assert pyco_here("tune", tmp_path / "study.toml", "--budget", "smoke", "--out", tmp_path / "out2") == 0
+    pd.testing.assert_frame_equal(front, pd.read_csv(tmp_path / "out2" / "front.csv"))
 
 
 def _study(tmp_path, text: str) -> Path:
@@ -249,11 +256,11 @@ seed = 3
 """
 
 
-def test_an_open_loop_unstable_plant_counts_its_failed_designs(tmp_path):
+def test_an_open_loop_unstable_plant_counts_its_failed_designs(tmp_path, capsys):
     """The inverted pendulum: weak designs let it fall (|phi| > 4.5 rad), are penalised and counted."""
     study = _study(tmp_path, UNSTABLE.format(fmu=ROOT / "fmus" / "Pendulum.fmu"))
-    res = pyco("tune", study, "--out", tmp_path / "out")
-    assert res.returncode == 0, res.stderr
+    assert pyco_here("tune", study, "--out", tmp_path / "out") == 0
+    stdout = capsys.readouterr().out
     ev = pd.read_csv(tmp_path / "out" / "evaluations.csv")
     failed = ev[ev["status"] != "ok"]
     assert 0 < len(failed) < len(ev)
@@ -264,20 +271,18 @@ def test_an_open_loop_unstable_plant_counts_its_failed_designs(tmp_path):
         map(tuple, failed[["kp", "kd"]].to_numpy()))
     report = (tmp_path / "out" / "report.md").read_text()
     assert f"{len(ev)} runs, {len(failed)} failed" in report and f"{len(failed)} diverged" in report
-    assert f"{len(failed)} failed" in res.stdout
+    assert f"{len(failed)} failed" in stdout
 
 
-def test_resume_continues_a_search_to_the_same_result(tmp_path):
+def test_resume_continues_a_search_to_the_same_result(pendulum_smoke, tmp_path, capsys):
+    full, _ = pendulum_smoke
     study = ROOT / "studies" / "tune_pendulum.toml"
-    full = pyco("tune", study, "--budget", "smoke", "--out", tmp_path / "full")
-    assert full.returncode == 0, full.stderr
     # the same search stopped after 2 of its 3 generations, then resumed
     part = tmp_path / "part"
-    stop = pyco("tune", study, "--budget", "smoke", "--out", part, "--stop-after", "2")
-    assert stop.returncode == 0 and "stopped after 2 of 3 generations" in stop.stdout, stop.stderr
+    assert pyco_here("tune", study, "--budget", "smoke", "--out", part, "--stop-after", "2") == 0
+    assert "stopped after 2 of 3 generations" in capsys.readouterr().out
     assert not (part / "front.csv").exists()
-    res = pyco("tune", study, "--budget", "smoke", "--out", part, "--resume")
-    assert res.returncode == 0, res.stderr
+    assert pyco_here("tune", study, "--budget", "smoke", "--out", part, "--resume") == 0
     for name in ("front.csv", "evaluations.csv"):
-        pd.testing.assert_frame_equal(pd.read_csv(tmp_path / "full" / name), pd.read_csv(part / name))
+        pd.testing.assert_frame_equal(pd.read_csv(full / name), pd.read_csv(part / name))
     assert len(pd.read_csv(part / "evaluations.csv")) == 24
