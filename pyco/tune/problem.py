@@ -89,10 +89,6 @@ class TuneScenario:
         """Design values as the controller takes them (``10**x`` for log-scaled variables)."""
         return {n: (10.0 ** float(values[n]) if lg else float(values[n])) for n, lg in zip(self.variables, self.log)}
 
-    def encode(self, values: Mapping[str, float]) -> np.ndarray:
-        """The decision vector of design values (``log10`` for log-scaled variables)."""
-        return np.array([math.log10(values[n]) if lg else float(values[n]) for n, lg in zip(self.variables, self.log)])
-
     def spec(self, values: Mapping[str, float], tag=None, keep_data: bool = False) -> RunSpec:
         """The run of one design; ``values`` as in the decision vector (log10 where searched so)."""
         return RunSpec(self.plant, self.design.blocks(self.decode(values)), self.settings, tag=tag,

@@ -189,7 +189,7 @@ def write_report(outcome: TuneOutcome, out: Path) -> dict[str, Path]:
         The output folder.
     """
     out.mkdir(parents=True, exist_ok=True)
-    study, p = outcome.study, outcome.problem
+    study = outcome.study
     files = {name: out / name for name in ("front.csv", "evaluations.csv", "picked.csv", "report.md", "study.json")}
     outcome.front.to_csv(files["front.csv"], index=False, float_format=CSV_FORMAT)
     outcome.evaluations.to_csv(files["evaluations.csv"], index=False, float_format=CSV_FORMAT)
@@ -234,14 +234,16 @@ def write_report(outcome: TuneOutcome, out: Path) -> dict[str, Path]:
              f"**{len(outcome.evaluations)} runs, {failed} failed** (penalised: "
              + (", ".join(f"{n} {k}" for k, n in by_status.items() if k != "ok") or "none")
              + f"), **front of {len(outcome.front)} designs** (`front.csv`; every run in `evaluations.csv`).", ""]
-    if outcome.runs:
+    units_line = "Units: " + ", ".join(f"{m} [{measure_unit(m, y_u, u_u)}]" for m in MEASURES) + "."
+    if outcome.picks:
         lines += ["## Picked points", "",
                   "Least of each objective and the knee (nearest the utopia point, objectives normalised over "
-                  "the front), re-simulated; the open loop holds the input at 0. Units: "
-                  + ", ".join(f"{m} [{measure_unit(m, y_u, u_u)}]" for m in MEASURES) + ".", "",
-                  _md_table(picked), "", "![front](front.png)", "", "![response](response.png)", ""]
+                  "the front), re-simulated; the open loop holds the input at 0. " + units_line, ""]
     else:
-        lines += ["No design finished: nothing to pick. See `evaluations.csv` for why the runs failed.", ""]
+        lines += ["## No design finished", "",
+                  "Nothing to pick: see `evaluations.csv` (`status`, `message`) for why the runs failed. "
+                  "The open loop holds the input at 0. " + units_line, ""]
+    lines += [_md_table(picked), "", "![front](front.png)", "", "![response](response.png)", ""]
     n_show = 30
     lines += [f"## Front{' (first %d of %d, all in front.csv)' % (n_show, len(outcome.front)) if len(outcome.front) > n_show else ''}",
               "", _md_table(outcome.front.head(n_show)) if len(outcome.front) else "(empty)", "",
