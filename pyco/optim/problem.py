@@ -74,6 +74,14 @@ class ControllerProblem(Problem):
         state["runner"] = None
         return state
 
+    def __setstate__(self, state):
+        # a checkpoint written before the archive kept summaries resumes with the fields it lacks
+        # (its earlier evaluations then have no summaries: only archive_X/F/ok cover the whole search)
+        state.setdefault("archive_summaries", [])
+        state.setdefault("archive_batch", [])
+        state.setdefault("n_batches", 0)
+        self.__dict__.update(state)
+
     def evaluate_vectors(self, X: np.ndarray) -> list:
         """Metrics of each row of ``X`` (one batch through the runner)."""
         specs = [self.scenario.spec(dict(zip(self.variables, map(float, x))), tag=i) for i, x in enumerate(X)]
