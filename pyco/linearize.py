@@ -7,7 +7,9 @@ For ``dx/dt = f(x, u)``, ``y = g(x, u)`` at an operating point ``(x0, u0)``::
 over the FMU's continuous states (in the order of ``ModelStructure/Derivatives``), its Real inputs
 and its Real outputs. The columns come from ``fmi2GetDirectionalDerivative`` when the FMU
 provides it, else from central differences ``(F(z + d) - F(z - d)) / 2d`` with ``d = 1e-6 *
-max(1, |z|)`` (truncation error of order ``d^2``). The operating point is where the FMU
+max(1, |z|)`` (truncation error of order ``d^2``). Directional derivatives are checked against
+the differences, and an FMU whose own derivatives contradict what it evaluates (beyond 1e-5,
+scaled) gets the differences instead, with the disagreement named in ``method``. The operating point is where the FMU
 initialises with the given parameters and inputs, optionally moved on by simulating to a later
 time with the inputs held. It is an equilibrium when every ``|dx/dt|`` there is at most
 ``1e-8 * max(1, |x|)``.
@@ -55,7 +57,8 @@ class LinearModel:
     time:
         Time of the operating point.
     method:
-        ``"directional derivatives"`` or ``"central differences"``.
+        How the matrices were computed: ``"directional derivatives ..."`` or ``"central
+        differences ..."`` (with the reason when directional derivatives were rejected).
     """
 
     A: np.ndarray
@@ -204,8 +207,9 @@ def linearize(fmu: str | Path, parameters: Mapping[str, float] | None = None, in
     states:
         State values to linearise at, by state name, replacing the ones reached.
     method:
-        ``"auto"`` (directional derivatives where the FMU provides them, else central
-        differences), ``"directional"`` or ``"differences"``.
+        ``"auto"`` (directional derivatives where the FMU provides them and they agree with
+        central differences, else the differences), ``"directional"`` (the FMU's directional
+        derivatives, unchecked) or ``"differences"``.
     """
     import fmpy
 
@@ -284,29 +288,26 @@ def linearize(fmu: str | Path, parameters: Mapping[str, float] | None = None, in
 
             dx0, y0 = evaluate(x0, u0)
             nx, nu, ny = len(st_vr), len(in_vr), len(out_vr)
-            A, B, C, D = np.zeros((nx, nx)), np.zeros((nx, nu)), np.zeros((ny, nx)), np.zeros((ny, nu))
+            # central differences always: the ground truth a directional derivative is checked against
+            fd = _differences(evaluate, x0, u0, ny)
+            how = "central differences"
             if use_dd:
-                unknown = der_vr + out_vr
-                for j, vr in enumerate(st_vr + in_vr):
-                    col = np.array(me.fmu.getDirectionalDerivative(unknown, [vr], [1.0]))
-                    (A if j < nx else B)[:, j if j < nx else j - nx] = col[:nx]
-                    (C if j < nx else D)[:, j if j < nx else j - nx] = col[nx:]
-                how = "directional derivatives"
+                dd = _directional(me, der_vr + out_vr, st_vr + in_vr, nx, nu, ny)
+                me.set_states(x0)
+                if in_vr:
+                    me.fmu.setReal(in_vr, [float(v) for v in u0])
+                scale = max(1.0, float(np.max(np.abs(np.concatenate([dx0, y0])))) if nx + ny else 1.0)
+                bad = _disagreement(dd, fd, scale, st_names, in_names, [v.name for v in out_vars])
+                if method == "directional" or bad is None:
+                    A, B, C, D = dd
+                    how = "directional derivatives" + ("" if method == "directional" else
+                                                       " (agreeing with central differences)")
+                else:
+                    # the FMU's own derivatives contradict its equations: trust what it evaluates
+                    A, B, C, D = fd
+                    how = f"central differences (the FMU's directional derivatives disagree with them: {bad})"
             else:
-                z0 = np.concatenate([x0, u0])
-                for j in range(nx + nu):
-                    d = _REL_STEP * max(1.0, abs(z0[j]))
-                    zp, zm = z0.copy(), z0.copy()
-                    zp[j] += d
-                    zm[j] -= d
-                    fp, gp = evaluate(zp[:nx], zp[nx:])
-                    fm, gm = evaluate(zm[:nx], zm[nx:])
-                    width = zp[j] - zm[j]  # the step actually taken, after rounding
-                    if j < nx:
-                        A[:, j], C[:, j] = (fp - fm) / width, (gp - gm) / width
-                    else:
-                        B[:, j - nx], D[:, j - nx] = (fp - fm) / width, (gp - gm) / width
-                how = "central differences"
+                A, B, C, D = fd
         finally:
             me.free()
     except LinearizeError:
@@ -320,6 +321,55 @@ def linearize(fmu: str | Path, parameters: Mapping[str, float] | None = None, in
     return LinearModel(A=A, B=B, C=C, D=D, states=tuple(st_names), inputs=tuple(in_names),
                        outputs=tuple(v.name for v in out_vars), x0=np.asarray(x0, float), u0=u0, y0=y0, dx0=dx0,
                        time=t_op, method=how)
+
+
+def _differences(evaluate, x0: np.ndarray, u0: np.ndarray, ny: int):
+    """A, B, C, D by central differences ``(F(z + d) - F(z - d)) / 2d``, ``d = 1e-6 max(1, |z|)``."""
+    nx, nu = len(x0), len(u0)
+    A, B, C, D = np.zeros((nx, nx)), np.zeros((nx, nu)), np.zeros((ny, nx)), np.zeros((ny, nu))
+    z0 = np.concatenate([x0, u0])
+    for j in range(nx + nu):
+        d = _REL_STEP * max(1.0, abs(z0[j]))
+        zp, zm = z0.copy(), z0.copy()
+        zp[j] += d
+        zm[j] -= d
+        fp, gp = evaluate(zp[:nx], zp[nx:])
+        fm, gm = evaluate(zm[:nx], zm[nx:])
+        width = zp[j] - zm[j]  # the step actually taken, after rounding
+        if j < nx:
+            A[:, j], C[:, j] = (fp - fm) / width, (gp - gm) / width
+        else:
+            B[:, j - nx], D[:, j - nx] = (fp - fm) / width, (gp - gm) / width
+    evaluate(x0, u0)  # leave the instance at the operating point
+    return A, B, C, D
+
+
+def _directional(me: _ModelExchange, unknown: list[int], known: list[int], nx: int, nu: int, ny: int):
+    """A, B, C, D column by column from ``fmi2GetDirectionalDerivative`` (seed 1 on one known)."""
+    A, B, C, D = np.zeros((nx, nx)), np.zeros((nx, nu)), np.zeros((ny, nx)), np.zeros((ny, nu))
+    for j, vr in enumerate(known):
+        col = np.array(me.fmu.getDirectionalDerivative(unknown, [vr], [1.0]))
+        if j < nx:
+            A[:, j], C[:, j] = col[:nx], col[nx:]
+        else:
+            B[:, j - nx], D[:, j - nx] = col[:nx], col[nx:]
+    return A, B, C, D
+
+
+def _disagreement(dd, fd, scale: float, states, inputs, outputs) -> str | None:
+    """The worst entry where directional derivatives and differences differ beyond 1e-5 (scaled), or None."""
+    rows = {"A": [f"der({s})" for s in states], "B": [f"der({s})" for s in states], "C": outputs, "D": outputs}
+    cols = {"A": states, "B": inputs, "C": states, "D": inputs}
+    worst, where = 0.0, None
+    for name, a, b in zip("ABCD", dd, fd):
+        if not a.size:
+            continue
+        err = np.abs(a - b) / (1e-5 * np.maximum(scale, np.maximum(np.abs(a), np.abs(b))))
+        i, j = np.unravel_index(int(np.argmax(err)), err.shape)
+        if err[i, j] > 1 and err[i, j] > worst:
+            worst = err[i, j]
+            where = f"{name}[{rows[name][i]}, {cols[name][j]}] = {a[i, j]:.6g} against {b[i, j]:.6g}"
+    return where
 
 
 def format_model(model: LinearModel) -> str:

@@ -5,9 +5,11 @@ from __future__ import annotations
 import json
 import math
 import re
+import shutil
 import subprocess
 import sys
 import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -89,3 +91,65 @@ def test_unknown_names_are_refused(pendulum_fmu):
         linearize(pendulum_fmu, inputs={"torque": 1.0})
     with pytest.raises(LinearizeError, match="no settable variable named 'mass'"):
         linearize(pendulum_fmu, parameters={"mass": 1.0})
+
+
+REFERENCE = Path(__file__).parent / "data" / "reference_fmus"
+
+
+def build_van_der_pol(folder: Path, outputs: bool = True) -> Path:
+    """The Reference FMUs' Van der Pol (FMI 2.0, with directional derivatives), compiled here.
+
+    ``outputs=False`` demotes its outputs to locals: its directional derivatives say outputs x0
+    and x1 depend on nothing (``dependencies=""``), which central differences contradict.
+    """
+    import fmpy
+
+    if shutil.which("gcc") is None:
+        pytest.skip("no C compiler to build the Reference FMU")
+    root = Path(__file__).resolve().parents[1]
+    binaries = folder / "fmu" / "binaries" / fmpy.platform
+    binaries.mkdir(parents=True)
+    subprocess.run(["gcc", "-shared", "-fPIC", "-O1", "-DFMI_VERSION=2", "-DDISABLE_PREFIX",
+                    f"-I{REFERENCE / 'include'}", f"-I{REFERENCE / 'VanDerPol'}", f"-I{root / 'pyco' / 'export' / 'c'}",
+                    str(REFERENCE / "src" / "fmi2Functions.c"), str(REFERENCE / "src" / "cosimulation.c"),
+                    str(REFERENCE / "VanDerPol" / "model.c"), "-o", str(binaries / "VanDerPol.so"), "-lm"],
+                   check=True, capture_output=True)
+    xml = (REFERENCE / "VanDerPol" / "FMI2.xml").read_text()
+    if not outputs:
+        xml = xml.replace('causality="output"', 'causality="local"')
+        xml = re.sub(r"<Outputs>.*?</Outputs>", "", xml, flags=re.S)
+    (folder / "fmu" / "modelDescription.xml").write_text(xml)
+    fmu = folder / ("VanDerPol.fmu" if outputs else "VanDerPolNoOutputs.fmu")
+    with zipfile.ZipFile(fmu, "w") as z:
+        for f in (folder / "fmu").rglob("*"):
+            if f.is_file():
+                z.write(f, f.relative_to(folder / "fmu"))
+    return fmu
+
+
+def van_der_pol_A(x0, x1, mu):
+    return np.array([[0.0, 1.0], [-2 * mu * x0 * x1 - 1, mu * (1 - x0 * x0)]])
+
+
+def test_directional_derivatives_where_the_fmu_provides_them(tmp_path):
+    fmu = build_van_der_pol(tmp_path, outputs=False)
+    m = linearize(fmu, parameters={"x0": 1.5, "x1": 0.5, "mu": 2.0})
+    assert m.method == "directional derivatives (agreeing with central differences)"
+    # the FMU's own partial derivatives: exact, where differences are good to about 1e-10
+    np.testing.assert_allclose(m.A, van_der_pol_A(1.5, 0.5, 2.0), rtol=1e-15, atol=1e-15)
+    diff = linearize(fmu, parameters={"x0": 1.5, "x1": 0.5, "mu": 2.0}, method="differences")
+    assert diff.method == "central differences"
+    np.testing.assert_allclose(diff.A, van_der_pol_A(1.5, 0.5, 2.0), rtol=1e-8, atol=1e-9)
+    assert not np.array_equal(diff.A, m.A)  # two different computations
+
+
+def test_directional_derivatives_that_contradict_the_fmu_are_not_used(tmp_path):
+    fmu = build_van_der_pol(tmp_path)
+    m = linearize(fmu, parameters={"x0": 1.5, "x1": 0.5, "mu": 2.0})
+    assert m.method.startswith("central differences (the FMU's directional derivatives disagree")
+    assert "C[x0, x0] = 0 against 1" in m.method
+    np.testing.assert_allclose(m.C, np.eye(2), atol=1e-9)  # the outputs are the states
+    unchecked = linearize(fmu, parameters={"x0": 1.5, "x1": 0.5, "mu": 2.0}, method="directional")
+    assert unchecked.method == "directional derivatives" and not unchecked.C.any()
+    with pytest.raises(LinearizeError, match="does not provide directional derivatives"):
+        linearize("fmus/Pendulum.fmu", method="directional")
