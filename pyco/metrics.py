@@ -20,6 +20,9 @@ controller wrote to the plant's input over ``[t_k, t_k + h]``):
                           the last point)
 ========================  ===================================================================
 
+For a constant reference (a regulation), the "step" of overshoot and settling time is the
+deviation the output starts with, ``e_0``.
+
 Integrals use the trapezoid rule on the grid (:func:`trapezoid`). A run that did not finish has no
 measures: :func:`tracking_metrics` gives it :data:`PENALTY` on every measure and counts it as
 failed (``penalised``), so an optimiser ranks it behind every finished run.
@@ -224,9 +227,10 @@ def tracking_metrics(t: np.ndarray, r: np.ndarray, y: np.ndarray, u: np.ndarray,
     stop_time:
         Where it stopped.
     final, step, at:
-        The reference after the step, the step size and its time; without a step (``step`` None
-        or 0) overshoot is 0 and the settling band is taken relative to ``|final|``, or is 0 when
-        that is 0 too (the run must then track exactly to count as settled).
+        The reference after the step, the step size and its time. Without a step (``step`` None
+        or 0: a constant reference, a regulation) the step is the initial deviation ``e_0`` (the
+        output starts off the reference and is brought to it); when that is 0 too, overshoot and
+        settling time are NaN (undefined).
     message:
         Why a failed run stopped.
     """
@@ -235,11 +239,11 @@ def tracking_metrics(t: np.ndarray, r: np.ndarray, y: np.ndarray, u: np.ndarray,
         return TrackingMetrics(p, p, p, p, p, p, p, status if status != "ok" else "no_data", stop_time, message)
     t, r, y, u = (np.asarray(a, float) for a in (t, r, y, u))
     e = r - y
+    final = final if final is not None else float(r[-1])
+    if not step:
+        step = float(e[0])  # a regulation: the deviation the output starts with
     if step:
-        ov = overshoot(t, y, final if final is not None else float(r[-1]), step, at)
-        st = settling_time(t, e, step, at)
+        ov, st = overshoot(t, y, final, step, at), settling_time(t, e, step, at)
     else:
-        ov = 0.0
-        scale = abs(final) if final else 0.0
-        st = settling_time(t, e, scale, at) if scale else (0.0 if not np.any(e[t >= at - 1e-12]) else math.inf)
+        ov = st = math.nan
     return TrackingMetrics(iae(t, e), ise(t, e), itae(t, e), effort(t, u), peak_u(u), ov, st, status, stop_time, message)

@@ -60,3 +60,13 @@ def test_tracking_metrics_use_e_equal_r_minus_y_and_penalise_failures():
     assert bad.penalised and bad.status == "diverged"
     assert all(getattr(bad, k) == PENALTY for k in ("iae", "ise", "itae", "effort", "peak_u", "overshoot",
                                                     "settling_time"))
+
+
+def test_a_regulation_measures_overshoot_and_settling_against_the_initial_deviation():
+    t = np.arange(5.0)
+    y = np.array([-0.1, -0.02, 0.01, 0.001, 0.0])  # from -0.1 back to the constant reference 0
+    m = tracking_metrics(t, np.zeros(5), y, np.zeros(5), final=0.0)
+    assert m.overshoot == pytest.approx(0.1)  # 0.01 beyond 0, a tenth of the initial 0.1
+    assert m.settling_time == 3.0  # |e| <= 0.002 from t = 3 on
+    on = tracking_metrics(t, np.zeros(5), np.zeros(5), np.zeros(5), final=0.0)
+    assert math.isnan(on.overshoot) and math.isnan(on.settling_time)

@@ -414,6 +414,8 @@ def parse_study(data: Mapping[str, Any], path: Path) -> Study:
     if bad:
         raise StudyError(f"[objectives] unknown {', '.join(map(repr, bad))}; the measures are {', '.join(MEASURES)}")
     if ref.kind == "constant" and set(objectives) & {"overshoot", "settling_time"}:
+        # relative to the initial deviation, which is 0 (and the measures undefined) when the
+        # plant starts on the reference: not something to optimise blind
         raise StudyError("[objectives] overshoot and settling_time need a step reference (kind = \"step\")")
 
     opt = _table(data, "optimiser", required=False)

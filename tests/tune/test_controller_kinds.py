@@ -179,3 +179,21 @@ ki = [0.0, 2.0]
     ev = outcome.evaluations
     assert front["itae"].iloc[0] == ev.loc[ev["status"] == "ok", "itae"].min()
     assert set(outcome.picks) == {"least_itae"} and math.isfinite(front["itae"].iloc[0])
+
+
+def test_the_dfjm_fbl_example_runs_through_the_generic_tuner(tmp_path):
+    """The paper's FBL controller as a user block by import path (studies/tune_dfjm_fbl.toml)."""
+    study = load_study(ROOT / "studies" / "tune_dfjm_fbl.toml")
+    outcome = tune(study, study.optimiser.budget("smoke"), tmp_path, progress=False)
+    write_report(outcome, tmp_path)
+    front = pd.read_csv(tmp_path / "front.csv")
+    assert list(front.columns) == ["k1", "k2", "k3", "k4", "iae", "effort"] and len(front)
+    ev = pd.read_csv(tmp_path / "evaluations.csv")
+    ok = ev[ev["status"] == "ok"]
+    # a regulation from theta0 = -1 deg: overshoot and settling are measured against that deviation
+    assert (ok["overshoot"] >= 0).all() and ok["settling_time"].notna().all()
+    # iae of the constant reference 0 is the integral of |theta|: f1's first half (pyco.dfjm.metrics)
+    from pyco.dfjm.metrics import iae as dfjm_iae
+
+    best = outcome.runs["least_iae"]
+    assert best.summary.iae == pytest.approx(dfjm_iae(best.data, "theta"), rel=1e-12)
