@@ -7,6 +7,10 @@
 * ``pyco crosscheck FMU [--stop-time T --step H ...]`` runs it through pyco and through
   ``fmpy.simulate_fmu`` on the same grid, prints the largest difference per output, exits 1 past
   the tolerance.
+* ``pyco tune STUDY.toml [--budget smoke|default] [--out DIR] [--resume] [--workers N]
+  [--scheduler ADDRESS]`` tunes a controller for a plant FMU from a study file (:mod:`pyco.tune`).
+* ``pyco linearize FMU [--set NAME=VALUE]... [--input NAME=VALUE]... [--at-time T] [--json]``
+  prints A, B, C, D, poles and whether the point is an equilibrium (:mod:`pyco.linearize`).
 * Cases built on pyco add their own commands through the ``pyco.commands`` entry point (the DFJM's
   ``pyco evaluate``, :mod:`pyco.dfjm.cli`).
 
@@ -181,6 +185,75 @@ def _cmd_crosscheck(args) -> int:
     return 0 if report.ok else 1
 
 
+def _cmd_tune(args) -> int:
+    from .tune.report import write_report
+    from .tune.run import tune
+    from .tune.study import load_study
+
+    study = load_study(args.study)  # every check happens here, before any run
+    budget = study.optimiser.budget(args.budget)
+    if args.workers is not None and args.workers < 1:
+        raise ValueError(f"--workers must be at least 1, got {args.workers}")
+    out = Path(args.out) if args.out else Path("results") / "tune" / study.path.stem
+    print(f"tuning {study.controller.kind} on {study.plant.fmu.name}: {', '.join(study.objectives)} over "
+          f"{', '.join(study.variable_names)}; budget {budget.name} ({budget.population} x {budget.generations})")
+    if args.stop_after is not None and args.stop_after < 1:
+        raise ValueError(f"--stop-after must be at least 1, got {args.stop_after}")
+    outcome = tune(study, budget, out, resume=args.resume, workers=args.workers or 1, scheduler=args.scheduler,
+                   stop_after=args.stop_after)
+    if outcome is None:
+        print(f"stopped after {args.stop_after} of {budget.generations} generations; continue with "
+              f"pyco tune {args.study} --budget {budget.name} --out {out} --resume")
+        return 0
+    files = write_report(outcome, out)
+    n, failed = len(outcome.evaluations), int((outcome.evaluations["status"] != "ok").sum())
+    print(f"{n} runs, {failed} failed, front of {len(outcome.front)} designs in {outcome.seconds:.1f} s")
+    print(f"results in {out}: {files['report.md'].name}, {files['front.csv'].name}, {files['evaluations.csv'].name}"
+          + (", front.png, response.png" if "front.png" in files else ""))
+    if not len(outcome.front):
+        print("no design finished: see evaluations.csv for why the runs failed", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _add_tune_parser(sub) -> None:
+    tn = sub.add_parser("tune", help="tune a controller for a plant FMU from a study file")
+    tn.add_argument("study", help="the study file (TOML; see docs/tune.md)")
+    # checked by the study (one line, exit 2) rather than by argparse's choices
+    tn.add_argument("--budget", default="default", help="smoke (a quick check) or default (the study's own)")
+    tn.add_argument("--out", help="output folder (default: results/tune/<study name>)")
+    tn.add_argument("--resume", action="store_true", help="continue from the checkpoint in --out")
+    tn.add_argument("--workers", type=int, help="local worker processes (default 1: this process)")
+    tn.add_argument("--scheduler", help="Dask scheduler address: evaluate on that cluster")
+    tn.add_argument("--stop-after", type=int, metavar="N", help="stop after N generations (resume with --resume)")
+    tn.set_defaults(func=_cmd_tune)
+
+
+def _cmd_linearize(args) -> int:
+    import json
+
+    from .linearize import format_model, linearize
+
+    model = linearize(args.fmu, parameters=number_pairs(args.set, "--set"), inputs=number_pairs(args.input, "--input"),
+                      at_time=args.at_time)
+    if args.json:
+        print(json.dumps(model.as_dict()))
+    else:
+        print(format_model(model))
+    return 0
+
+
+def _add_linearize_parser(sub) -> None:
+    ln = sub.add_parser("linearize", help="A, B, C, D of an FMU (Model Exchange) at an operating point")
+    ln.add_argument("fmu", help="an FMI 2.0 FMU with a Model Exchange interface")
+    ln.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                    help="a start value (parameter, initial state parameter) set before initialisation")
+    ln.add_argument("--input", action="append", default=[], metavar="NAME=VALUE", help="an input at the point")
+    ln.add_argument("--at-time", type=float, help="simulate to this time (inputs held) and linearise there")
+    ln.add_argument("--json", action="store_true", help="print one JSON object")
+    ln.set_defaults(func=_cmd_linearize)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="pyco", description="Co-simulation of FMI 2.0/3.0 plant FMUs with Python blocks")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -218,6 +291,9 @@ def build_parser() -> argparse.ArgumentParser:
     cc.add_argument("--rtol", type=float, default=1e-6, help="relative tolerance (default 1e-6)")
     cc.add_argument("--atol", type=float, default=1e-9, help="absolute tolerance (default 1e-9)")
     cc.set_defaults(func=_cmd_crosscheck)
+
+    _add_tune_parser(sub)
+    _add_linearize_parser(sub)
 
     # commands of cases built on pyco (the DFJM's `evaluate`) plug in through an entry point
     for ep in entry_points(group="pyco.commands"):
