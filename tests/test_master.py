@@ -85,10 +85,10 @@ def test_parameter_schedule_changes_m_and_h_at_the_right_step(plant):
     assert np.abs(res.data[STATES].to_numpy() - xs).max() < 1e-8
     m = res.data["m"].to_numpy()
     assert m[499] == 0.403 and m[500] == 0.42315  # the change happens for the step starting at t = 0.5
-    # a change one step late is measurably different from the reference
+    # the run is measurably different from a change one step late, by more than the tolerance above
     late = zoh_closed_loop(lambda x, u, p: dfjm_rhs(x, u, 0.0, p), lambda t, x, z, p: (-float(np.dot(GAINS, x)), ()),
                            DFJM_X0, step, n, params=lambda t: params(t - step))[0]
-    assert np.abs(late - xs).max() > 1e-9
+    assert np.abs(res.data[STATES].to_numpy() - late).max() > 1e-8
 
 
 def test_plant_parameters_reach_blocks_and_follow_the_schedule(plant):

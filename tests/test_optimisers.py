@@ -40,13 +40,24 @@ def test_rastrigin_global_minimum(minimise, kw):
 
 def test_gapso_hands_the_ga_population_to_the_swarm():
     opt = GAPSO([-2, -2], [2, 2], pop=10, ga_generations=3, pso_iterations=2, seed=1)
-    seen = []
+    seen, handed_over = [], False
     while not opt.done:
         X = opt.ask()
         seen.append(X.copy())
-        opt.tell(rosenbrock(X))
-    assert len(seen) == opt.total_steps == 6
-    # the swarm starts at rest where the GA's last population was, with its values as personal bests
+        F = rosenbrock(X)
+        was_ga = opt.pso is None
+        opt.tell(F)
+        if was_ga and opt.pso is not None:  # the hand-over
+            handed_over = True
+            # the swarm starts where the GA's last population was, with its values as personal bests ...
+            assert np.array_equal(opt.pso.P, X) and np.array_equal(opt.pso.PF, F)
+            # ... and at rest: its first move is pulled by the global best only (no inertia, no
+            # personal pull while P = X), so the best particle stays put and no coordinate moves away
+            g = X[np.argmin(F)]
+            move = opt.ask() - X
+            assert np.array_equal(move[np.argmin(F)], np.zeros(2))
+            assert (move * (g - X) >= 0).all() and np.abs(move).max() > 0
+    assert handed_over and len(seen) == opt.total_steps == 6
     assert opt.pso is not None and opt.pso.iteration == 2
     best_history = np.array(opt.history)
     assert np.all(np.diff(best_history) <= 1e-12)  # the best never gets worse

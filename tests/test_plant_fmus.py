@@ -93,7 +93,7 @@ def test_voltage_step_matches_scipy(dfjm):
 def test_derived_parameters_follow_m_and_h(dfjm):
     n1, n2, n3 = dfjm_constants(DFJM_PARAMS)
     assert dfjm.get(["N1", "N2", "N3"]) == pytest.approx([n1, n2, n3], rel=1e-14)
-    assert [n1, n2, n3] == pytest.approx([-836.91, 28.019, 49.322], abs=5e-3)  # ERRATA.md
+    assert dfjm.get(["N1", "N2", "N3"]) == pytest.approx([-836.91, 28.019, 49.322], abs=5e-3)  # ERRATA.md
 
 
 def test_changing_m_and_h_mid_run_matches_reference(dfjm):
@@ -108,7 +108,7 @@ def test_changing_m_and_h_mid_run_matches_reference(dfjm):
     assert np.abs(second - ref2).max() < 1e-8
     # and the change matters: without it the trajectory is measurably different
     ref_unchanged = integrate(lambda t, x: dfjm_rhs(x, 0.2, 0.0, DFJM_PARAMS), ref1[-1], t2)
-    assert np.abs(ref_unchanged - ref2).max() > 1e-5
+    assert np.abs(second - ref_unchanged).max() > 1e-5
 
 
 def test_disturbance_input_enters_link_acceleration(dfjm):

@@ -22,9 +22,23 @@ def table4(tmp_path_factory):
 
 
 def test_samples_are_the_searches_bests(table4):
+    import pickle
+
+    from pyco.dfjm import DESIGN_VARIABLES
+
     s = pd.read_csv(table4 / "samples.csv")
-    assert len(s) == 6 and s["m"].between(0.38285, 0.42315).all() and s["h"].between(0.057, 0.063).all()
+    # the smoke grid: 3 values of m by 2 of h over the paper's ranges, m-major
+    grid = [(m, h) for m in np.linspace(0.38285, 0.42315, 3) for h in np.linspace(0.057, 0.063, 2)]
+    np.testing.assert_allclose(s[["m", "h"]].to_numpy(), grid, rtol=1e-9)
     assert np.isfinite(s["f3"]).all() and (s["f3"] < 1e9).all()  # every sample found a design that finishes
+    # each row is its search's best: the lowest f3 it ever saw, and the design that gave it
+    with open(table4 / "checkpoint_samples.pkl", "rb") as f:
+        searches = pickle.load(f)
+    assert len(searches) == len(s) and all(search.done for search in searches)
+    for (_, row), search in zip(s.iterrows(), searches):
+        x, f3 = search.best
+        assert row["f3"] == pytest.approx(f3, rel=1e-9) and f3 == min(search.history)
+        np.testing.assert_allclose(row[list(DESIGN_VARIABLES)].to_numpy(float), x, rtol=1e-9)
     for name in ["fig4_k.png", "fig5_lam_K0_phi0.png", "fig6_gamma.png", "table4.md", "estimators.pkl"]:
         assert (table4 / name).stat().st_size > 0
 
