@@ -34,13 +34,15 @@ def _first_exit(u: float, bound: float, step: float, n: int) -> tuple[float, str
     y = np.column_stack([x, x[:, 0] + x[:, 1]])
     k = int(np.argmax((np.abs(y) > bound).any(axis=1)))
     assert k > 0, "the reference never leaves the bound: pick a longer horizon"
+    # only on the side of u: a check of one side only would miss one of the two runs
+    assert not (np.sign(u) * y < -bound).any()
     j = int(np.argmax(np.abs(y[k])))
     return t[k], OUTPUTS[j], y[k, j]
 
 
 @pytest.mark.parametrize("u", [5.0, -5.0], ids=["positive", "negative"])
 def test_leaving_the_bound_on_either_side_stops_the_run_where_scipy_leaves_it(plant, u):
-    step, n, bound = 1e-3, 200, 3.0
+    step, n, bound = 1e-3, 200, 5.0
     t_exit, first, value = _first_exit(u, bound, step, n)
     assert np.sign(value) == np.sign(u)
     settings = RunSettings(stop_time=n * step, step=step, bound=bound)
