@@ -7,7 +7,7 @@ BUDGET ?= default
 MODELS := $(wildcard modelica/*.mo)
 FMUS   := $(patsubst modelica/%.mo,fmus/%.fmu,$(MODELS))
 
-.PHONY: venv test fmu fmu-omc study-table2 study-table4 study-table3 bench clean
+.PHONY: venv test fmu fmu-omc study-table2 study-table4 study-table3 bench mutation clean
 
 venv: $(STAMP)
 
@@ -45,5 +45,23 @@ study-table3: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python studies/bench.py --budget $(BUDGET)
 
+# Mutation testing (docs/mutation.md): slow, not part of CI. mutmut mutates the core in mutants/,
+# runs each mutant against the fast tests that call the mutated function (pyproject.toml
+# [tool.mutmut]), at the lowest priority; then a score per module and the survivors go to
+# results/mutation/report.md. MUTATION_KEEP=1 resumes from an earlier (interrupted) run's mutants/.
+MUTATION_CHILDREN ?= 2
+DEV_STAMP := $(VENV)/.installed-dev
+
+$(DEV_STAMP): pyproject.toml $(STAMP)
+	$(BIN)/python -m pip install --quiet -e '.[fmu,dask,test,dev]'
+	touch $@
+
+mutation: $(DEV_STAMP)
+	test -n "$(MUTATION_KEEP)" || rm -rf mutants
+	mkdir -p results/mutation
+	start=$$(date +%s); nice -n 19 $(BIN)/mutmut run --max-children $(MUTATION_CHILDREN) > results/mutation/mutmut.log 2>&1; \
+	  rc=$$?; echo "mutmut run: exit $$rc after $$(( $$(date +%s) - start )) s (log: results/mutation/mutmut.log)"
+	$(BIN)/python tools/mutation_report.py --out results/mutation
+
 clean:
-	rm -rf $(VENV) results .pytest_cache
+	rm -rf $(VENV) results .pytest_cache mutants

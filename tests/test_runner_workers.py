@@ -1,0 +1,100 @@
+"""What runs inside a worker, run in this process: the process worker's loop and the Dask task.
+
+The runner tests (``test_runners.py``) drive real worker processes; these call the same worker
+code here, so each of its branches is seen, and compare with :func:`pyco.runners.execute` one by one.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import shutil
+import threading
+
+import numpy as np
+import pytest
+
+from pyco import RunSettings, StateFeedback
+from pyco.runners import PlantCache, RunSpec, execute, make_runner, ProcessRunner, SerialRunner
+from pyco.runners.processes import _death, _worker
+
+STATES = ["theta", "alpha", "theta_dot", "alpha_dot"]
+
+
+def final_theta(result):
+    return float(result.data["theta"].iloc[-1])
+
+
+def _specs(fmu, n=3, **kw):
+    return [RunSpec(str(fmu), [StateFeedback(STATES, [0.5 + k, 2.0, 0.1, 0.05])], RunSettings(stop_time=0.05), tag=k, **kw)
+            for k in range(n)]
+
+
+def _alone(specs):
+    cache = PlantCache()
+    try:
+        return [execute(s, cache) for s in specs]
+    finally:
+        cache.close()
+
+
+def _same(a, b):
+    assert [r.tag for r in a] == [r.tag for r in b]
+    for x, y in zip(a, b):
+        assert x.status == y.status and np.array_equal(x.data.to_numpy(), y.data.to_numpy())
+
+
+def test_process_worker_loop_runs_jobs_and_returns_errors(dfjm_fmu):
+    parent, child = mp.Pipe()
+    thread = threading.Thread(target=_worker, args=(child,))
+    thread.start()
+    specs = _specs(dfjm_fmu)
+    parent.send(((0, 1, 2), specs))
+    index, ok, results = parent.recv()
+    assert index == (0, 1, 2) and ok is True
+    _same(_alone(specs), results)
+    bad = [RunSpec(str(dfjm_fmu), [StateFeedback(["nope"], [1.0])], RunSettings(stop_time=0.1))]
+    parent.send(((7,), bad))
+    index, ok, (exc, tb) = parent.recv()
+    assert index == (7,) and ok is False and "nothing provides" in str(exc) and "Traceback" in tb
+    parent.send(None)  # the worker stops on None
+    thread.join(timeout=10)
+    assert not thread.is_alive()
+
+
+def test_death_says_how_a_worker_died():
+    assert _death(-11) == "killed by SIGSEGV"
+    assert _death(-9) == "killed by SIGKILL"
+    assert _death(-200) == "killed by signal 200"
+    assert _death(3) == "exited with code 3"
+    assert _death(None) == "exited with code None"
+
+
+def test_make_runner_picks_by_the_command_line():
+    serial = make_runner(1)
+    assert type(serial) is SerialRunner
+    assert type(make_runner(0)) is SerialRunner
+    procs = make_runner(3)
+    assert type(procs) is ProcessRunner and procs.n_workers == 3
+    procs.close()
+
+
+def test_dask_task_runs_in_process_and_unpacks_the_plant_files(dfjm_fmu, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    from pyco.runners import DaskRunner
+    from pyco.runners.dask import _plant_files
+
+    toml = tmp_path / "plant.toml"
+    shutil.copy(dfjm_fmu, tmp_path / "DFJM.fmu")
+    toml.write_text(dfjm_fmu.with_suffix(".toml").read_text())  # names DFJM.fmu, beside it
+    files = _plant_files(toml)
+    assert sorted(files) == ["DFJM.fmu", "plant.toml"] and files["DFJM.fmu"] == dfjm_fmu.read_bytes()
+    assert sorted(_plant_files(dfjm_fmu)) == ["DFJM.fmu", "DFJM.toml"]
+    specs = _specs(dfjm_fmu, 4, reduce=final_theta) + _specs(toml, 1)
+    with distributed.Client(processes=False, n_workers=1, threads_per_worker=1, dashboard_address=None) as client:
+        got = DaskRunner(client=client, batch_size=2).run(specs, progress=False)
+    want = _alone(specs)
+    assert [r.tag for r in got] == [s.tag for s in specs]
+    assert [r.summary for r in got[:4]] == [r.summary for r in want[:4]] and len(set(r.summary for r in got[:4])) == 4
+    _same(want[4:], got[4:])
+    with pytest.raises(ValueError, match="scheduler address or a client"):
+        DaskRunner()
