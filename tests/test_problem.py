@@ -83,3 +83,55 @@ def test_nsga2_ranks_unfinished_runs_last(problem):
     assert sorted(map(tuple, survivors.get("X"))) == sorted(map(tuple, X[[0, 2]]))
     Xf, Ff = problem.front()
     assert all(tuple(x) in {tuple(X[0]), tuple(X[2])} for x in Xf) and (Ff < PENALTY).all()
+
+
+def test_problem_declares_its_bounds_and_counts(dfjm_fmu, problem):
+    assert (problem.n_var, problem.n_obj, problem.n_ieq_constr) == (2, 2, 1)
+    np.testing.assert_array_equal(problem.xl, [0.0, -5.0])
+    np.testing.assert_array_equal(problem.xu, [5.0, 5.0])
+    assert problem.variables == ("k1", "offset") and problem.objectives == ("peak", "final")
+    fresh = ControllerProblem(Loop(str(dfjm_fmu)), ("k1", "offset"), [0.0, -5.0], [5.0, 5.0],
+                              objectives=("peak", "final"))
+    assert type(fresh.runner) is SerialRunner and fresh.n_evaluated == 0 and fresh.n_failed == 0
+    fresh.evaluate(X[:2])
+    fresh.evaluate(X[1:])
+    assert fresh.n_evaluated == 5 and fresh.n_failed == 3  # counts add up over evaluations
+    fresh.runner.close()
+
+
+def test_a_pickled_problem_leaves_its_runner_behind(problem):
+    import pickle
+
+    copy = pickle.loads(pickle.dumps(problem))
+    assert copy.runner is None and problem.runner is not None
+    assert copy.variables == problem.variables and copy.n_evaluated == problem.n_evaluated
+
+
+def _non_dominated(F):
+    """Brute force: rows no other row is at least as good in all and better in one objective."""
+    keep = []
+    for i, f in enumerate(F):
+        if not any((g <= f).all() and (g < f).any() for j, g in enumerate(F) if j != i):
+            keep.append(i)
+    return keep
+
+
+def test_front_is_the_unique_non_dominated_finished_evaluations_by_first_objective(problem):
+    saved = problem.archive_X, problem.archive_F, problem.archive_ok
+    try:
+        Xa = np.arange(16, dtype=float).reshape(8, 2)
+        Fa = np.array([[3, 1], [1, 3], [2, 2], [2, 2], [3, 3], [0.5, 9], [0.1, 0.1], [4, 0.5]], float)
+        ok = [True, True, True, True, True, True, False, True]  # the best-looking one did not finish
+        problem.archive_X, problem.archive_F, problem.archive_ok = list(Xa), list(Fa), ok
+        Xf, Ff = problem.front()
+        fin = [i for i in range(8) if ok[i]]
+        want = sorted({tuple(Fa[fin][i]) for i in _non_dominated(Fa[fin])})
+        assert [tuple(f) for f in Ff] == want  # unique, sorted by f1: (0.5, 9), (1, 3), (2, 2), (3, 1), (4, 0.5)
+        for x, f in zip(Xf, Ff):
+            i = next(i for i in fin if tuple(Fa[i]) == tuple(f))
+            assert tuple(x) in {tuple(Xa[j]) for j in fin if tuple(Fa[j]) == tuple(Fa[i])}
+        problem.archive_X, problem.archive_F, problem.archive_ok = list(Xa), list(Fa), [False] * 8
+        Xf, Ff = problem.front()
+        assert Xf.shape == (0, 2) and Ff.shape == (0, 2)
+    finally:
+        problem.archive_X, problem.archive_F, problem.archive_ok = saved

@@ -93,3 +93,34 @@ def test_run_many_default_runner_is_serial_and_closed(dfjm_fmu):
         want = single.run(specs, progress=False)
     for a, b in zip(want, got):
         assert a.status == b.status and np.array_equal(a.data.to_numpy(), b.data.to_numpy())
+
+
+def test_execute_many_runs_every_chunk(dfjm_fmu):
+    from pyco.runners.base import PlantCache, execute, execute_many
+
+    specs = _specs(dfjm_fmu)
+    order = [2, 0, 1, 4, 14, 15]  # a lone spec first, then a batch of two, a lone one, a pair
+    chosen = [specs[i] for i in order]
+    cache = PlantCache()
+    try:
+        got = execute_many(chosen, cache, batch_size=2)
+        want = [execute(s, cache) for s in chosen]
+        assert cache.get(dfjm_fmu) is cache.get(str(dfjm_fmu)) is cache.get(f"{dfjm_fmu.parent}/../fmus/DFJM.fmu")
+    finally:
+        cache.close()
+    assert all(r is not None for r in got) and [r.tag for r in got] == [s.tag for s in chosen]
+    for a, b in zip(want, got):
+        assert a.status == b.status and np.array_equal(a.data.to_numpy(), b.data.to_numpy())
+
+
+def test_progress_bar_only_when_asked(dfjm_fmu, capsys):
+    specs = _specs(dfjm_fmu)[:3]
+    run_many(specs, progress=False)
+    assert capsys.readouterr().err == ""
+    run_many(specs, progress=True)
+    assert "runs:   0%|          | 0/3" in capsys.readouterr().err
+    with SerialRunner() as runner:
+        runner.run(specs[:1])  # one run: no bar by default
+        assert capsys.readouterr().err == ""
+        runner.run(specs)  # more than one: a bar by default
+        assert "runs:   0%|          | 0/3" in capsys.readouterr().err
