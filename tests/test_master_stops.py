@@ -1,0 +1,166 @@
+"""How runs stop and what they say, word for word, in the scalar and the batched master; derived
+parameters re-read after a block writes a primary one."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from pyco import Block, Master, Plant, RunSettings, SettingsError, StateFeedback, Status, Step
+from pyco.batch import BatchMaster
+from pyco.fmi import UnknownVariableError
+from pyco.master import WiringError
+
+STATES = ["theta", "alpha", "theta_dot", "alpha_dot"]
+SETUP_LOG = "[Error] logStatusError: fmi2SetupExperiment: tolerance must be positive, got -1"
+
+
+@pytest.fixture(scope="module")
+def plant(dfjm_fmu):
+    p = Plant(dfjm_fmu)
+    yield p
+    p.close()
+
+
+def _both(plant, blocks, settings, other=None):
+    """The scalar run and the same run as instance 0 of a batch of two."""
+    other = other or settings
+    scalar = Master(plant, blocks).run(settings, tag="s")
+    batched = BatchMaster(plant, [blocks, blocks]).run([settings, other], tags=["b0", "b1"])
+    return scalar, batched
+
+
+class Runaway(Block):
+    """A state that doubles every step: from 1e308 it overflows to inf at the first step."""
+
+    outputs = ("u",)
+    states = ("z",)
+
+    def initial_state(self):
+        return [1e308]
+
+    def _outputs(self, t, x, u):
+        return (0.0 * x[0],)
+
+    def _derivatives(self, t, x, u):
+        return (x[0] / 1e-3,)
+
+
+class NaNAfter(StateFeedback):
+    """u = NaN from t = offset on (stackable: the offset becomes an array in a batch)."""
+
+    def _outputs(self, t, x, u):
+        v = np.where(t >= self.offset, math.nan, 0.0)
+        return (float(v) if np.ndim(v) == 0 else v,)
+
+
+def test_failing_initialization_is_an_fmu_error_with_the_fmus_log(plant):
+    scalar, (b0, b1) = _both(plant, [StateFeedback(STATES, [1, 2, 0.1, 0.05])],
+                             RunSettings(stop_time=0.1, tolerance=-1.0))
+    for res in (scalar, b0, b1):
+        assert res.status is Status.FMU_ERROR and res.stop_time == 0.0 and len(res.data) == 0
+        assert res.message == f"initialization failed: fmi2SetupExperiment returned Error; FMU log: {SETUP_LOG}"
+    assert (scalar.tag, b0.tag, b1.tag) == ("s", "b0", "b1")
+    assert list(scalar.data.columns) == list(b0.data.columns) == ["time", *STATES, "tip", "u"]
+
+
+def test_a_non_finite_input_stops_the_run_and_names_the_block(plant):
+    scalar, (b0, _) = _both(plant, [NaNAfter(STATES, [0, 0, 0, 0], offset=0.05)], RunSettings(stop_time=0.1))
+    assert scalar.status is Status.DIVERGED and scalar.stop_time == pytest.approx(0.05)
+    assert scalar.message == "non-finite plant input at t = 0.05: NaNAfter gave u = nan"
+    assert b0.status is Status.DIVERGED and b0.message == "non-finite plant input at t = 0.05"
+    assert len(scalar.data) == len(b0.data) == 51 and math.isnan(scalar.data["u"].iloc[-1])
+
+
+def test_a_non_finite_block_state_stops_the_run(plant):
+    scalar, (b0, _) = _both(plant, [Runaway()], RunSettings(stop_time=0.1))
+    assert scalar.status is Status.DIVERGED and b0.status is Status.DIVERGED
+    assert scalar.message == "block Runaway: a state became non-finite at t = 0: [inf]"
+    assert b0.message == "a block state became non-finite at t = 0"
+    assert scalar.stop_time == b0.stop_time == 0.0 and len(scalar.data) == len(b0.data) == 0
+    assert scalar.block_states == {0: [math.inf]} and b0.block_states == {0: [math.inf]}
+
+
+def test_timeout_reports_the_time_reached(plant):
+    res = Master(plant, []).run(RunSettings(stop_time=1000.0, step=1e-3, wall_clock_limit=0.0))
+    assert res.status is Status.TIMEOUT
+    # checked every 1024 steps, the first check right after step 0
+    assert res.stop_time == pytest.approx(1e-3) and res.message == "wall-clock limit of 0.0 s reached at t = 0.001"
+    b = BatchMaster(plant, [[], []]).run([RunSettings(stop_time=1000.0, step=1e-3, wall_clock_limit=0.0)] * 2)
+    assert [r.status for r in b] == [Status.TIMEOUT] * 2
+    assert b[0].message == "wall-clock limit of 0.0 s reached at t = 0.001" and b[0].stop_time == pytest.approx(1e-3)
+
+
+def test_results_carry_step_tag_states_and_times(plant):
+    class Count(Block):
+        outputs, states = ("u",), ("n",)
+
+        def _outputs(self, t, x, u):
+            return (0.0,)
+
+        def _derivatives(self, t, x, u):
+            return (1.0,)
+
+    res = Master(plant, [Count()]).run(RunSettings(stop_time=0.05, step=1e-3), tag=("x", 1))
+    assert res.ok and res.tag == ("x", 1) and res.step == 1e-3 and res.stop_time == pytest.approx(0.05)
+    assert res.block_states == {0: [pytest.approx(0.051)]}  # advanced after every one of the 51 points
+    assert res.wall_time > 0 and res.message == ""
+    assert repr(res) == "Result(status=ok, stop_time=0.05, rows=51)"
+
+
+@pytest.mark.parametrize("settings, message", [
+    (RunSettings(stop_time=1.0, decimation=0), "decimation must be >= 1, got 0"),
+    (RunSettings(stop_time=1.0, step=math.inf), "the communication step must be positive and finite, got inf"),
+    (RunSettings(stop_time=0.5, start_time=0.5), "stop time 0.5 must be after start time 0.5"),
+    (RunSettings(stop_time=1.0015, start_time=0.001, step=1e-3), "stop time 1.0015 is not a whole number of steps of 0.001 after 0.001 (1000.5 steps)"),
+])
+def test_bad_settings_say_what_is_wrong(plant, settings, message):
+    with pytest.raises(SettingsError) as info:
+        Master(plant, []).run(settings)
+    assert str(info.value) == message
+
+
+def test_grid_with_a_start_time(plant):
+    assert RunSettings(stop_time=1.5, start_time=0.5, step=1e-3).n_steps() == 1000
+    assert RunSettings(stop_time=3.0, start_time=1.0, step=0.1).n_steps() == 20
+
+
+def test_wiring_refusals_say_what_is_wrong(plant):
+    class Twice(Block):
+        outputs = ("u", "u")
+
+    with pytest.raises(WiringError) as info:
+        Master(plant, [Twice()])
+    assert str(info.value) == "block 0 (Twice) declares an output twice: ['u', 'u']"
+
+    class WrongStart(Block):
+        outputs, states = ("u",), ("a", "b")
+
+        def initial_state(self):
+            return [0.0]
+
+        def _outputs(self, t, x, u):
+            return (0.0,)
+
+    with pytest.raises(WiringError) as info:
+        Master(plant, [WrongStart()]).run(RunSettings(stop_time=0.01))
+    assert str(info.value) == "WrongStart: initial_state() gives 1 values for states ['a', 'b']"
+    with pytest.raises(UnknownVariableError) as info:
+        Master(plant, []).run(RunSettings(stop_time=0.01, record=["theta", "nope"]))
+    assert str(info.value).startswith("cannot record ['nope']: signals are theta, alpha, theta_dot, alpha_dot, tip, m, ")
+
+
+def test_derived_parameters_are_reread_after_a_block_writes_a_primary_one(plant):
+    # K_s is a tunable primary parameter; N1 = -K_s (J_eq + J_l) / (J_eq J_l) is derived from it
+    blocks = [Step("K_s", time=0.02, after=1.5, before=1.2485)]
+    settings = RunSettings(stop_time=0.04, step=1e-3, record=["K_s", "N1"])
+    scalar, (b0, b1) = _both(plant, blocks, settings, RunSettings(stop_time=0.04, step=1e-3, record=["K_s", "N1"]))
+    for res in (scalar, b0, b1):
+        assert res.ok
+        ks = np.where(np.arange(41) >= 20, 1.5, 1.2485)
+        np.testing.assert_array_equal(res.data["K_s"], ks)
+        # N1 as the block saw it: the row after each write, the FMU's recomputed value
+        np.testing.assert_allclose(res.data["N1"].to_numpy()[1:], -ks[:-1] * (0.0026 + 0.0035) / (0.0026 * 0.0035),
+                                   rtol=1e-14)
