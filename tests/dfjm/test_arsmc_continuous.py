@@ -33,8 +33,8 @@ def push(t: float) -> float:
     return 0.7 * np.sin(np.pi * (t - PUSH_START) / 0.1) if PUSH_START < t < PUSH_START + 0.2 else 0.0
 
 
-def control(d: dict, x, K: float, phi: float):
-    """Eqs. 37-61 (ERRATA reading): voltage, K', phi' and sigma/phi."""
+def control(d: dict, x, K: float, phi: float, reading: str = "errata"):
+    """Eqs. 37-61 (ERRATA reading by default): voltage, K', phi' and sigma/phi."""
     p = DFJM_PARAMS
     n1, n2, n3 = dfjm_constants(p)
     c = p["m"] * p["g"] * p["h"] / p["J_l"]
@@ -50,24 +50,32 @@ def control(d: dict, x, K: float, phi: float):
     sat = min(1.0, max(-1.0, r))
     dsat = 1.0 if -1.0 < r < 1.0 else 0.0
     v = -(d["k1"] * z[0] + d["k2"] * z[1] + d["k3"] * z[2] + d["k4"] * z[3])
-    u = (v - alpha) / beta - (big_lam + K * sat) / beta
-    return u, d["gamma1"] * sigma * sat, d["gamma2"] * K * dsat * r * r, r
+    u_fbl = (v - alpha) / beta
+    if reading == "errata":
+        return u_fbl - (big_lam + K * sat) / beta, d["gamma1"] * sigma * sat, d["gamma2"] * K * dsat * r * r, r
+    # the literal readings: Eqs. 60-61 as printed (b = beta not cancelled)
+    if reading == "eq49+65":
+        u = u_fbl - (alpha + big_lam) / beta + K * sat
+    else:  # eq50-double-alpha
+        u = u_fbl - (alpha + big_lam + K * sat) / beta
+    return u, -d["gamma1"] * sigma * beta * sat, d["gamma2"] * K * beta * dsat * r * r, r
 
 
-def sampled_reference(d: dict, step: float = STEP, n: int = N) -> np.ndarray:
-    """Rows t_0..t_n of [x1..x4, u, K, phi, d, sigma/phi]: u and d held over each step, Euler on K, phi."""
+def sampled_reference(d: dict, step: float = STEP, n: int = N, reading: str = "errata") -> np.ndarray:
+    """Rows t_0..t_n of [x1..x4, u, K, phi, d, sigma/phi]: u and d held over each step, Euler on K, phi
+    (phi kept at or above 1e-9, the controller's floor)."""
     x, K, phi = DFJM_X0.copy(), d["K0"], d["phi0"]
     rows = []
     for k in range(n + 1):
         t = k * step
-        u, dK, dphi, r = control(d, x, K, phi)
+        u, dK, dphi, r = control(d, x, K, phi, reading)
         dist = push(t)
         rows.append([*x, u, K, phi, dist, r])
         if k == n:
             break
         x = solve_ivp(lambda _t, y: dfjm_rhs(y, u, dist, DFJM_PARAMS), (t, t + step), x, method="DOP853",
                       rtol=1e-12, atol=1e-14).y[:, -1]
-        K, phi = K + step * dK, phi + step * dphi
+        K, phi = K + step * dK, max(phi + step * dphi, 1e-9)
     return np.array(rows)
 
 
@@ -142,3 +150,48 @@ def test_sampled_loop_converges_to_the_continuous_reference(plant):
     # first order: each halving of the step at least 1.6x closer; on the finest step within 2 %
     assert (errors[:-1] / errors[1:] > 1.6).all(), errors
     assert errors[-1].max() < 0.02, errors
+
+
+@pytest.mark.parametrize("reading", ["eq49+65", "eq50-double-alpha"])
+def test_literal_readings_follow_their_equations_while_they_last(plant, reading):
+    # ill-posed (ERRATA.md): they blow up, so a short horizon with a wide bound; phi0 small so that
+    # both branches of sat and dsat are met
+    d = dict(POINT_B, phi0=0.2)
+    n = 4  # eq49+65 leaves 1e12 at the fifth point
+    ref = sampled_reference(d, n=n, reading=reading)
+    res = Master(plant, [ARSMCController(**d, reading=reading, expose_states=True),
+                         SineBurst("d", start=PUSH_START)]).run(
+        RunSettings(stop_time=n * STEP, step=STEP, record=RECORD, bound=1e12))
+    assert res.ok, res.message
+    _compare(res.data, ref)
+    assert np.abs(ref[:, 4]).max() > 10  # far beyond what the errata reading asks
+
+
+def test_sigma_and_the_command_are_output(plant):
+    d = dict(POINT_B, phi0=0.2)
+    ref = sampled_reference(d, n=50)
+    res = Master(plant, [ARSMCController(**d), SineBurst("d", start=PUSH_START)]).run(
+        RunSettings(stop_time=0.05, step=STEP))
+    assert list(res.data.columns) == ["time", "theta", "alpha", "theta_dot", "alpha_dot", "tip", "u", "v_cmd",
+                                      "sigma", "d"]
+    p = DFJM_PARAMS
+    beta = p["K_s"] / p["J_l"] * dfjm_constants(p)[2]
+    np.testing.assert_allclose(res.data["v_cmd"], beta * ref[:, 4], rtol=1e-8)
+    np.testing.assert_allclose(res.data["sigma"], ref[:, 8] * ref[:, 6], rtol=1e-8)
+
+
+def test_controller_arguments():
+    with pytest.raises(ValueError, match=r"^phi0 must be positive, got 0.0$"):
+        ARSMCController(**dict(POINT_B, phi0=0.0))
+    with pytest.raises(ValueError, match=r"^unknown ARSMC reading 'x'; choose one of errata, eq49\+65, eq50-double-alpha$"):
+        ARSMCController(**POINT_B, reading="x")
+    vec = [POINT_B[k] for k in ("k1", "k2", "k3", "k4", "gamma1", "gamma2", "lam", "K0", "phi0")]
+    c = ARSMCController.from_vector(vec, reading="eq49+65", phi_min=0.5)
+    assert c.k == (POINT_B["k1"], POINT_B["k2"], POINT_B["k3"], POINT_B["k4"]) and c.reading == "eq49+65"
+    assert (c.lam, c.K0, c.phi0, c.gamma1, c.gamma2, c.phi_min) == (
+        POINT_B["lam"], POINT_B["K0"], POINT_B["phi0"], POINT_B["gamma1"], POINT_B["gamma2"], 0.5)
+    assert c.initial_state() == [POINT_B["K0"], POINT_B["phi0"]]
+    assert c._constrain([1.0, 0.1]) == [1.0, 0.5] and c._constrain([1.0, 0.7]) == [1.0, 0.7]
+    kept = c._constrain([np.array([1.0, 2.0]), np.array([0.1, 0.9])])
+    np.testing.assert_array_equal(kept[1], [0.5, 0.9])
+    assert ARSMCController(**POINT_B, output="volts").outputs == ("volts", "v_cmd", "sigma")
