@@ -54,7 +54,7 @@ def model_header(model: FlatModel, guid: str) -> str:
         f"#define NY {ny}",
         f"#define NP {np_}",
         f"#define NQ {nq}",
-        *([f"#define NC {model.event_indicators}"] if model.event_indicators else []),
+        *([f"#define NC {model.event_indicators}"] if model.front_end == "rumoca" else []),
         "#define VR_X 0",
         "#define VR_DER (VR_X + NX)",
         "#define VR_U (VR_DER + NX)",
@@ -66,6 +66,8 @@ def model_header(model: FlatModel, guid: str) -> str:
         array("double", "U_START", [_c_double(v.start or 0.0) for v in model.inputs]),
         array("double", "P_START", [_c_double(v.start) for v in model.parameters]),
         array("int", "P_TUNABLE", ["1" if v.variability == "tunable" else "0" for v in model.parameters]),
+        *([array("int", "X_START_SETTABLE", ["1" if v.initial in ("exact", "approx") else "0" for v in model.states])]
+          if model.front_end == "rumoca" else []),
         array("char *const", "VAR_NAMES", names),
         "#endif",
         "",

@@ -6,18 +6,18 @@ from xml.sax.saxutils import quoteattr
 
 from .translate import FlatModel
 
-__all__ = ["SOURCE_FILES", "EVENT_SOURCE_FILES", "source_files", "model_description"]
+__all__ = ["SOURCE_FILES", "HYBRID_SOURCE_FILES", "source_files", "model_description"]
 
 # compiled in this order by `make fmu` and by fmpy's compile_platform_binary
 SOURCE_FILES = ("fmu.c", "model_functions.c")
-# models with events: the wrapper with event indicators and event location (fmu.c is kept
-# unchanged because its text is inside the committed FMUs)
-EVENT_SOURCE_FILES = ("fmu_events.c", "model_functions.c")
+# models read by rumoca: the wrapper with events and settable state start values (fmu.c, for
+# the pymoca route, is kept unchanged because its text is inside the committed FMUs)
+HYBRID_SOURCE_FILES = ("fmu_hybrid.c", "model_functions.c")
 
 
 def source_files(model: FlatModel) -> tuple[str, ...]:
     """The C files of ``model``'s FMU, in compile order."""
-    return EVENT_SOURCE_FILES if model.event_indicators else SOURCE_FILES
+    return HYBRID_SOURCE_FILES if model.front_end == "rumoca" else SOURCE_FILES
 
 
 def _attrs(**kw) -> str:
@@ -83,7 +83,7 @@ def model_description(model: FlatModel, guid: str, generation_tool: str) -> str:
         elif var.causality == "input":
             initial = None
         else:
-            initial = "calculated"
+            initial = var.initial or "calculated"
         attrs = _attrs(
             name=var.name,
             valueReference=vr,
@@ -97,7 +97,8 @@ def model_description(model: FlatModel, guid: str, generation_tool: str) -> str:
             min=None if var.min is None else repr(var.min),
             max=None if var.max is None else repr(var.max),
             derivative=state_index.get(var.name),
-            start=repr(var.start) if var.start is not None and var.causality in ("parameter", "input") else None,
+            start=repr(var.start) if var.start is not None and (var.causality in ("parameter", "input")
+                                                                or initial in ("exact", "approx")) else None,
         )
         lines.append(f"    <!-- {vr + 1} -->")
         lines.append(f"    <ScalarVariable {attrs}>")
@@ -109,7 +110,7 @@ def model_description(model: FlatModel, guid: str, generation_tool: str) -> str:
     derivatives = [index[v.name] for v in model.derivatives]
     initial_unknowns = sorted(
         {*outputs, *derivatives, *(index[v.name] for v in model.derived),
-         *(index[v.name] for v in model.states)}
+         *(index[v.name] for v in model.states if v.initial != "exact")}
     )
     lines.append("  <ModelStructure>")
     for tag, items in (("Outputs", outputs), ("Derivatives", derivatives), ("InitialUnknowns", initial_unknowns)):

@@ -17,6 +17,7 @@ Three steps, each refusing with the equation's line what it cannot do:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 
@@ -327,17 +328,20 @@ def solve(dae: Dae, source_text: str) -> FlatModel:
         "derived": ca.Function("pyco_derived", [P], [vec(derived_exprs)], ["p"], ["q"]),
         "init": ca.Function("pyco_init", [P], [vec(x0)], ["p"], ["x0"]),
     }
-    if c:
-        functions.update(_event_functions(name, dae, states, algs, xdot_expr, z_expr, known, T, X, U, P, allowed))
-    else:
-        functions["ode"] = ca.Function("pyco_ode", [T, X, U, P], [vec(xdot_expr)], ["t", "x", "u", "p"], ["xdot"])
-        functions["out"] = ca.Function("pyco_out", [T, X, U, P], [vec(z_expr)], ["t", "x", "u", "p"], ["z"])
+    functions.update(_event_functions(name, dae, states, algs, xdot_expr, z_expr, known, T, X, U, P, allowed))
     dyn = ca.vertcat(vec(xdot_expr), vec(z_expr), *known([r[1] for r in dae.relations] + [a[2] for a in dae.actions]))
 
     def var(v: DaeVariable, causality: str, variability: str, start=None) -> ModelVariable:
         return ModelVariable(v.name, v.description, v.unit, causality, variability, start, v.min, v.max)
 
-    state_vars = [var(s, "output" if s.causality == "output" else "local", "continuous") for s in states]
+    state_vars = []
+    for s, start in zip(states, x0):
+        # a literal start value can be set before initialization; one bound to parameters follows them
+        literal = _const(start)
+        v = var(s, "output" if s.causality == "output" else "local", "continuous", literal)
+        if literal is not None:
+            v = dataclasses.replace(v, initial="exact" if s.fixed else "approx")
+        state_vars.append(v)
     der_vars = [ModelVariable(f"der({v.name})", f"Time derivative of {v.name}", _der_unit(v.unit), "local", "continuous")
                 for v in state_vars]
     input_vars = []
@@ -389,7 +393,7 @@ def _event_functions(name, dae: Dae, states, algs, xdot_expr, z_expr, known, T, 
     is the state after the when-clauses whose relation just became true have applied their reinit().
     """
     c = [r[0] for r in dae.relations]
-    C = ca.vertcat(*c)
+    C = ca.vertcat(*c) if c else ca.SX(0, 1)
     c_old = ca.SX.sym("c_old", len(c))
     der_syms = [dae.der[s.name] for s in states]
     z_syms = [a.symbol for a in algs]

@@ -38,6 +38,7 @@ class ModelVariable:
     start: float | None = None
     min: float | None = None
     max: float | None = None
+    initial: str | None = None  # for states: exact/approx when the start value can be set
 
 
 @dataclass(frozen=True)
@@ -64,7 +65,7 @@ class FlatModel:
     experiment: Experiment
     functions: dict[str, ca.Function] = field(repr=False)
     front_end: str = "pymoca"  # which Modelica front-end read the model (named in generationTool)
-    event_indicators: int = 0  # relations watched for events; > 0 selects the event-handling wrapper
+    event_indicators: int = 0  # relations watched for events (rumoca route: c/fmu_hybrid.c)
 
     @property
     def variables(self) -> list[ModelVariable]:

@@ -182,3 +182,21 @@ def test_front_end_is_pymoca_for_the_plants_and_rumoca_beyond(tmp_path):
     assert "rumoca" in fmpy.read_model_description(str(fmu)).generationTool
     res = fmpy.simulate_fmu(str(fmu), stop_time=1.0, output_interval=0.5, output=["x"])
     assert res["x"][-1] == pytest.approx(-3 + 4 * math.exp(-0.5), rel=1e-9)
+
+
+def test_state_start_values_are_settable_or_follow_their_parameters(built):
+    """b2.s(start = 0.2) is a literal start: settable. T[i](start = T0) follows the parameter T0."""
+    fmu = built("Mechanics.mo", "Mechanics.TwoMass")
+    md = {v.name: v for v in fmpy.read_model_description(str(fmu)).modelVariables}
+    assert (md["b2.s"].initial, float(md["b2.s"].start)) == ("exact", 0.2)
+    res = fmpy.simulate_fmu(str(fmu), stop_time=1.0, output_interval=0.05, start_values={"b2.s": 0.3, "b2.v": 0.0},
+                            output=["x2"])
+    ref = solve_ivp(_two_mass_rhs(0.0), (0, 1), [0.1, 0.0, 0.3, 0.0], t_eval=res["time"], rtol=1e-12, atol=1e-14)
+    assert np.max(np.abs(res["x2"] - ref.y[2])) < 1e-6 * np.max(np.abs(ref.y[2]))
+
+    heat = built("Heat.mo", "Heat")
+    md = {v.name: v for v in fmpy.read_model_description(str(heat)).modelVariables}
+    assert md["T[1]"].initial == "calculated" and md["T[1]"].start is None
+    res = fmpy.simulate_fmu(str(heat), stop_time=0.0, output_interval=1.0, start_values={"T0[1]": 350.0},
+                            output=["T[1]"])
+    assert res["T[1]"][0] == 350.0
