@@ -1,9 +1,12 @@
 """Modelica -> FMI 2.0 FMU (Co-Simulation and Model Exchange), without a Modelica tool.
 
-The route (see ``../shared/design/FMU-BUILD.md``): pymoca parses the model into CasADi
-expressions (:mod:`.translate`), CasADi generates C for the right-hand side (:mod:`.codegen`), a
-generic C wrapper (``c/fmu.c``) implements the FMI 2.0 API around it with an adaptive integrator
-in ``fmi2DoStep``, and :mod:`.package` compiles and zips it deterministically.
+Two routes (see ``docs/export.md`` and :mod:`.front_end`): a file holding one flat model goes
+through pymoca (:mod:`.translate`, the route the committed FMUs were built with, kept byte for
+byte); everything else (types, connectors, ``extends``, arrays, functions, events) is flattened by
+rumoca (:mod:`.flatten`) and solved into an explicit ODE (:mod:`.solve`).  CasADi generates C for
+the right-hand side (:mod:`.codegen`), a generic C wrapper implements the FMI 2.0 API around it
+with DOPRI5 in ``fmi2DoStep`` (``c/fmu.c``; ``c/fmu_hybrid.c`` adds events and settable state
+starts for the rumoca route), and :mod:`.package` compiles and zips it deterministically.
 
 Install the pinned exporter packages with ``pip install .[fmu]``; running FMUs does not need them.
 """

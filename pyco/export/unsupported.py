@@ -1,8 +1,9 @@
 """Refuse Modelica constructs the exporter cannot translate, naming the construct and its line.
 
-The exporter handles flat, event-free ODE models of Real variables; everything that would need
-events, discrete state, clocked or algorithmic semantics, or the Modelica Standard Library is
-refused up front, before pymoca sees the file, rather than translated wrongly.
+Two lists, one per front-end (see :mod:`.front_end`): :func:`check_supported` is the pymoca
+route's (one flat, event-free model of Real variables; a file it refuses goes to rumoca), and
+:func:`check_component_model` is the rumoca route's, run before anything is flattened: what
+neither the flattening nor the generated FMU handles is refused rather than translated wrongly.
 """
 
 from __future__ import annotations
