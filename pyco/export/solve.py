@@ -253,33 +253,44 @@ def solve(dae: Dae, source_text: str) -> FlatModel:
     residuals = known(dae.residuals)
     lines = list(dae.residual_lines)
     t = dae.time
-
-    # Step 2a: a "state" that the derivative-free equations already determine (a damper's flange
-    # connected to a mass, a fixed flange) is an algebraic variable whose der() follows from the
-    # chain rule.  States with fixed=true are kept first, so the user's choice of states wins.
-    all_der_names = {d.name() for d in dae.der.values()}
-    pure = [r for r in residuals if not any(s.name() in all_der_names for s in ca.symvar(r))]
-    kept: list[DaeVariable] = []
-    demoted: list[DaeVariable] = []
-    for s in sorted(states, key=lambda v: (not v.fixed, states.index(v))):
-        undecided = [c.symbol for c in states if c not in kept]
-        if s.symbol.name() in _explicit_chain(name, pure, [a.symbol for a in algs] + undecided):
-            demoted.append(s)
-        else:
-            kept.append(s)
-    states = [s for s in states if s in kept]
-    algs = algs + [s for s in dae.variables if s in demoted]
-    x = [s.symbol for s in states]
-    xdot = [dae.der[s.name] for s in states]
-    z = [a.symbol for a in algs]
     u = [i.symbol for i in inputs]
 
-    # Step 2: der() of algebraic variables, by the chain rule through their derivative-free solution.
-    alg_ders = {a.name: dae.der[a.name] for a in algs}
-    used = {s.name() for r in residuals for s in ca.symvar(r)}
-    needed = [a for a in algs if alg_ders[a.name].name() in used]
-    if needed:
-        g = _explicit_chain(name, pure, z)
+    # Step 2: a "state" that the derivative-free equations already determine (a damper's flange
+    # connected to a mass, the far side of a lever) is an algebraic variable, and the der() of an
+    # algebraic variable follows by the chain rule from its solution g(x, u, p, t).  Repeated until
+    # nothing changes: a substituted der() can make another equation derivative-free (v2 = r*v1
+    # behind a lever), which demotes the next state.  States with fixed=true are kept first, so the
+    # user's choice of states wins.
+    all_der_names = {d.name() for d in dae.der.values()}
+    def usable(candidates) -> list:
+        """Equations whose der() are of candidate states only: they can determine a variable."""
+        allowed_ders = {dae.der[c.name].name() for c in candidates}
+        return [r for r in residuals
+                if all(v.name() in allowed_ders for v in ca.symvar(r) if v.name() in all_der_names)]
+
+    for _ in range(2 * len(states) + 2):
+        pure = usable(states)
+        state_ders = [dae.der[c.name] for c in states]
+        kept: list[DaeVariable] = []
+        demoted: list[DaeVariable] = []
+        for s in sorted(states, key=lambda v: (not v.fixed, states.index(v))):
+            undecided = [c.symbol for c in states if c not in kept]
+            if s.symbol.name() in _explicit_chain(name, pure, [a.symbol for a in algs] + undecided + state_ders):
+                demoted.append(s)
+            else:
+                kept.append(s)
+        states = [s for s in states if s in kept]
+        algs = algs + [s for s in dae.variables if s in demoted]
+        x = [s.symbol for s in states]
+        xdot = [dae.der[s.name] for s in states]
+        z = [a.symbol for a in algs]
+        used = {s.name() for r in residuals for s in ca.symvar(r)}
+        needed = [a for a in algs if dae.der[a.name].name() in used]
+        if not needed and not demoted:
+            break
+        if not needed:
+            continue
+        g = _explicit_chain(name, usable(states), z + xdot)
         der_syms, der_vals = [], []
         for a in needed:
             expr = g.get(a.symbol.name())
@@ -291,9 +302,8 @@ def solve(dae: Dae, source_text: str) -> FlatModel:
                 raise UnsupportedModelError(
                     f"{name}: der({a.name}) would need the time derivative of an input; {OMC_HINT}")
             dval = ca.jtimes(expr, ca.vertcat(*x), ca.vertcat(*xdot)) if x else ca.SX(0)
-            dval = dval + ca.jacobian(expr, t)
-            der_syms.append(alg_ders[a.name])
-            der_vals.append(dval)
+            der_syms.append(dae.der[a.name])
+            der_vals.append(dval + ca.jacobian(expr, t))
         residuals = _subst(residuals, der_syms, der_vals)
 
     unknowns = xdot + z

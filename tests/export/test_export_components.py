@@ -62,12 +62,16 @@ def test_mechanism_from_components_matches_scipy(built, fmi_type):
     assert np.max(np.abs(res["f_wall"] - f_wall)) < 1e-6 * np.max(np.abs(f_wall))
 
 
-def test_mechanism_matches_rumoca_simulation(built):
-    fmu = built("Mechanics.mo", "Mechanics.TwoMass")
-    res = _simulate(fmu, 2.0, 0.05, inputs={"F": 1.5}, outputs=["x1", "x2"])
-    ref = _rumoca("Mechanics.mo", "Mechanics.TwoMassReference", 2.0, 0.05)
+@pytest.mark.parametrize("model, reference, inputs, prefix", [
+    ("TwoMass", "TwoMassReference", {"F": 1.5}, "sys."),
+    ("LeverMass", "LeverMass", None, ""),
+])
+def test_mechanism_matches_rumoca_simulation(built, model, reference, inputs, prefix):
+    fmu = built("Mechanics.mo", f"Mechanics.{model}")
+    res = _simulate(fmu, 2.0, 0.05, inputs=inputs, outputs=["x1", "x2"])
+    ref = _rumoca("Mechanics.mo", f"Mechanics.{reference}", 2.0, 0.05)
     for name in ("x1", "x2"):
-        theirs = np.interp(res["time"], ref.time, ref[f"sys.{name}"])
+        theirs = np.interp(res["time"], ref.time, ref[f"{prefix}{name}"])
         assert np.max(np.abs(res[name] - theirs)) < 1e-6 * np.max(np.abs(theirs)), name
 
 
@@ -200,3 +204,21 @@ def test_state_start_values_are_settable_or_follow_their_parameters(built):
     res = fmpy.simulate_fmu(str(heat), stop_time=0.0, output_interval=1.0, start_values={"T0[1]": 350.0},
                             output=["T[1]"])
     assert res["T[1]"][0] == 350.0
+
+
+@pytest.mark.parametrize("fmi_type", ["CoSimulation", "ModelExchange"])
+def test_lever_gives_a_linear_loop_in_the_accelerations_solved_exactly(built, fmi_type):
+    """Two masses behind an ideal lever (ratio 2): one degree of freedom, mass m1 + r^2 m2.
+
+    The second mass's position and velocity are demoted from states (the lever fixes them), and
+    the accelerations and lever forces form a linear algebraic loop solved at each evaluation.
+    """
+    fmu = built("Mechanics.mo", "Mechanics.LeverMass")
+    res = _simulate(fmu, 2.0, 0.02, fmi_type, outputs=["x1", "x2"])
+    M, c, dr2 = 1 + 4 * 0.5, 40.0, 4 * 0.4
+    ref = solve_ivp(lambda t, y: [y[1], (-c * y[0] - dr2 * y[1]) / M], (0, 2), [0.1, 0.0], t_eval=res["time"],
+                    rtol=1e-12, atol=1e-14)
+    assert np.max(np.abs(res["x1"] - ref.y[0])) < 1e-6 * np.max(np.abs(ref.y[0]))
+    assert np.max(np.abs(res["x2"] - 2 * ref.y[0])) < 1e-6 * np.max(np.abs(2 * ref.y[0]))
+    md = {v.name: v for v in fmpy.read_model_description(str(fmu)).modelVariables}
+    assert "der(b2.v)" not in md and "der(b1.v)" in md  # b2 is no longer a state

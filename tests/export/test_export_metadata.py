@@ -19,6 +19,8 @@ PLANTS = Path(__file__).parents[2] / "modelica"
 
 CASES = [
     (MODELS / "Mechanics.mo", "Mechanics.TwoMass"),
+    (MODELS / "Mechanics.mo", "Mechanics.LeverMass"),
+    (MODELS / "Events.mo", "Events.BouncingBall"),
     (MODELS / "Heat.mo", "Heat"),
     (MODELS / "Constructs.mo", "Constructs.RL"),
     (MODELS / "Constructs.mo", "Constructs.ArrayParams"),
@@ -30,6 +32,7 @@ CASES = [
 # rumoca's `outputs` view lists algebraic outputs only: the states declared `output`, by hand
 OUTPUT_STATES = {
     "Constructs.RL": {"i"},
+    "Events.BouncingBall": {"h", "v"},
     "DFJM": {"theta", "alpha", "theta_dot", "alpha_dot"},
     "Pendulum": {"phi", "omega"},
 }
@@ -63,11 +66,14 @@ def _expected(path: Path, model: str) -> dict[str, dict]:
 
 
 @pytest.fixture(scope="module")
-def description(request, tmp_path_factory):
+def description(request, tmp_path_factory, built):
     from pyco.export import export_fmu
 
     path, model = request.param
-    fmu = export_fmu(path, tmp_path_factory.mktemp("md") / f"{model}.fmu", model=model).path
+    if path.parent == MODELS:  # the session's FMUs, shared with the other export tests
+        fmu = built(path.name, model)
+    else:
+        fmu = export_fmu(path, tmp_path_factory.mktemp("md") / f"{model}.fmu", model=model).path
     return fmpy.read_model_description(str(fmu)), _expected(path, model)
 
 
@@ -98,10 +104,8 @@ def test_every_variable_has_the_attributes_of_its_declaration(description):
         assert v.name in expected or v.name.startswith("der("), v.name
 
 
-def test_final_start_and_bounds_by_hand(tmp_path):
-    from pyco.export import export_fmu
-
-    fmu = export_fmu(MODELS / "Constructs.mo", tmp_path / "RL.fmu", model="Constructs.RL").path
+def test_final_start_and_bounds_by_hand(built):
+    fmu = built("Constructs.mo", "Constructs.RL")
     md = {v.name: v for v in fmpy.read_model_description(str(fmu)).modelVariables}
     assert (md["tau"].causality, md["tau"].variability) == ("calculatedParameter", "fixed")  # final
     assert (md["R"].causality, md["R"].variability, float(md["R"].start)) == ("parameter", "tunable", 2.0)
@@ -112,10 +116,8 @@ def test_final_start_and_bounds_by_hand(tmp_path):
     assert res["tau"][-1] == pytest.approx(0.25, rel=1e-15)
 
 
-def test_final_parameter_cannot_be_set(tmp_path):
-    from pyco.export import export_fmu
-
-    fmu = export_fmu(MODELS / "Constructs.mo", tmp_path / "RL.fmu", model="Constructs.RL").path
+def test_final_parameter_cannot_be_set(built):
+    fmu = built("Constructs.mo", "Constructs.RL")
     with pytest.raises(Exception, match="cannot be set|tau"):
         fmpy.simulate_fmu(str(fmu), stop_time=0.1, start_values={"tau": 1.0})
 

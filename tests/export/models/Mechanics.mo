@@ -63,6 +63,33 @@ package Mechanics "Translational mechanics written from components (no Modelica 
     flange.f = -F;
   end Push;
 
+  model Lever "ideal lever: flange_b moves ratio times as far as flange_a"
+    parameter Real ratio(unit = "1") = 2 "transmission ratio";
+    Flange flange_a;
+    Flange flange_b;
+  equation
+    flange_b.s = ratio*flange_a.s;
+    flange_a.f + ratio*flange_b.f = 0;
+  end Lever;
+
+  model LeverMass "a mass driving a second one through a lever: a linear loop in the accelerations"
+    Fixed wall;
+    Spring k(c = 40);
+    Body b1(m = 1, s(start = 0.1));
+    Lever lever(ratio = 2);
+    Body b2(m = 0.5, s(fixed = false), v(fixed = false));
+    Damper d(d = 0.4);
+    output Position x1 = b1.s "position of the driving mass";
+    output Position x2 = b2.s "position of the driven mass";
+  equation
+    connect(wall.flange, k.flange_a);
+    connect(k.flange_b, b1.flange);
+    connect(b1.flange, lever.flange_a);
+    connect(lever.flange_b, b2.flange);
+    connect(b2.flange, d.flange_b);
+    connect(wall.flange, d.flange_a);
+  end LeverMass;
+
   model TwoMass "wall - spring/damper - mass 1 - spring/damper - mass 2 <- force"
     parameter Mass m1 = 1 "first mass";
     parameter Mass m2 = 0.5 "second mass";
