@@ -275,7 +275,10 @@ def solve(dae: Dae, source_text: str) -> FlatModel:
         demoted: list[DaeVariable] = []
         for s in sorted(states, key=lambda v: (not v.fixed, states.index(v))):
             undecided = [c.symbol for c in states if c not in kept]
-            if s.symbol.name() in _explicit_chain(name, pure, [a.symbol for a in algs] + undecided + state_ders):
+            solved = _explicit_chain(name, pure, [a.symbol for a in algs] + undecided + state_ders)
+            if s.symbol.name() in solved:
+                if s.fixed and s.start is not None:
+                    _check_consistent_start(name, s, solved[s.symbol.name()], kept, known, free_syms, free_vals, t)
                 demoted.append(s)
             else:
                 kept.append(s)
@@ -370,6 +373,18 @@ def solve(dae: Dae, source_text: str) -> FlatModel:
         parameters=par_vars, derived=derived_vars, experiment=experiment_of(source_text), functions=functions,
         front_end="rumoca", event_indicators=len(c),
     )
+
+
+def _check_consistent_start(name, s: DaeVariable, value, kept, known, free_syms, free_vals, t) -> None:
+    """A state the equations determine may keep fixed=true only if its start agrees with them."""
+    syms = [*free_syms, t, *(k.symbol for k in kept)]
+    starts = [known([k.start if k.start is not None else ca.SX(0)])[0] for k in kept]
+    vals = [*(ca.SX(v) for v in free_vals), ca.SX(0), *_subst(starts, free_syms, free_vals)]
+    got, want = (_const(_subst([e], syms, vals)[0]) for e in (value, known([s.start])[0]))
+    if got is not None and want is not None and abs(got - want) > 1e-9 * (1 + abs(want)):
+        raise UnsupportedModelError(
+            f"{name}: line {s.line}: {s.name} has start = {want:g} with fixed = true, but the equations fix it "
+            f"to {got:g} from the other states' start values: make them agree, or drop fixed = true")
 
 
 def _explicit_chain(model: str, residuals: list, z: list) -> dict[str, ca.SX]:

@@ -41,6 +41,9 @@ def _write(tmp_path, body: str, decl: str = "") -> object:
         ("  Real y;\n", "der(x) = -k*x;\ny^3 + y = x;", "non-linear in y", 8),
         ("  Real y;\n  Real z;\n", "der(x) = -k*x;\ny*z = 1;\ny - z = x;", "non-linear algebraic loop", 9),
         ("  Real y;\n", "der(x) = -k*x;", "unbalanced model: 1 equations, 2 unknowns", None),
+        # x2 = x ties two states: x2's fixed start must agree with x's
+        ("  Real x2(start = 2, fixed = true);\n  Real f;\n", "der(x) = -x + f;\nder(x2) = -2*x2 - f;\nx2 = x;",
+         "x2 has start = 2 with fixed = true, but the equations fix it to 1", 5),
     ],
 )
 def test_refused_with_line_and_what_to_do(tmp_path, decl, body, words, line):
