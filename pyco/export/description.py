@@ -96,6 +96,7 @@ def model_description(model: FlatModel, guid: str, generation_tool: str) -> str:
             unit=var.unit,
             min=None if var.min is None else repr(var.min),
             max=None if var.max is None else repr(var.max),
+            nominal=None if var.nominal is None else repr(var.nominal),
             derivative=state_index.get(var.name),
             start=repr(var.start) if var.start is not None and (var.causality in ("parameter", "input")
                                                                 or initial in ("exact", "approx")) else None,

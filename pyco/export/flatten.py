@@ -39,6 +39,7 @@ class DaeVariable:
     unit: str | None = None
     min: float | None = None
     max: float | None = None
+    nominal: float | None = None
     start: ca.SX | None = None  # an expression of parameters
     fixed: bool | None = None
     final: bool = False
@@ -480,6 +481,7 @@ def flatten(path: str | Path, model: str) -> Dae:
             return v
 
         binding, start, vmin, vmax = attr("binding"), attr("start"), attr("min"), attr("max")
+        vnominal = attr("nominal")
         structural = not isinstance(graph.symbols[k], (ca.SX, np.ndarray)) or (
             _is_array(graph.symbols[k]) and not all(isinstance(x, ca.SX) and x.is_symbolic() for x in graph.symbols[k].flat)
         ) or (isinstance(graph.symbols[k], ca.SX) and not graph.symbols[k].is_symbolic())
@@ -495,6 +497,7 @@ def flatten(path: str | Path, model: str) -> Dae:
                 description=a.get("description") or "", unit=a.get("unit"),
                 min=None if pick(vmin) is None else number(pick(vmin), "min"),
                 max=None if pick(vmax) is None else number(pick(vmax), "max"),
+                nominal=None if pick(vnominal) is None else number(pick(vnominal), "nominal"),
                 start=pick(start), fixed=(bool(fixed[n % len(fixed)]) if fixed else None),
                 final=bool(finals.get(var["name"], False)), structural=structural,
                 value=pick(binding) if not structural else pick(_as_array(graph.symbols[k], dims, name)),

@@ -345,7 +345,8 @@ def solve(dae: Dae, source_text: str) -> FlatModel:
     dyn = ca.vertcat(vec(xdot_expr), vec(z_expr), *known([r[1] for r in dae.relations] + [a[2] for a in dae.actions]))
 
     def var(v: DaeVariable, causality: str, variability: str, start=None) -> ModelVariable:
-        return ModelVariable(v.name, v.description, v.unit, causality, variability, start, v.min, v.max)
+        return ModelVariable(v.name, v.description, v.unit, causality, variability, start, v.min, v.max,
+                             nominal=v.nominal)
 
     state_vars = []
     for s, start in zip(states, x0):

@@ -39,6 +39,7 @@ class ModelVariable:
     min: float | None = None
     max: float | None = None
     initial: str | None = None  # for states: exact/approx when the start value can be set
+    nominal: float | None = None
 
 
 @dataclass(frozen=True)

@@ -1,5 +1,8 @@
 """modelDescription.xml says what the Modelica source says, variable by variable.
 
+Causality, unit, description, min, max and nominal of every variable are compared; Heat's
+``type Temperature = Real(unit = "K", min = 0, nominal = 300)`` checks attributes from types.
+
 The reference is rumoca's public model views (``Model.states``, ``.parameters``, ...), read from
 the same source by its own API, plus hand-typed expectations for what those views do not show
 (``final``, derivatives, start values).
@@ -53,10 +56,10 @@ def _expected(path: Path, model: str) -> dict[str, dict]:
         for info in getattr(m, view):
             for name in _scalars(info):
                 out[name] = dict(causality=causality, unit=info.unit, min=info.min, max=info.max,
-                                 description=info.description or None, view=view)
+                                 nominal=info.nominal, description=info.description or None, view=view)
     for info in m.outputs:
         for name in _scalars(info):
-            out.setdefault(name, dict(unit=info.unit, min=info.min, max=info.max,
+            out.setdefault(name, dict(unit=info.unit, min=info.min, max=info.max, nominal=info.nominal,
                                       description=info.description or None, view="outputs"))
             out[name]["causality"] = "output"
     for name in OUTPUT_STATES.get(model, ()):
@@ -97,7 +100,7 @@ def test_every_variable_has_the_attributes_of_its_declaration(description):
             assert v.causality == "local", name
         assert (v.unit or None) == (want["unit"] or None), f"{name}: unit {v.unit} vs {want['unit']}"
         assert (v.description or None) == want["description"], name
-        for bound in ("min", "max"):
+        for bound in ("min", "max", "nominal"):
             got = getattr(v, bound)
             assert (None if got is None else float(got)) == want[bound], f"{name}.{bound}"
     for v in md.modelVariables:  # nothing exported that the source does not have, but der()
