@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -312,6 +313,15 @@ class _Graph:
             return out
         if name == "transpose":
             return args[0].T
+        if name in ("fill", "zeros", "ones", "identity"):
+            value, sizes = {"fill": (args[:1], args[1:]), "zeros": ([ca.SX(0)], args),
+                            "ones": ([ca.SX(1)], args), "identity": ([None], args * 2)}[name]
+            dims = [int(_number(a, f"a size in {name}()", self.line(i))) for a in sizes]
+            if name == "identity":
+                return np.array([[ca.SX(float(r == c)) for c in range(dims[0])] for r in range(dims[0])], dtype=object)
+            if _is_array(value[0]):
+                self.refuse(i, f"{name}() of an array")
+            return np.full(dims, value[0], dtype=object)
         if name in ("promoted_cat1", "promoted_cat2"):
             parts = [a if _is_array(a) else np.array([a], dtype=object) for a in args]
             parts = [p.reshape(1, -1) if p.ndim == 1 and name == "promoted_cat1" else p for p in parts]
@@ -391,9 +401,14 @@ def flatten(path: str | Path, model: str) -> Dae:
     path = Path(path)
     text = path.read_text()
     try:
-        compiled = rumoca.Session().load(str(path), model=model)
-        dae = compiled.to_dict("dae")
-        flat = compiled.to_dict("flat")
+        # rumoca also reads the other .mo files next to the model: a class found there would be
+        # in the FMU but not in the source it ships (and a namesake breaks the load), so the file
+        # is flattened alone
+        with tempfile.TemporaryDirectory() as alone:
+            (Path(alone) / path.name).write_text(text)
+            compiled = rumoca.Session().load(str(Path(alone) / path.name), model=model)
+            dae = compiled.to_dict("dae")
+            flat = compiled.to_dict("flat")
     except rumoca.RumocaError as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise UnsupportedModelError(f"{path.name}: rumoca could not flatten {model}: {first}") from None

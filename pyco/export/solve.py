@@ -389,26 +389,37 @@ def _check_consistent_start(name, s: DaeVariable, value, kept, known, free_syms,
 
 
 def _explicit_chain(model: str, residuals: list, z: list) -> dict[str, ca.SX]:
-    """Algebraic variables solvable one at a time from derivative-free equations, as g(x, u, p, t)."""
-    pending = list(residuals)
-    solved: dict[str, ca.SX] = {}
+    """Unknowns ``z`` solvable one at a time (linearly) from ``residuals``, in terms of the rest.
+
+    Propagation: an equation with one unsolved unknown left is solved for it, which may leave
+    one unknown in others; each equation is substituted once, when it is used.
+    """
     zset = {s.name(): s for s in z}
-    progress = True
-    while progress and pending:
-        progress = False
-        for r in list(pending):
-            present = [zset[s.name()] for s in ca.symvar(r) if s.name() in zset and s.name() not in solved]
-            if len(present) != 1:
-                continue
-            w = present[0]
-            slope = ca.jacobian(r, w)
-            if ca.depends_on(slope, w):
-                continue
-            value = ca.densify(-ca.substitute(r, w, ca.SX(0)) / slope)
-            solved[w.name()] = value
-            pending = [ca.substitute(p, w, value) for p in pending if p is not r]
-            progress = True
-            break
+    names = [{v.name() for v in ca.symvar(r)} for r in residuals]
+    left = [{n for n in ns if n in zset} for ns in names]
+    users: dict[str, list[int]] = {}
+    for i, ns in enumerate(left):
+        for n in ns:
+            users.setdefault(n, []).append(i)
+    solved: dict[str, ca.SX] = {}
+    queue = [i for i, ns in enumerate(left) if len(ns) == 1]
+    while queue:
+        i = queue.pop(0)
+        if len(left[i]) != 1:
+            continue
+        (wname,) = left[i]
+        inside = [n for n in names[i] if n in solved]
+        r = ca.substitute(residuals[i], ca.vertcat(*[zset[n] for n in inside]),
+                          ca.vertcat(*[solved[n] for n in inside])) if inside else residuals[i]
+        w = zset[wname]
+        slope = ca.jacobian(r, w)
+        if ca.depends_on(slope, w) or slope.nnz() == 0:
+            continue
+        solved[wname] = ca.densify(-ca.substitute(r, w, ca.SX(0)) / slope)
+        for j in users[wname]:
+            left[j].discard(wname)
+            if len(left[j]) == 1:
+                queue.append(j)
     return solved
 
 

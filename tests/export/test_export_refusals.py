@@ -89,3 +89,15 @@ def test_cli_says_one_line_and_exits_2_for_bad_input(tmp_path, capsys, text):
     err = capsys.readouterr().err
     assert err.startswith("error: ") and err.count("\n") == 1 and "Traceback" not in err
     assert not list(tmp_path.glob("*.fmu"))
+
+
+def test_only_the_given_file_is_read(tmp_path):
+    """rumoca reads sibling .mo files; the exporter must not: the FMU ships only this source."""
+    (tmp_path / "Other.mo").write_text("model Other\n  Real x(start = 1, fixed = true);\nequation\n  der(x) = -x;\nend Other;\n")
+    (tmp_path / "Use.mo").write_text("model Use\n  type T = Real(unit = \"s\");\n  Other o;\nend Use;\n")
+    with pytest.raises(UnsupportedModelError, match="Other"):
+        export_fmu(tmp_path / "Use.mo", tmp_path / "Use.fmu")
+    # a namesake next to the model does not break it
+    (tmp_path / "M2.mo").write_text(HEAD + "equation\n  der(x) = -x;\nend M;\n")
+    (tmp_path / "M.mo").write_text(HEAD + "equation\n  der(x) = -k*x;\nend M;\n")
+    assert export_fmu(tmp_path / "M.mo", tmp_path / "M.fmu").path.exists()
