@@ -102,3 +102,12 @@ def test_events_match_rumoca_simulation(built, model, name):
     theirs = _on_grid(np.rec.fromarrays([np.asarray(ref.time), np.asarray(ref[name])], names=["time", name]), 0.1)
     assert np.array_equal(np.round(theirs["time"], 9), np.round(mine["time"], 9))
     assert np.max(np.abs(mine[name] - theirs[name])) < 1e-6
+
+
+def test_chattering_fails_with_a_reason_instead_of_hanging(built, capfd):
+    from fmpy.fmi1 import FMICallException
+
+    fmu = built("Events.mo", "Events.Chattering")
+    with pytest.raises(FMICallException):
+        fmpy.simulate_fmu(str(fmu), stop_time=2.0, output_interval=0.1)
+    assert "events accumulate" in capfd.readouterr().out

@@ -227,7 +227,7 @@ static fmi2Status integrate(Instance *c, double t0, double t1) {
     double t = t0, h = c->s.h;
     double *x = c->s.x, *xn = c->xn;
     double(*k)[ALLOC(NX)] = c->k;
-    long steps = 0;
+    long steps = 0, events = 0;
     int last;
     if (NX == 0) {
         /* no states: events can still come from time and the inputs; located by bisection too */
@@ -269,7 +269,11 @@ static fmi2Status integrate(Instance *c, double t0, double t1) {
             event_update(c);
             eval_ode(c, t, x, k[0]);
             h = hp;
-            if (++steps > 10000000L) return fail(c, "fmi2DoStep", "too many events before t = %.17g", t);
+            if (++events > 100000L) {
+                c->s.h = hp;
+                return fail(c, "fmi2DoStep", "more than 100000 events in one communication step, the last at "
+                            "t = %.17g: the model chatters (events accumulate)", t);
+            }
             continue;
         }
         if (err <= 1.0) {

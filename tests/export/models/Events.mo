@@ -26,4 +26,9 @@ package Events "Events: when/reinit/pre, if-expressions with state events, time 
     der(x) = if x > 0.5 then -a*x else -2*a*x + (if time > 1.2 then 1 else 0);
     y = if x > 0.5 then 1 else 0;
   end Switched;
+  model Chattering "the sign of x pushes x back across zero: events accumulate at t = 1"
+    Real x(start = 1, fixed = true);
+  equation
+    der(x) = if x > 0 then -1 else 1;
+  end Chattering;
 end Events;
