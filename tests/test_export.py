@@ -9,6 +9,7 @@ import pytest
 
 pytest.importorskip("pymoca")
 pytest.importorskip("casadi")
+pytest.importorskip("rumoca")
 
 from pyco.export import UnsupportedModelError, export_fmu  # noqa: E402
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import re
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -356,6 +357,22 @@ class _Graph:
         return env[key]
 
 
+def _rumoca_error(rumoca, filename: str, text: str, model: str, exc: Exception) -> str:
+    """One line for a model rumoca cannot compile: its first diagnostic, with the line if it has one."""
+    first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+    try:
+        diagnostics = [d for d in rumoca.validate_source(text, model=model, filename=filename) if d.level == "error"]
+    except Exception:  # noqa: BLE001 -- the diagnostics only improve the message
+        diagnostics = []
+    if diagnostics:
+        message = diagnostics[0].message
+        where = re.search(r"\[[^\]]*?:(\d+):\d+\]", message)
+        summary = next((ln.strip(" ×│╭─") for ln in message.splitlines()[1:] if ln.strip(" ×│╭─")), first)
+        if where:
+            return f"line {where.group(1)}: {summary} (rumoca could not compile {model})"
+    return f"rumoca could not flatten {model}: {first}"
+
+
 def _line_finder(text: str):
     starts = [0] + [k + 1 for k, ch in enumerate(text.encode()) if ch == ord("\n")]
 
@@ -410,8 +427,7 @@ def flatten(path: str | Path, model: str) -> Dae:
             dae = compiled.to_dict("dae")
             flat = compiled.to_dict("flat")
     except rumoca.RumocaError as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise UnsupportedModelError(f"{path.name}: rumoca could not flatten {model}: {first}") from None
+        raise UnsupportedModelError(_rumoca_error(rumoca, path.name, text, model, exc)) from None
     storage = dae["storage"]
     line_of = _line_finder(text)
 
@@ -564,6 +580,9 @@ def flatten(path: str | Path, model: str) -> Dae:
     for action in storage.get("event_actions", []):
         line = span_line(action.get("provenance"))
         (kind, spec), = action["kind"].items()
+        if kind == "assert":
+            raise UnsupportedModelError(f"line {line}: assert() is not supported by pyco.export (the FMU would "
+                                        f"not check it): remove it, or build the FMU with OpenModelica (`make fmu-omc`)")
         if kind != "reinitialize":
             raise UnsupportedModelError(f"line {line}: '{kind}' in a when-clause is not supported by pyco.export "
                                         f"(reinit() is); {OMC_HINT}")

@@ -99,7 +99,6 @@ _REFUSED_IN_COMPONENTS = {
     "delay": "delay() (delay differential equations)",
     "discrete": "a discrete variable",
     "String": "a String variable (only Real variables are supported)",
-    "Boolean": "a Boolean variable (only Real variables are supported)",
     "homotopy": "homotopy()",
     "external": "an external function",
     "stream": "a stream connector",
@@ -171,10 +170,11 @@ def check_component_model(source: str) -> None:
             raise UnsupportedModelError(
                 f"line {tok.line}: '{tok.text}' in a function is not supported by pyco.export "
                 f"(straight-line and if-statements are); {OMC_HINT}")
-        if tok.text == "Integer" and prev not in ("parameter", "constant") and not (classes and classes[-1] == "function"):
+        if tok.text in ("Integer", "Boolean") and prev not in ("parameter", "constant") \
+                and not (classes and classes[-1] == "function"):
             raise UnsupportedModelError(
-                f"line {tok.line}: an Integer variable is not supported by pyco.export "
-                f"(only Integer parameters, for sizes); {OMC_HINT}")
+                f"line {tok.line}: an {tok.text} variable is not supported by pyco.export "
+                f"(only {tok.text} parameters, evaluated at export); {OMC_HINT}")
         what = _REFUSED_IN_COMPONENTS.get(tok.text)
         if what is not None and not (tok.text == "initial" and prev == "end"):
             raise UnsupportedModelError(f"line {tok.line}: {what} is not supported by pyco.export; {OMC_HINT}")

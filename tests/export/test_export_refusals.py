@@ -101,3 +101,16 @@ def test_only_the_given_file_is_read(tmp_path):
     (tmp_path / "M2.mo").write_text(HEAD + "equation\n  der(x) = -x;\nend M;\n")
     (tmp_path / "M.mo").write_text(HEAD + "equation\n  der(x) = -k*x;\nend M;\n")
     assert export_fmu(tmp_path / "M.mo", tmp_path / "M.fmu").path.exists()
+
+
+def test_syntax_error_names_its_line(tmp_path):
+    path = tmp_path / "M.mo"
+    path.write_text(HEAD.replace("fixed = true);", "fixed = true") + "equation\n  der(x) = -x;\nend M;\n")
+    with pytest.raises(UnsupportedModelError, match=r"line 5: unexpected `equation`"):
+        export_fmu(path, tmp_path / "M.fmu")
+
+
+def test_assert_is_refused_not_dropped(tmp_path):
+    path = _write(tmp_path, "der(x) = -k*x;\nassert(x > 0, \"x must stay positive\");")
+    with pytest.raises(UnsupportedModelError, match=r"line 7: assert\(\) is not supported"):
+        export_fmu(path, tmp_path / "M.fmu")
