@@ -478,11 +478,12 @@ def flatten(path: str | Path, model: str) -> Dae:
 
     graph = _Graph(storage, symbols, ders, time, line_of)
 
-    # Structural parameters (Integer sizes, evaluable ones) become numbers before anything else.
+    # Structural parameters (Integer sizes, Boolean switches) and constants become numbers first;
+    # Real parameters stay symbols even when rumoca could evaluate them (final ones are exported).
     for k, (var, names, dims) in enumerate(per_var):
         a = var["attributes"]
         integer = value_types[var["value_type"]]["scalar"] != "real"
-        if var["role"] in ("parameter", "constant") and (integer or a.get("evaluable") or var["role"] == "constant"):
+        if var["role"] in ("parameter", "constant") and (integer or var["role"] == "constant"):
             if a.get("binding") is None:
                 raise UnsupportedModelError(f"line {span_line(var.get('declaration'))}: {var['name']} has no value")
             value = _as_array(graph.eval(a["binding"]), dims, var["name"])

@@ -111,6 +111,7 @@ def test_final_start_and_bounds_by_hand(built):
     fmu = built("Constructs.mo", "Constructs.RL")
     md = {v.name: v for v in fmpy.read_model_description(str(fmu)).modelVariables}
     assert (md["tau"].causality, md["tau"].variability) == ("calculatedParameter", "fixed")  # final
+    assert (md["turns"].causality, md["turns"].variability, md["turns"].unit) == ("calculatedParameter", "fixed", "1")
     assert (md["R"].causality, md["R"].variability, float(md["R"].start)) == ("parameter", "tunable", 2.0)
     assert (md["R"].unit, float(md["R"].min)) == ("Ohm", 0.0)  # unit and min from `type Resistance`
     assert (md["v"].causality, float(md["v"].start), md["v"].unit) == ("input", 3.0, "V")

@@ -9,6 +9,7 @@ package Constructs "One small model per construct the exporter translates"
     parameter Resistance R = 2 "resistance";
     parameter Inductance L = 0.5 "inductance";
     final parameter Real tau(unit = "s") = L/R "time constant";
+    final parameter Real turns(unit = "1") = 100 "number of turns (final, a literal)";
     input Voltage v(start = 3) "supply voltage";
     output Current i(start = 0, fixed = true) "current";
     output Real p(unit = "W") = v*i "power drawn";
