@@ -507,10 +507,9 @@ def flatten(path: str | Path, model: str) -> Dae:
             return None if j is None else _as_array(graph.eval(j), dims, f"{var['name']}.{name}")
 
         def number(value, what):
-            v = float(ca.evalf(ca.SX(value))) if ca.SX(value).is_constant() else None
-            if v is None:
-                raise UnsupportedModelError(f"line {line}: {var['name']}'s {what} must be a literal number")
-            return v
+            # a bound that depends on parameters has no single value to write: it is left out
+            # (a missing bound is conservative; a stale one would be wrong)
+            return float(ca.evalf(ca.SX(value))) if ca.SX(value).is_constant() else None
 
         binding, start, vmin, vmax = attr("binding"), attr("start"), attr("min"), attr("max")
         vnominal = attr("nominal")
@@ -554,6 +553,9 @@ def flatten(path: str | Path, model: str) -> Dae:
         levels = []
         for dd in reversed(chain):
             for o, b in enumerate(domains[dd]["domain"]["binders"]):
+                if not all(isinstance(b.get(key), int) for key in ("lower", "upper", "step")) or b["step"] == 0:
+                    raise UnsupportedModelError(f"a for-loop range that is not constant ({b.get('display_name')}); "
+                                                f"{OMC_HINT}")
                 values = range(int(b["lower"]), int(b["upper"]) + (1 if b["step"] > 0 else -1), int(b["step"]))
                 levels.append([(("binder", dd, o), ca.SX(float(v))) for v in values])
         for combo in itertools.product(*levels):
