@@ -109,8 +109,10 @@ def model_description(model: FlatModel, guid: str, generation_tool: str) -> str:
 
     outputs = [index[v.name] for v in variables if v.causality == "output"]
     derivatives = [index[v.name] for v in model.derivatives]
+    # outputs and states with initial="exact" are known at initialization, not unknowns
+    exact = {index[v.name] for v in variables if v.initial == "exact"}
     initial_unknowns = sorted(
-        {*outputs, *derivatives, *(index[v.name] for v in model.derived),
+        {*(i for i in outputs if i not in exact), *derivatives, *(index[v.name] for v in model.derived),
          *(index[v.name] for v in model.states if v.initial != "exact")}
     )
     lines.append("  <ModelStructure>")

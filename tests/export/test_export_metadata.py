@@ -134,3 +134,12 @@ def test_parameter_outside_its_range_is_refused(tmp_path):
     path.write_text(text)
     with pytest.raises(UnsupportedModelError, match=r"line 9: parameter R = -1 is outside its range \[0"):
         export_fmu(path, tmp_path / "RL.fmu", model="Constructs.RL")
+
+
+@pytest.mark.parametrize("file, model", [("Events.mo", "Events.BouncingBall"), ("Mechanics.mo", "Mechanics.TwoMass"),
+                                         ("Mechanics.mo", "Mechanics.LeverMass"), ("Heat.mo", "Heat"),
+                                         ("Constructs.mo", "Constructs.RL"), ("Constructs.mo", "Constructs.ArrayParams")])
+def test_fmpy_validation_finds_no_problem(built, file, model):
+    from fmpy.validation import validate_fmu
+
+    assert validate_fmu(str(built(file, model))) == []
