@@ -143,6 +143,7 @@ class _Graph:
         self.line_of = line_of
         self.symbols, self.ders, self.time = symbols, ders, time
         self.functions = storage.get("functions", [])
+        self.domains = storage.get("domains", [])
         self.operands: dict[int, list[int]] = {}
         self.subscripts: dict[int, list[dict]] = {}
         k = s = 0
@@ -335,22 +336,32 @@ class _Graph:
         fn = self.functions[body["function"]]
         if fn.get("external"):
             self.refuse(i, f"the external function {fn['name']}")
-        if any(_is_array(a) for a in args):
-            self.refuse(i, f"calling {fn['name']} with array arguments")
         env = {("param", body["function"], k): a for k, a in enumerate(args)}
         env[_NO_EVENT] = True  # relations in functions generate no events (rumoca lists none)
         if body.get("derivative") is not None:
             self.refuse(i, f"a derivative of function {fn['name']}")
         f_id = body["function"]
-        for stmt in fn["statements"]:
-            (sk, sv), = stmt.items()
-            if sk == "assignment":
-                env[("value", f_id, sv["target"])] = self.eval(sv["rhs"], env)
-            elif sk == "assignment_group":
-                for a in sv["assignments"]:
-                    env[("value", f_id, a["target"])] = self.eval(a["rhs"], env)
-            else:
-                self.refuse(i, f"a '{sk}' statement in function {fn['name']}")
+
+        def run(statements: list) -> None:
+            for stmt in statements:
+                (sk, sv), = stmt.items()
+                if sk == "assignment":
+                    env[("value", f_id, sv["target"])] = self.eval(sv["rhs"], env)
+                elif sk == "assignment_group":  # an if-statement, lowered to conditional values
+                    for a in sv["assignments"]:
+                        env[("value", f_id, a["target"])] = self.eval(a["rhs"], env)
+                elif sk == "for":  # unrolled: the range is constant
+                    binders = self.domains[sv["domain"]]["domain"]["binders"]
+                    if len(binders) != 1 or not all(isinstance(binders[0].get(k), int) for k in ("lower", "upper", "step")):
+                        self.refuse(i, f"a for-loop in function {fn['name']} whose range is not constant")
+                    b = binders[0]
+                    for v in range(b["lower"], b["upper"] + (1 if b["step"] > 0 else -1), b["step"] or 1):
+                        env[("binder", sv["domain"], 0)] = ca.SX(float(v))
+                        run(sv["statements"])
+                else:
+                    self.refuse(i, f"a '{sk}' statement in function {fn['name']}")
+
+        run(fn["statements"])
         key = ("value", f_id, body["output"])
         if key not in env:
             self.refuse(i, f"function {fn['name']} never assigns its output")

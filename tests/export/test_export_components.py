@@ -111,7 +111,7 @@ def test_heat_conduction_matches_rumoca_simulation(built):
 
 CONSTRUCTS = {
     # model: (variables compared, stop time)
-    "Functions": (["x"], 2.0),
+    "Functions": (["x", "p"], 2.0),
     "SmoothIf": (["x", "y"], 2.0),
     "ArrayParams": (["x[1]", "x[2]", "x[3]", "e", "xs[3]"], 2.0),
     "LinearLoop": (["x", "z", "w"], 2.0),
@@ -133,10 +133,11 @@ def test_construct_matches_rumoca_simulation(built, model):
 
 def test_function_with_algorithm_matches_hand_solution(built):
     """der(x) = -3*min(x, 0.5) from x = 2: a ramp to 0.5 (t = 1), then exp decay."""
-    res = _simulate(built("Constructs.mo", "Constructs.Functions"), 2.0, 0.25, outputs=["x"])
+    res = _simulate(built("Constructs.mo", "Constructs.Functions"), 2.0, 0.25, outputs=["x", "p"])
     t = res["time"]
     exact = np.where(t <= 1, 2 - 1.5 * t, 0.5 * np.exp(-3 * (t - 1)))
     assert np.max(np.abs(res["x"] - exact)) < 1e-7
+    assert np.max(np.abs(res["p"] - (0.5 * exact**2 - exact + 2))) < 1e-7  # the for-loop function
 
 
 def test_linear_loop_matches_hand_solution(built):

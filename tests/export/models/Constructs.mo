@@ -33,11 +33,25 @@ package Constructs "One small model per construct the exporter translates"
     end if;
   end saturate;
 
-  model Functions "a function with an algorithm section, inlined"
+  function horner "a polynomial with coefficients c[1] (highest power) .. c[n], by a for-loop"
+    input Real x;
+    input Real c[:];
+    output Real y;
+  algorithm
+    y := 0;
+    for i in 1:size(c, 1) loop
+      y := y*x + c[i];
+    end for;
+  end horner;
+
+  model Functions "functions with algorithm sections (if, for, array input), inlined"
     parameter Real k = 3;
+    parameter Real c[3] = {0.5, -1, 2} "coefficients of p(x) = 0.5 x^2 - x + 2";
     Real x(start = 2, fixed = true);
+    Real p "p(x)";
   equation
     der(x) = -k*saturate(x, 0.5)*noEvent(if x > 0 then 1 else 0.5);
+    p = horner(x, c);
   end Functions;
 
   model SmoothIf "smooth() and a parameter-dependent if-expression"
