@@ -332,7 +332,7 @@ class _Graph:
         self.refuse(i, f"the built-in {name}()")
 
     def _call(self, i: int, body: dict, args: list):
-        """Inline a function with an algorithm section: straight-line and if-assignments in SSA."""
+        """Inline a function with an algorithm section: assignments, if-statements (as conditional values) and for-loops (unrolled)."""
         fn = self.functions[body["function"]]
         if fn.get("external"):
             self.refuse(i, f"the external function {fn['name']}")

@@ -169,7 +169,7 @@ def check_component_model(source: str) -> None:
         if tok.text in ("while", "break", "return") and classes and classes[-1] == "function":
             raise UnsupportedModelError(
                 f"line {tok.line}: '{tok.text}' in a function is not supported by pyco.export "
-                f"(straight-line and if-statements are); {OMC_HINT}")
+                f"(assignments, if- and for-statements are); {OMC_HINT}")
         if tok.text in ("Integer", "Boolean") and prev not in ("parameter", "constant") \
                 and not (classes and classes[-1] == "function"):
             raise UnsupportedModelError(
