@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import itertools
 import math
+import re
+import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -39,6 +41,7 @@ class DaeVariable:
     unit: str | None = None
     min: float | None = None
     max: float | None = None
+    nominal: float | None = None
     start: ca.SX | None = None  # an expression of parameters
     fixed: bool | None = None
     final: bool = False
@@ -140,6 +143,7 @@ class _Graph:
         self.line_of = line_of
         self.symbols, self.ders, self.time = symbols, ders, time
         self.functions = storage.get("functions", [])
+        self.domains = storage.get("domains", [])
         self.operands: dict[int, list[int]] = {}
         self.subscripts: dict[int, list[dict]] = {}
         k = s = 0
@@ -311,6 +315,15 @@ class _Graph:
             return out
         if name == "transpose":
             return args[0].T
+        if name in ("fill", "zeros", "ones", "identity"):
+            value, sizes = {"fill": (args[:1], args[1:]), "zeros": ([ca.SX(0)], args),
+                            "ones": ([ca.SX(1)], args), "identity": ([None], args * 2)}[name]
+            dims = [int(_number(a, f"a size in {name}()", self.line(i))) for a in sizes]
+            if name == "identity":
+                return np.array([[ca.SX(float(r == c)) for c in range(dims[0])] for r in range(dims[0])], dtype=object)
+            if _is_array(value[0]):
+                self.refuse(i, f"{name}() of an array")
+            return np.full(dims, value[0], dtype=object)
         if name in ("promoted_cat1", "promoted_cat2"):
             parts = [a if _is_array(a) else np.array([a], dtype=object) for a in args]
             parts = [p.reshape(1, -1) if p.ndim == 1 and name == "promoted_cat1" else p for p in parts]
@@ -319,30 +332,56 @@ class _Graph:
         self.refuse(i, f"the built-in {name}()")
 
     def _call(self, i: int, body: dict, args: list):
-        """Inline a function with an algorithm section: straight-line and if-assignments in SSA."""
+        """Inline a function with an algorithm section: assignments, if-statements (as conditional values) and for-loops (unrolled)."""
         fn = self.functions[body["function"]]
         if fn.get("external"):
             self.refuse(i, f"the external function {fn['name']}")
-        if any(_is_array(a) for a in args):
-            self.refuse(i, f"calling {fn['name']} with array arguments")
         env = {("param", body["function"], k): a for k, a in enumerate(args)}
         env[_NO_EVENT] = True  # relations in functions generate no events (rumoca lists none)
         if body.get("derivative") is not None:
             self.refuse(i, f"a derivative of function {fn['name']}")
         f_id = body["function"]
-        for stmt in fn["statements"]:
-            (sk, sv), = stmt.items()
-            if sk == "assignment":
-                env[("value", f_id, sv["target"])] = self.eval(sv["rhs"], env)
-            elif sk == "assignment_group":
-                for a in sv["assignments"]:
-                    env[("value", f_id, a["target"])] = self.eval(a["rhs"], env)
-            else:
-                self.refuse(i, f"a '{sk}' statement in function {fn['name']}")
+
+        def run(statements: list) -> None:
+            for stmt in statements:
+                (sk, sv), = stmt.items()
+                if sk == "assignment":
+                    env[("value", f_id, sv["target"])] = self.eval(sv["rhs"], env)
+                elif sk == "assignment_group":  # an if-statement, lowered to conditional values
+                    for a in sv["assignments"]:
+                        env[("value", f_id, a["target"])] = self.eval(a["rhs"], env)
+                elif sk == "for":  # unrolled: the range is constant
+                    binders = self.domains[sv["domain"]]["domain"]["binders"]
+                    if len(binders) != 1 or not all(isinstance(binders[0].get(k), int) for k in ("lower", "upper", "step")):
+                        self.refuse(i, f"a for-loop in function {fn['name']} whose range is not constant")
+                    b = binders[0]
+                    for v in range(b["lower"], b["upper"] + (1 if b["step"] > 0 else -1), b["step"] or 1):
+                        env[("binder", sv["domain"], 0)] = ca.SX(float(v))
+                        run(sv["statements"])
+                else:
+                    self.refuse(i, f"a '{sk}' statement in function {fn['name']}")
+
+        run(fn["statements"])
         key = ("value", f_id, body["output"])
         if key not in env:
             self.refuse(i, f"function {fn['name']} never assigns its output")
         return env[key]
+
+
+def _rumoca_error(rumoca, filename: str, text: str, model: str, exc: Exception) -> str:
+    """One line for a model rumoca cannot compile: its first diagnostic, with the line if it has one."""
+    first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+    try:
+        diagnostics = [d for d in rumoca.validate_source(text, model=model, filename=filename) if d.level == "error"]
+    except Exception:  # noqa: BLE001 -- the diagnostics only improve the message
+        diagnostics = []
+    if diagnostics:
+        message = diagnostics[0].message
+        where = re.search(r"\[[^\]]*?:(\d+):\d+\]", message)
+        summary = next((ln.strip(" ×│╭─") for ln in message.splitlines()[1:] if ln.strip(" ×│╭─")), first)
+        if where:
+            return f"line {where.group(1)}: {summary} (rumoca could not compile {model})"
+    return f"rumoca could not flatten {model}: {first}"
 
 
 def _line_finder(text: str):
@@ -390,12 +429,16 @@ def flatten(path: str | Path, model: str) -> Dae:
     path = Path(path)
     text = path.read_text()
     try:
-        compiled = rumoca.Session().load(str(path), model=model)
-        dae = compiled.to_dict("dae")
-        flat = compiled.to_dict("flat")
+        # rumoca also reads the other .mo files next to the model: a class found there would be
+        # in the FMU but not in the source it ships (and a namesake breaks the load), so the file
+        # is flattened alone
+        with tempfile.TemporaryDirectory() as alone:
+            (Path(alone) / path.name).write_text(text)
+            compiled = rumoca.Session().load(str(Path(alone) / path.name), model=model)
+            dae = compiled.to_dict("dae")
+            flat = compiled.to_dict("flat")
     except rumoca.RumocaError as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise UnsupportedModelError(f"{path.name}: rumoca could not flatten {model}: {first}") from None
+        raise UnsupportedModelError(_rumoca_error(rumoca, path.name, text, model, exc)) from None
     storage = dae["storage"]
     line_of = _line_finder(text)
 
@@ -446,11 +489,12 @@ def flatten(path: str | Path, model: str) -> Dae:
 
     graph = _Graph(storage, symbols, ders, time, line_of)
 
-    # Structural parameters (Integer sizes, evaluable ones) become numbers before anything else.
+    # Structural parameters (Integer sizes, Boolean switches) and constants become numbers first;
+    # Real parameters stay symbols even when rumoca could evaluate them (final ones are exported).
     for k, (var, names, dims) in enumerate(per_var):
         a = var["attributes"]
         integer = value_types[var["value_type"]]["scalar"] != "real"
-        if var["role"] in ("parameter", "constant") and (integer or a.get("evaluable") or var["role"] == "constant"):
+        if var["role"] in ("parameter", "constant") and (integer or var["role"] == "constant"):
             if a.get("binding") is None:
                 raise UnsupportedModelError(f"line {span_line(var.get('declaration'))}: {var['name']} has no value")
             value = _as_array(graph.eval(a["binding"]), dims, var["name"])
@@ -474,12 +518,12 @@ def flatten(path: str | Path, model: str) -> Dae:
             return None if j is None else _as_array(graph.eval(j), dims, f"{var['name']}.{name}")
 
         def number(value, what):
-            v = float(ca.evalf(ca.SX(value))) if ca.SX(value).is_constant() else None
-            if v is None:
-                raise UnsupportedModelError(f"line {line}: {var['name']}'s {what} must be a literal number")
-            return v
+            # a bound that depends on parameters has no single value to write: it is left out
+            # (a missing bound is conservative; a stale one would be wrong)
+            return float(ca.evalf(ca.SX(value))) if ca.SX(value).is_constant() else None
 
         binding, start, vmin, vmax = attr("binding"), attr("start"), attr("min"), attr("max")
+        vnominal = attr("nominal")
         structural = not isinstance(graph.symbols[k], (ca.SX, np.ndarray)) or (
             _is_array(graph.symbols[k]) and not all(isinstance(x, ca.SX) and x.is_symbolic() for x in graph.symbols[k].flat)
         ) or (isinstance(graph.symbols[k], ca.SX) and not graph.symbols[k].is_symbolic())
@@ -495,6 +539,7 @@ def flatten(path: str | Path, model: str) -> Dae:
                 description=a.get("description") or "", unit=a.get("unit"),
                 min=None if pick(vmin) is None else number(pick(vmin), "min"),
                 max=None if pick(vmax) is None else number(pick(vmax), "max"),
+                nominal=None if pick(vnominal) is None else number(pick(vnominal), "nominal"),
                 start=pick(start), fixed=(bool(fixed[n % len(fixed)]) if fixed else None),
                 final=bool(finals.get(var["name"], False)), structural=structural,
                 value=pick(binding) if not structural else pick(_as_array(graph.symbols[k], dims, name)),
@@ -519,6 +564,9 @@ def flatten(path: str | Path, model: str) -> Dae:
         levels = []
         for dd in reversed(chain):
             for o, b in enumerate(domains[dd]["domain"]["binders"]):
+                if not all(isinstance(b.get(key), int) for key in ("lower", "upper", "step")) or b["step"] == 0:
+                    raise UnsupportedModelError(f"a for-loop range that is not constant ({b.get('display_name')}); "
+                                                f"{OMC_HINT}")
                 values = range(int(b["lower"]), int(b["upper"]) + (1 if b["step"] > 0 else -1), int(b["step"]))
                 levels.append([(("binder", dd, o), ca.SX(float(v))) for v in values])
         for combo in itertools.product(*levels):
@@ -546,6 +594,9 @@ def flatten(path: str | Path, model: str) -> Dae:
     for action in storage.get("event_actions", []):
         line = span_line(action.get("provenance"))
         (kind, spec), = action["kind"].items()
+        if kind == "assert":
+            raise UnsupportedModelError(f"line {line}: assert() is not supported by pyco.export (the FMU would "
+                                        f"not check it): remove it, or build the FMU with OpenModelica (`make fmu-omc`)")
         if kind != "reinitialize":
             raise UnsupportedModelError(f"line {line}: '{kind}' in a when-clause is not supported by pyco.export "
                                         f"(reinit() is); {OMC_HINT}")

@@ -17,6 +17,7 @@ Three steps, each refusing with the equation's line what it cannot do:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 
@@ -252,33 +253,47 @@ def solve(dae: Dae, source_text: str) -> FlatModel:
     residuals = known(dae.residuals)
     lines = list(dae.residual_lines)
     t = dae.time
-
-    # Step 2a: a "state" that the derivative-free equations already determine (a damper's flange
-    # connected to a mass, a fixed flange) is an algebraic variable whose der() follows from the
-    # chain rule.  States with fixed=true are kept first, so the user's choice of states wins.
-    all_der_names = {d.name() for d in dae.der.values()}
-    pure = [r for r in residuals if not any(s.name() in all_der_names for s in ca.symvar(r))]
-    kept: list[DaeVariable] = []
-    demoted: list[DaeVariable] = []
-    for s in sorted(states, key=lambda v: (not v.fixed, states.index(v))):
-        undecided = [c.symbol for c in states if c not in kept]
-        if s.symbol.name() in _explicit_chain(name, pure, [a.symbol for a in algs] + undecided):
-            demoted.append(s)
-        else:
-            kept.append(s)
-    states = [s for s in states if s in kept]
-    algs = algs + [s for s in dae.variables if s in demoted]
-    x = [s.symbol for s in states]
-    xdot = [dae.der[s.name] for s in states]
-    z = [a.symbol for a in algs]
     u = [i.symbol for i in inputs]
 
-    # Step 2: der() of algebraic variables, by the chain rule through their derivative-free solution.
-    alg_ders = {a.name: dae.der[a.name] for a in algs}
-    used = {s.name() for r in residuals for s in ca.symvar(r)}
-    needed = [a for a in algs if alg_ders[a.name].name() in used]
-    if needed:
-        g = _explicit_chain(name, pure, z)
+    # Step 2: a "state" that the derivative-free equations already determine (a damper's flange
+    # connected to a mass, the far side of a lever) is an algebraic variable, and the der() of an
+    # algebraic variable follows by the chain rule from its solution g(x, u, p, t).  Repeated until
+    # nothing changes: a substituted der() can make another equation derivative-free (v2 = r*v1
+    # behind a lever), which demotes the next state.  States with fixed=true are kept first, so the
+    # user's choice of states wins.
+    all_der_names = {d.name() for d in dae.der.values()}
+    def usable(candidates) -> list:
+        """Equations whose der() are of candidate states only: they can determine a variable."""
+        allowed_ders = {dae.der[c.name].name() for c in candidates}
+        return [r for r in residuals
+                if all(v.name() in allowed_ders for v in ca.symvar(r) if v.name() in all_der_names)]
+
+    for _ in range(2 * len(states) + 2):
+        pure = usable(states)
+        state_ders = [dae.der[c.name] for c in states]
+        kept: list[DaeVariable] = []
+        demoted: list[DaeVariable] = []
+        for s in sorted(states, key=lambda v: (not v.fixed, states.index(v))):
+            undecided = [c.symbol for c in states if c not in kept]
+            solved = _explicit_chain(name, pure, [a.symbol for a in algs] + undecided + state_ders)
+            if s.symbol.name() in solved:
+                if s.fixed and s.start is not None:
+                    _check_consistent_start(name, s, solved[s.symbol.name()], kept, known, free_syms, free_vals, t)
+                demoted.append(s)
+            else:
+                kept.append(s)
+        states = [s for s in states if s in kept]
+        algs = algs + [s for s in dae.variables if s in demoted]
+        x = [s.symbol for s in states]
+        xdot = [dae.der[s.name] for s in states]
+        z = [a.symbol for a in algs]
+        used = {s.name() for r in residuals for s in ca.symvar(r)}
+        needed = [a for a in algs if dae.der[a.name].name() in used]
+        if not needed and not demoted:
+            break
+        if not needed:
+            continue
+        g = _explicit_chain(name, usable(states), z + xdot)
         der_syms, der_vals = [], []
         for a in needed:
             expr = g.get(a.symbol.name())
@@ -290,9 +305,8 @@ def solve(dae: Dae, source_text: str) -> FlatModel:
                 raise UnsupportedModelError(
                     f"{name}: der({a.name}) would need the time derivative of an input; {OMC_HINT}")
             dval = ca.jtimes(expr, ca.vertcat(*x), ca.vertcat(*xdot)) if x else ca.SX(0)
-            dval = dval + ca.jacobian(expr, t)
-            der_syms.append(alg_ders[a.name])
-            der_vals.append(dval)
+            der_syms.append(dae.der[a.name])
+            der_vals.append(dval + ca.jacobian(expr, t))
         residuals = _subst(residuals, der_syms, der_vals)
 
     unknowns = xdot + z
@@ -327,17 +341,21 @@ def solve(dae: Dae, source_text: str) -> FlatModel:
         "derived": ca.Function("pyco_derived", [P], [vec(derived_exprs)], ["p"], ["q"]),
         "init": ca.Function("pyco_init", [P], [vec(x0)], ["p"], ["x0"]),
     }
-    if c:
-        functions.update(_event_functions(name, dae, states, algs, xdot_expr, z_expr, known, T, X, U, P, allowed))
-    else:
-        functions["ode"] = ca.Function("pyco_ode", [T, X, U, P], [vec(xdot_expr)], ["t", "x", "u", "p"], ["xdot"])
-        functions["out"] = ca.Function("pyco_out", [T, X, U, P], [vec(z_expr)], ["t", "x", "u", "p"], ["z"])
+    functions.update(_event_functions(name, dae, states, algs, xdot_expr, z_expr, known, T, X, U, P, allowed))
     dyn = ca.vertcat(vec(xdot_expr), vec(z_expr), *known([r[1] for r in dae.relations] + [a[2] for a in dae.actions]))
 
     def var(v: DaeVariable, causality: str, variability: str, start=None) -> ModelVariable:
-        return ModelVariable(v.name, v.description, v.unit, causality, variability, start, v.min, v.max)
+        return ModelVariable(v.name, v.description, v.unit, causality, variability, start, v.min, v.max,
+                             nominal=v.nominal)
 
-    state_vars = [var(s, "output" if s.causality == "output" else "local", "continuous") for s in states]
+    state_vars = []
+    for s, start in zip(states, x0):
+        # a literal start value can be set before initialization; one bound to parameters follows them
+        literal = _const(start)
+        v = var(s, "output" if s.causality == "output" else "local", "continuous", literal)
+        if literal is not None:
+            v = dataclasses.replace(v, initial="exact" if s.fixed else "approx")
+        state_vars.append(v)
     der_vars = [ModelVariable(f"der({v.name})", f"Time derivative of {v.name}", _der_unit(v.unit), "local", "continuous")
                 for v in state_vars]
     input_vars = []
@@ -358,27 +376,50 @@ def solve(dae: Dae, source_text: str) -> FlatModel:
     )
 
 
+def _check_consistent_start(name, s: DaeVariable, value, kept, known, free_syms, free_vals, t) -> None:
+    """A state the equations determine may keep fixed=true only if its start agrees with them."""
+    syms = [*free_syms, t, *(k.symbol for k in kept)]
+    starts = [known([k.start if k.start is not None else ca.SX(0)])[0] for k in kept]
+    vals = [*(ca.SX(v) for v in free_vals), ca.SX(0), *_subst(starts, free_syms, free_vals)]
+    got, want = (_const(_subst([e], syms, vals)[0]) for e in (value, known([s.start])[0]))
+    if got is not None and want is not None and abs(got - want) > 1e-9 * (1 + abs(want)):
+        raise UnsupportedModelError(
+            f"{name}: line {s.line}: {s.name} has start = {want:g} with fixed = true, but the equations fix it "
+            f"to {got:g} from the other states' start values: make them agree, or drop fixed = true")
+
+
 def _explicit_chain(model: str, residuals: list, z: list) -> dict[str, ca.SX]:
-    """Algebraic variables solvable one at a time from derivative-free equations, as g(x, u, p, t)."""
-    pending = list(residuals)
-    solved: dict[str, ca.SX] = {}
+    """Unknowns ``z`` solvable one at a time (linearly) from ``residuals``, in terms of the rest.
+
+    Propagation: an equation with one unsolved unknown left is solved for it, which may leave
+    one unknown in others; each equation is substituted once, when it is used.
+    """
     zset = {s.name(): s for s in z}
-    progress = True
-    while progress and pending:
-        progress = False
-        for r in list(pending):
-            present = [zset[s.name()] for s in ca.symvar(r) if s.name() in zset and s.name() not in solved]
-            if len(present) != 1:
-                continue
-            w = present[0]
-            slope = ca.jacobian(r, w)
-            if ca.depends_on(slope, w):
-                continue
-            value = ca.densify(-ca.substitute(r, w, ca.SX(0)) / slope)
-            solved[w.name()] = value
-            pending = [ca.substitute(p, w, value) for p in pending if p is not r]
-            progress = True
-            break
+    names = [{v.name() for v in ca.symvar(r)} for r in residuals]
+    left = [{n for n in ns if n in zset} for ns in names]
+    users: dict[str, list[int]] = {}
+    for i, ns in enumerate(left):
+        for n in ns:
+            users.setdefault(n, []).append(i)
+    solved: dict[str, ca.SX] = {}
+    queue = [i for i, ns in enumerate(left) if len(ns) == 1]
+    while queue:
+        i = queue.pop(0)
+        if len(left[i]) != 1:
+            continue
+        (wname,) = left[i]
+        inside = [n for n in names[i] if n in solved]
+        r = ca.substitute(residuals[i], ca.vertcat(*[zset[n] for n in inside]),
+                          ca.vertcat(*[solved[n] for n in inside])) if inside else residuals[i]
+        w = zset[wname]
+        slope = ca.jacobian(r, w)
+        if ca.depends_on(slope, w) or slope.nnz() == 0:
+            continue
+        solved[wname] = ca.densify(-ca.substitute(r, w, ca.SX(0)) / slope)
+        for j in users[wname]:
+            left[j].discard(wname)
+            if len(left[j]) == 1:
+                queue.append(j)
     return solved
 
 
@@ -389,7 +430,7 @@ def _event_functions(name, dae: Dae, states, algs, xdot_expr, z_expr, known, T, 
     is the state after the when-clauses whose relation just became true have applied their reinit().
     """
     c = [r[0] for r in dae.relations]
-    C = ca.vertcat(*c)
+    C = ca.vertcat(*c) if c else ca.SX(0, 1)
     c_old = ca.SX.sym("c_old", len(c))
     der_syms = [dae.der[s.name] for s in states]
     z_syms = [a.symbol for a in algs]

@@ -1,8 +1,9 @@
 """Refuse Modelica constructs the exporter cannot translate, naming the construct and its line.
 
-The exporter handles flat, event-free ODE models of Real variables; everything that would need
-events, discrete state, clocked or algorithmic semantics, or the Modelica Standard Library is
-refused up front, before pymoca sees the file, rather than translated wrongly.
+Two lists, one per front-end (see :mod:`.front_end`): :func:`check_supported` is the pymoca
+route's (one flat, event-free model of Real variables; a file it refuses goes to rumoca), and
+:func:`check_component_model` is the rumoca route's, run before anything is flattened: what
+neither the flattening nor the generated FMU handles is refused rather than translated wrongly.
 """
 
 from __future__ import annotations
@@ -98,7 +99,6 @@ _REFUSED_IN_COMPONENTS = {
     "delay": "delay() (delay differential equations)",
     "discrete": "a discrete variable",
     "String": "a String variable (only Real variables are supported)",
-    "Boolean": "a Boolean variable (only Real variables are supported)",
     "homotopy": "homotopy()",
     "external": "an external function",
     "stream": "a stream connector",
@@ -169,11 +169,12 @@ def check_component_model(source: str) -> None:
         if tok.text in ("while", "break", "return") and classes and classes[-1] == "function":
             raise UnsupportedModelError(
                 f"line {tok.line}: '{tok.text}' in a function is not supported by pyco.export "
-                f"(straight-line and if-statements are); {OMC_HINT}")
-        if tok.text == "Integer" and prev not in ("parameter", "constant") and not (classes and classes[-1] == "function"):
+                f"(assignments, if- and for-statements are); {OMC_HINT}")
+        if tok.text in ("Integer", "Boolean") and prev not in ("parameter", "constant") \
+                and not (classes and classes[-1] == "function"):
             raise UnsupportedModelError(
-                f"line {tok.line}: an Integer variable is not supported by pyco.export "
-                f"(only Integer parameters, for sizes); {OMC_HINT}")
+                f"line {tok.line}: an {tok.text} variable is not supported by pyco.export "
+                f"(only {tok.text} parameters, evaluated at export); {OMC_HINT}")
         what = _REFUSED_IN_COMPONENTS.get(tok.text)
         if what is not None and not (tok.text == "initial" and prev == "end"):
             raise UnsupportedModelError(f"line {tok.line}: {what} is not supported by pyco.export; {OMC_HINT}")

@@ -41,6 +41,9 @@ def _write(tmp_path, body: str, decl: str = "") -> object:
         ("  Real y;\n", "der(x) = -k*x;\ny^3 + y = x;", "non-linear in y", 8),
         ("  Real y;\n  Real z;\n", "der(x) = -k*x;\ny*z = 1;\ny - z = x;", "non-linear algebraic loop", 9),
         ("  Real y;\n", "der(x) = -k*x;", "unbalanced model: 1 equations, 2 unknowns", None),
+        # x2 = x ties two states: x2's fixed start must agree with x's
+        ("  Real x2(start = 2, fixed = true);\n  Real f;\n", "der(x) = -x + f;\nder(x2) = -2*x2 - f;\nx2 = x;",
+         "x2 has start = 2 with fixed = true, but the equations fix it to 1", 5),
     ],
 )
 def test_refused_with_line_and_what_to_do(tmp_path, decl, body, words, line):
@@ -86,3 +89,28 @@ def test_cli_says_one_line_and_exits_2_for_bad_input(tmp_path, capsys, text):
     err = capsys.readouterr().err
     assert err.startswith("error: ") and err.count("\n") == 1 and "Traceback" not in err
     assert not list(tmp_path.glob("*.fmu"))
+
+
+def test_only_the_given_file_is_read(tmp_path):
+    """rumoca reads sibling .mo files; the exporter must not: the FMU ships only this source."""
+    (tmp_path / "Other.mo").write_text("model Other\n  Real x(start = 1, fixed = true);\nequation\n  der(x) = -x;\nend Other;\n")
+    (tmp_path / "Use.mo").write_text("model Use\n  type T = Real(unit = \"s\");\n  Other o;\nend Use;\n")
+    with pytest.raises(UnsupportedModelError, match="Other"):
+        export_fmu(tmp_path / "Use.mo", tmp_path / "Use.fmu")
+    # a namesake next to the model does not break it
+    (tmp_path / "M2.mo").write_text(HEAD + "equation\n  der(x) = -x;\nend M;\n")
+    (tmp_path / "M.mo").write_text(HEAD + "equation\n  der(x) = -k*x;\nend M;\n")
+    assert export_fmu(tmp_path / "M.mo", tmp_path / "M.fmu").path.exists()
+
+
+def test_syntax_error_names_its_line(tmp_path):
+    path = tmp_path / "M.mo"
+    path.write_text(HEAD.replace("fixed = true);", "fixed = true") + "equation\n  der(x) = -x;\nend M;\n")
+    with pytest.raises(UnsupportedModelError, match=r"line 5: unexpected `equation`"):
+        export_fmu(path, tmp_path / "M.fmu")
+
+
+def test_assert_is_refused_not_dropped(tmp_path):
+    path = _write(tmp_path, "der(x) = -k*x;\nassert(x > 0, \"x must stay positive\");")
+    with pytest.raises(UnsupportedModelError, match=r"line 7: assert\(\) is not supported"):
+        export_fmu(path, tmp_path / "M.fmu")

@@ -9,6 +9,7 @@ package Constructs "One small model per construct the exporter translates"
     parameter Resistance R = 2 "resistance";
     parameter Inductance L = 0.5 "inductance";
     final parameter Real tau(unit = "s") = L/R "time constant";
+    final parameter Real turns(unit = "1") = 100 "number of turns (final, a literal)";
     input Voltage v(start = 3) "supply voltage";
     output Current i(start = 0, fixed = true) "current";
     output Real p(unit = "W") = v*i "power drawn";
@@ -32,11 +33,25 @@ package Constructs "One small model per construct the exporter translates"
     end if;
   end saturate;
 
-  model Functions "a function with an algorithm section, inlined"
+  function horner "a polynomial with coefficients c[1] (highest power) .. c[n], by a for-loop"
+    input Real x;
+    input Real c[:];
+    output Real y;
+  algorithm
+    y := 0;
+    for i in 1:size(c, 1) loop
+      y := y*x + c[i];
+    end for;
+  end horner;
+
+  model Functions "functions with algorithm sections (if, for, array input), inlined"
     parameter Real k = 3;
+    parameter Real c[3] = {0.5, -1, 2} "coefficients of p(x) = 0.5 x^2 - x + 2";
     Real x(start = 2, fixed = true);
+    Real p "p(x)";
   equation
     der(x) = -k*saturate(x, 0.5)*noEvent(if x > 0 then 1 else 0.5);
+    p = horner(x, c);
   end Functions;
 
   model SmoothIf "smooth() and a parameter-dependent if-expression"
