@@ -7,6 +7,7 @@ code here, so each of its branches is seen, and compare with :func:`pyco.runners
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 import shutil
 import threading
 
@@ -45,15 +46,17 @@ def _same(a, b):
 
 def test_process_worker_loop_runs_jobs_and_returns_errors(dfjm_fmu):
     parent, child = mp.Pipe()
-    thread = threading.Thread(target=_worker, args=(child,))
+    thread = threading.Thread(target=_worker, args=(child, os.getpid()), daemon=True)
     thread.start()
     specs = _specs(dfjm_fmu)
     parent.send(((0, 1, 2), specs))
+    assert parent.poll(120), "the worker loop did not answer"
     index, ok, results = parent.recv()
     assert index == (0, 1, 2) and ok is True
     _same(_alone(specs), results)
     bad = [RunSpec(str(dfjm_fmu), [StateFeedback(["nope"], [1.0])], RunSettings(stop_time=0.1))]
     parent.send(((7,), bad))
+    assert parent.poll(120), "the worker loop did not answer"
     index, ok, (exc, tb) = parent.recv()
     assert index == (7,) and ok is False and "nothing provides" in str(exc) and "Traceback" in tb
     parent.send(None)  # the worker stops on None
@@ -72,7 +75,11 @@ def test_death_says_how_a_worker_died():
 def test_make_runner_picks_by_the_command_line():
     serial = make_runner(1)
     assert type(serial) is SerialRunner
-    assert type(make_runner(0)) is SerialRunner
+    with pytest.raises(ValueError, match="at least 1"):  # zero workers is a mistake, not a request for serial
+        make_runner(0)
+    isolated = make_runner(1, isolate=True)
+    assert type(isolated) is ProcessRunner and isolated.n_workers == 1
+    isolated.close()
     procs = make_runner(3)
     assert type(procs) is ProcessRunner and procs.n_workers == 3
     procs.close()

@@ -44,7 +44,9 @@ def _watch_parent(parent: int, poll: float = 0.5) -> None:
 
 def _worker(conn, parent: int) -> None:
     # Ctrl-C reaches the whole process group; the parent decides what to do with its workers
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # (only a process's main thread may set handlers: a worker process runs this there)
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
     threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
     cache = PlantCache()
     try:

@@ -33,7 +33,7 @@ def test_samples_are_the_searches_bests(table4):
     assert np.isfinite(s["f3"]).all() and (s["f3"] < 1e9).all()  # every sample found a design that finishes
     # each row is its search's best: the lowest f3 it ever saw, and the design that gave it
     with open(table4 / "checkpoint_samples.pkl", "rb") as f:
-        searches = pickle.load(f)
+        searches = pickle.load(f)["state"]  # a checkpoint holds its identity beside the state
     assert len(searches) == len(s) and all(search.done for search in searches)
     for (_, row), search in zip(s.iterrows(), searches):
         x, f3 = search.best
