@@ -285,10 +285,12 @@ class Instance:
     def __init__(self, fmu: FMU, name: str = "pyco"):
         self.fmu = fmu
         self.log: deque[str] = deque(maxlen=200)
+        cwd = os.getcwd()
         try:
             self._slave = FMU2Slave(guid=fmu.guid, unzipDirectory=str(fmu.unzip_dir),
                                     modelIdentifier=fmu.model_identifier, instanceName=name)
-        except (OSError, AttributeError) as exc:  # not a shared library, or one without the FMI functions
+        except Exception as exc:  # not a shared library, one without the FMI functions (fmpy: plain Exception)
+            os.chdir(cwd)  # fmpy loads from inside the binaries directory and does not come back on failure
             raise FMUFormatError(f"{fmu.path}: its binary for {fmpy.platform} cannot be loaded: {exc}") from None
         self._callbacks = fmi2CallbackFunctions()
         # The message arrives unformatted when an FMU passes printf arguments (ctypes cannot read

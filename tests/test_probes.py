@@ -1,0 +1,230 @@
+"""Hostile-user probes (docs/probes.md): each ends in one line and exit 2 (bad input) or 1 (a failed
+run), never a traceback, and never destroys an input.
+
+Most call ``pyco.cli.main`` in this process (what the ``pyco`` script runs); the ones that need a
+real pipe or a file-size limit run ``python -m pyco``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import resource
+import signal
+import subprocess
+import sys
+import tempfile
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from pyco.cli import main
+from pyco.fmi import FMUFormatError, check_archive
+
+DESIGN_A = dict(k1=57.5019, k2=843.9626, k3=217.6351, k4=18.7381, lam=1.5563, K0=3789.6495, phi0=1.118144,
+                gamma1=146.0856, gamma2=31.9456)  # the paper's point A
+
+
+def run(capsys, *args) -> tuple[int, str, str]:
+    code = main([str(a) for a in args])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def one_line(err: str, *needles: str) -> str:
+    lines = [line for line in err.strip().splitlines() if line.strip()]
+    assert len(lines) == 1, err
+    assert "Traceback" not in err
+    for n in needles:
+        assert n in lines[0], lines[0]
+    return lines[0]
+
+
+def design(**over) -> list[str]:
+    return [a for k, v in {**DESIGN_A, **over}.items() for a in ("--set", f"{k}={v}")]
+
+
+@pytest.fixture
+def private_tmp(tmp_path, monkeypatch):
+    """A temp directory of its own, to see what a command leaves behind in it."""
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp))
+    return tmp
+
+
+def rebuilt_fmu(src: Path, dst: Path, replace: dict[str, bytes | None] = {}, extra: dict[str, bytes] = {}) -> Path:
+    """A copy of ``src`` with some entries replaced (``None``: dropped) and some added."""
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
+        for info in zin.infolist():
+            data = replace.get(info.filename, zin.read(info))
+            if data is not None:
+                zout.writestr(info.filename, data)
+        for name, data in extra.items():
+            zout.writestr(name, data)
+    return dst
+
+
+# -- times and sizes ---------------------------------------------------------------------------------
+
+
+def test_infinite_stop_time(capsys, pendulum_fmu, tmp_path):
+    code, _, err = run(capsys, "simulate", pendulum_fmu, "--stop-time", "inf", "--output-file", tmp_path / "o.csv")
+    assert code == 2
+    one_line(err, "must be finite")
+
+
+def test_a_trillion_steps(capsys, pendulum_fmu, tmp_path):
+    code, _, err = run(capsys, "simulate", pendulum_fmu, "--stop-time", "1e9", "--step", "1e-3",
+                       "--output-file", tmp_path / "o.csv")
+    assert code == 2
+    one_line(err, "1000000000001 communication points", "decimation")
+
+
+# -- binaries that are not what they claim --------------------------------------------------------------
+
+
+def test_a_garbage_binary(capsys, pendulum_fmu, tmp_path):
+    fmu = rebuilt_fmu(pendulum_fmu, tmp_path / "Pendulum.fmu", {"binaries/linux64/Pendulum.so": b"\x7fELF garbage"})
+    cwd = os.getcwd()
+    code, _, err = run(capsys, "simulate", fmu, "--output-file", tmp_path / "o.csv")
+    assert code == 2
+    one_line(err, "cannot be loaded")
+    assert os.getcwd() == cwd  # fmpy chdirs into the (now removed) binaries directory and stays on failure
+
+
+def test_a_binary_without_the_fmi_functions(capsys, pendulum_fmu, tmp_path):
+    c = tmp_path / "empty.c"
+    c.write_text("int pyco_nothing_here = 1;\n")
+    so = tmp_path / "empty.so"
+    subprocess.run(["gcc", "-shared", "-fPIC", "-o", str(so), str(c)], check=True)
+    fmu = rebuilt_fmu(pendulum_fmu, tmp_path / "Pendulum.fmu", {"binaries/linux64/Pendulum.so": so.read_bytes()})
+    code, _, err = run(capsys, "simulate", fmu, "--output-file", tmp_path / "o.csv")
+    assert code == 2
+    one_line(err, "cannot be loaded", "undefined symbol")
+
+
+# -- archives --------------------------------------------------------------------------------------------
+
+
+def test_an_entry_outside_the_archive_is_refused(capsys, pendulum_fmu, tmp_path, private_tmp):
+    fmu = rebuilt_fmu(pendulum_fmu, tmp_path / "Pendulum.fmu", extra={"binaries/../../evil.txt": b"x"})
+    code, _, err = run(capsys, "info", fmu)
+    assert code == 2
+    one_line(err, "points outside the archive")
+    assert not (tmp_path / "evil.txt").exists() and not list(private_tmp.iterdir())
+
+
+def test_an_fmu_declaring_more_than_the_limit_is_refused(capsys, pendulum_fmu, monkeypatch, private_tmp):
+    monkeypatch.setenv("PYCO_MAX_EXTRACT_BYTES", "100000")  # Pendulum.fmu extracts to 119718 bytes
+    code, _, err = run(capsys, "info", pendulum_fmu)
+    assert code == 2
+    one_line(err, "over the limit", "PYCO_MAX_EXTRACT_BYTES")
+    assert not list(private_tmp.iterdir())
+
+
+def test_the_default_limit_is_one_gibibyte():
+    info = zipfile.ZipInfo("resources/big.bin")
+    info.file_size = 2 * 2**30  # what a 2 MB archive of zeros declares
+    with pytest.raises(FMUFormatError, match="2048.0 MiB, over the limit of 1024 MiB"):
+        check_archive(Path("x.fmu"), [info])
+    info.file_size = 2**30
+    check_archive(Path("x.fmu"), [info])
+
+
+def test_simulate_removes_its_extracted_directory(capsys, pendulum_fmu, tmp_path, private_tmp):
+    assert run(capsys, "simulate", pendulum_fmu, "--stop-time", 0.1, "--output-file", tmp_path / "o.csv")[0] == 0
+    code, _, err = run(capsys, "simulate", pendulum_fmu, "--set", "nope=1", "--output-file", tmp_path / "o.csv")
+    assert code == 2
+    assert not list(private_tmp.iterdir())  # neither after a run nor after a refused one
+
+
+# -- output paths ----------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("target, needle", [("fmu", "is an input of the run"), ("toml", "is an input of the run"),
+                                            ("dir", "is a directory"), ("under-a-file", "cannot create its directory")])
+def test_outputs_that_must_not_be_written(capsys, pendulum_fmu, tmp_path, target, needle):
+    fmu = tmp_path / "Pendulum.fmu"
+    fmu.write_bytes(pendulum_fmu.read_bytes())
+    (tmp_path / "Pendulum.toml").write_bytes(pendulum_fmu.with_suffix(".toml").read_bytes())
+    (tmp_path / "a-file").write_text("")
+    out = {"fmu": fmu, "toml": tmp_path / "Pendulum.toml", "dir": tmp_path,
+           "under-a-file": tmp_path / "a-file" / "o.csv"}[target]
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir() if p.is_file()}
+    code, _, err = run(capsys, "simulate", fmu, "--output-file", out)
+    assert code == 2
+    one_line(err, needle)
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir() if p.is_file()} == before
+
+
+def test_plot_and_output_file_must_differ(capsys, pendulum_fmu, tmp_path):
+    code, _, err = run(capsys, "simulate", pendulum_fmu, "--output-file", tmp_path / "o.png", "--plot", tmp_path / "o.png")
+    assert code == 2
+    one_line(err, "--plot and --output-file are the same file")
+    assert not (tmp_path / "o.png").exists()
+
+
+def _limit_file_size():
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+    resource.setrlimit(resource.RLIMIT_FSIZE, (300_000, 300_000))  # the FMU extracts; the CSV does not fit
+
+
+def test_a_full_disk_fails_the_run_in_one_line_and_keeps_the_old_file(pendulum_fmu, tmp_path):
+    out = tmp_path / "o.csv"
+    out.write_text("old results\n")
+    proc = subprocess.run([sys.executable, "-m", "pyco", "simulate", str(pendulum_fmu), "--output-file", str(out)],
+                          capture_output=True, text=True, preexec_fn=_limit_file_size)
+    assert proc.returncode == 1
+    one_line(proc.stderr, f"cannot write {out}", "File too large")
+    assert out.read_text() == "old results\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["o.csv"]  # no temporary left
+
+
+def test_a_closed_pipe_is_not_a_traceback(pendulum_fmu):
+    proc = subprocess.Popen([sys.executable, "-m", "pyco", "info", str(pendulum_fmu)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    proc.stdout.close()  # `pyco info X.fmu | head -0`
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=60) == 1
+    assert err == ""
+
+
+# -- pyco evaluate -----------------------------------------------------------------------------------------
+
+
+def test_evaluate_a_plant_without_the_dfjm_signals(capsys, pendulum_fmu):
+    code, _, err = run(capsys, "evaluate", "--plant", pendulum_fmu, "--controller", "none", "--stop-time", 0.1)
+    assert code == 2
+    one_line(err, "has no output 'theta', 'alpha'")
+
+
+def test_evaluate_with_coefficients_that_overflow(capsys):
+    code, _, err = run(capsys, "evaluate", "--controller", "arsmc-fbl", *design(lam=1e200), "--stop-time", 0.1)
+    assert code == 2
+    one_line(err, "OverflowError")
+
+
+def _strict(text: str) -> dict:
+    def refuse(name):
+        raise ValueError(f"not JSON: {name}")
+
+    return json.loads(text, parse_constant=refuse)
+
+
+def test_evaluate_a_controller_that_raises_is_a_failed_run(capsys):
+    code, out, err = run(capsys, "evaluate", "--controller", "arsmc-fbl", *design(), "--set", "K_s=0",
+                         "--stop-time", 0.1, "--json")
+    assert code == 1 and "Traceback" not in err
+    m = _strict(out)
+    assert m["status"] == "error" and "ZeroDivisionError" in m["message"]
+    assert m["settling_time_theta"] is None
+
+
+def test_evaluate_json_of_a_diverged_run_is_strict(capsys):
+    code, out, _ = run(capsys, "evaluate", "--controller", "fbl", "--set", "k1=-1000", "--set", "k2=1", "--set", "k3=1",
+                       "--set", "k4=1", "--stop-time", 2, "--json")
+    assert code == 1
+    m = _strict(out)
+    assert m["status"] == "diverged" and m["overshoot_theta"] is None
