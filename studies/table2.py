@@ -38,6 +38,7 @@ sys.path.insert(0, str(ROOT))
 
 from pyco.dfjm import DESIGN_VARIABLES  # noqa: E402
 from pyco.optim import ControllerProblem, run_checkpointed  # noqa: E402
+from pyco.outputs import OutputPathError  # noqa: E402
 from pyco.optim.checkpoint import CheckpointError, DirectoryLocked, identity, plant_identity  # noqa: E402
 from pyco.optim.session import interrupt_on_sigterm, positive, resume_command, study_directory  # noqa: E402
 from pyco.result import plot_results  # noqa: E402
@@ -203,9 +204,12 @@ def main(argv=None) -> int:
         print(f"\ninterrupted at generation {progress.done} of {progress.total} ({progress.controller}); "
               f"resume with: {resume_command('studies/table2.py', argv)}", file=sys.stderr)
         return 130
-    except (CheckpointError, DirectoryLocked, OSError) as exc:
+    except (CheckpointError, DirectoryLocked, OutputPathError) as exc:  # bad input: nothing ran
         print(f"table2: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # a full disk, say: the study failed
+        print(f"table2: error: {exc}", file=sys.stderr)
+        return 1
 
 
 def run_study(args, budget: Budget, out: Path, progress: Progress) -> int:

@@ -41,6 +41,7 @@ from pyco.dfjm.estimate import ANFISPSO, ANNF, WeightingFunction, rmse  # noqa: 
 from pyco.dfjm.samples import optimise_samples  # noqa: E402
 from pyco.runners import make_runner  # noqa: E402
 from pyco.dfjm.scenario import Scenario  # noqa: E402
+from pyco.outputs import OutputPathError  # noqa: E402
 from pyco.optim.checkpoint import CheckpointError, DirectoryLocked  # noqa: E402
 from pyco.optim.session import interrupt_on_sigterm, positive, resume_command, study_directory  # noqa: E402
 from table2 import BOUNDS, StopStudy  # noqa: E402
@@ -148,9 +149,12 @@ def main(argv=None) -> int:
         print(f"\ninterrupted at iteration {progress['step']} of {progress['total']}; resume with: "
               f"{resume_command('studies/table4.py', argv)}", file=sys.stderr)
         return 130
-    except (CheckpointError, DirectoryLocked, OSError) as exc:
+    except (CheckpointError, DirectoryLocked, OutputPathError) as exc:  # bad input: nothing ran
         print(f"table4: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # a full disk, say: the study failed
+        print(f"table4: error: {exc}", file=sys.stderr)
+        return 1
 
 
 def run_study(args, progress: dict) -> int:

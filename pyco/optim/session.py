@@ -16,6 +16,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterator, Sequence
 
+from ..outputs import OutputPathError
 from .checkpoint import DirectoryLock
 
 __all__ = ["study_directory", "positive", "resume_command", "interrupt_on_sigterm"]
@@ -42,20 +43,23 @@ def positive(text: str) -> int:
 
 
 def writable_directory(path: Path) -> None:
-    """Refuse (``OSError``, one line) an output directory that is a file or cannot be written."""
+    """Refuse (:class:`~pyco.outputs.OutputPathError`, one line) an output directory that is a file or cannot be written."""
     if path.exists() and not path.is_dir():
-        raise NotADirectoryError(f"output directory {path} is a file")
+        raise OutputPathError(f"output directory {path} is a file")
     try:
         path.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise OSError(f"cannot create output directory {path}: {exc.strerror}") from None
+        raise OutputPathError(f"cannot create output directory {path}: {exc.strerror}") from None
     if not os.access(path, os.W_OK | os.X_OK):
-        raise PermissionError(f"output directory {path} is not writable")
+        raise OutputPathError(f"output directory {path} is not writable")
 
 
 @contextmanager
 def study_directory(out: Path, what: str, resume: bool, checkpoints: str) -> Iterator[Path]:
     """Hold ``out`` for one study: checked, locked, stale checkpoints removed unless ``resume``.
+
+    Raises :class:`~pyco.outputs.OutputPathError` for a directory that cannot be written and
+    :class:`~pyco.optim.checkpoint.DirectoryLocked` when another study holds it.
 
     Parameters
     ----------
