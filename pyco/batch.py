@@ -190,7 +190,7 @@ class BatchMaster:
                 if stepper.failures:
                     failed = alive & (stepper.status > 1)
                     stop(failed, Status.FMU_ERROR, t, lambda i: f"at t = {t:.6g}: {stepper.error(i)}", r)
-                if limit is not None:
+                if limit is not None and (k & 7) == 0:  # every 8 lockstep steps: a few us, late by at most 7 steps
                     last_clock = _charge(charged, alive, last_clock)
                     over = alive & (charged > limit)
                     if over.any():

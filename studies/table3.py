@@ -37,7 +37,7 @@ from pyco.blocks import EstimatorBlock, Schedule, SineBurst  # noqa: E402
 from pyco.dfjm import DESIGN_VARIABLES, ARSMCController  # noqa: E402
 from pyco.dfjm.metrics import metrics  # noqa: E402
 from pyco.result import plot_results  # noqa: E402
-from pyco.runners import RunSpec, run_many  # noqa: E402
+from pyco.runners import ProcessRunner, RunSpec, run_many  # noqa: E402
 from pyco.dfjm.scenario import Scenario  # noqa: E402
 from table2 import PAPER  # noqa: E402
 
@@ -99,7 +99,8 @@ def main(argv=None) -> int:
         for label, blocks in rows.items():
             extra = [Schedule(SCHEDULE)] + ([SineBurst("d")] if disturbed else [])
             specs.append(RunSpec(scenario.plant, [*blocks, *extra], scenario.settings(), tag=(label, disturbed)))
-    results = {r.tag: r for r in run_many(specs, progress=True)}
+    with ProcessRunner(workers=2) as runner:  # worker processes: a crashing or hanging run fails alone
+        results = {r.tag: r for r in run_many(specs, runner, progress=True)}
 
     table = []
     for label in rows:
