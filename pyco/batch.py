@@ -2,7 +2,8 @@
 
 Same semantics as :class:`pyco.master.Master`, run by run: each instance has its own blocks (one
 NSGA-II individual each), parameters and initial state, and its own status, so one diverging
-instance stops only itself. What changes is the cost: the N scalar blocks at each position are
+instance stops only itself (and a wall-clock limit is per instance: each is charged its share of
+the batch's time). What changes is the cost: the N scalar blocks at each position are
 stacked into one block computing on arrays of shape ``(N,)`` (:mod:`pyco.blocks.stack`), and the FMI
 calls for all instances are made by one compiled call per step (:class:`pyco.fmi.BatchStepper`).
 

@@ -10,8 +10,9 @@ Per communication point ``t_k`` (see :mod:`pyco.blocks.base` for the blocks' sid
 
 The run stops early, with a status instead of an exception, when a signal becomes non-finite or a
 plant output leaves ``bound`` (``diverged``), an FMI call fails (``fmu_error``, with the FMU's
-log) or the wall-clock limit passes (``timeout``).  Configuration mistakes (unknown names, a bad
-step, an algebraic loop) raise before anything runs.
+log), a block raises (``error``, naming the exception) or the wall-clock limit passes
+(``timeout``, checked after every step).  Configuration mistakes (unknown names, a bad step, an
+algebraic loop, a block breaking its declaration) raise before anything runs.
 
 The FMU is extracted and instantiated once per :class:`Plant`; each run resets it, so many masters
 (one per controller design) can share one plant.
