@@ -139,6 +139,8 @@ def optimise(controller: str, budget: Budget, runner, out: Path, seed: int, resu
         if stop_after is not None and done >= stop_after and done < budget.gens:
             raise StopStudy
 
+    if resume and not (out / f"checkpoint_{controller}.pkl").exists():
+        print(f"{controller}: no checkpoint to resume in {out}: starting afresh")
     try:
         alg = run_checkpointed(NSGA2(pop_size=budget.pop), problem, budget.gens, out / f"checkpoint_{controller}.pkl",
                                seed=seed, resume=resume, on_generation=report, ident=ident, on_resume=resumed)

@@ -181,6 +181,8 @@ def run_study(args, progress: dict) -> int:
         if args.stop_after is not None and args.stop_after <= step < total:
             raise StopStudy
 
+    if args.resume and not (out / "checkpoint_samples.pkl").exists():
+        print(f"no checkpoint to resume in {out}: starting afresh")
     runner = make_runner(args.workers, args.scheduler, isolate=True)
     try:
         searches = optimise_samples(points, Scenario(controller="arsmc-fbl"), DESIGN_VARIABLES, lo, hi, runner,
