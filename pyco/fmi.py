@@ -124,7 +124,11 @@ def check_archive(path: Path, entries: Sequence[zipfile.ZipInfo], limit: int | N
     entry declares (it fails the entry's checksum instead), so the limit holds for what lands on disk.
     """
     if limit is None:
-        limit = int(os.environ.get("PYCO_MAX_EXTRACT_BYTES") or MAX_EXTRACT_BYTES)
+        text = os.environ.get("PYCO_MAX_EXTRACT_BYTES") or str(MAX_EXTRACT_BYTES)
+        try:
+            limit = int(float(text))
+        except ValueError:
+            raise ValueError(f"PYCO_MAX_EXTRACT_BYTES must be a number of bytes, got {text!r}") from None
     for e in entries:
         parts = e.filename.replace("\\", "/").split("/")
         if e.filename.startswith(("/", "\\")) or ".." in parts or ":" in parts[0]:
@@ -455,7 +459,8 @@ def _build_helper(cc: list[str], src: Path, lib: Path) -> str | None:
         return f"{shlex.join(cc)} could not be run: {exc}"
     if proc.returncode != 0:
         tmp.unlink(missing_ok=True)
-        return f"{shlex.join(cc)} failed: {(proc.stderr or proc.stdout).strip().splitlines()[-1:] or ['no output']}"
+        last = (proc.stderr or proc.stdout).strip().splitlines()[-1:] or ["no output"]
+        return f"{shlex.join(cc)} failed: {last[0]}"
     digest = lib.with_suffix(".sha256")
     digest.write_text(_sha256(tmp) + "\n")
     os.replace(tmp, lib)
