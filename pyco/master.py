@@ -215,17 +215,18 @@ def error_message(t: float, exc: BaseException) -> str:
     return f"at t = {t:.6g}: {type(exc).__name__}: {exc}"
 
 
-def record_buffer(rows: int, columns: int, runs: int = 1) -> np.ndarray:
-    """The array recording a run, or :class:`SettingsError` naming its size when it cannot be had."""
-    shape = (rows, columns) if runs == 1 else (rows, columns, runs)
+def record_buffer(rows: int, columns: int, runs: int | None = None) -> np.ndarray:
+    """The array recording a run (``runs``: a batch's, one more axis), or :class:`SettingsError`
+    naming its size when it cannot be had."""
+    shape = (rows, columns) if runs is None else (rows, columns, runs)
     try:
         return np.empty(shape)
     except (MemoryError, ValueError) as exc:
         raise SettingsError(
             f"recording {rows} communication points of {columns} signals"
-            + (f" for {runs} runs" if runs > 1 else "")
-            + f" needs {rows * columns * runs * 8 / 1e9:.3g} GB ({type(exc).__name__}): use fewer steps, a larger step "
-            "or decimation"
+            + (f" for {runs} runs" if runs is not None else "")
+            + f" needs {rows * columns * (runs or 1) * 8 / 1e9:.3g} GB ({type(exc).__name__}): use fewer steps, a "
+            "larger step or decimation"
         ) from None
 
 

@@ -112,3 +112,11 @@ def test_sigterm_to_the_parent_takes_its_workers_down(dfjm_fmu, tmp_path):
 
 def test_sigint_to_the_parent_takes_its_workers_down(dfjm_fmu, tmp_path):
     _parent_dies(dfjm_fmu, tmp_path, signal.SIGINT)
+
+
+def test_a_batch_of_one_records_like_a_scalar_run(dfjm_fmu):
+    settings = RunSettings(stop_time=0.05)
+    with Plant(dfjm_fmu) as plant:
+        (batched,) = BatchMaster(plant, [[Constant("u", 0.1)]]).run([settings])
+        scalar = Master(plant, [Constant("u", 0.1)]).run(settings)
+    assert batched.data.equals(scalar.data) and len(batched.data) == 51
