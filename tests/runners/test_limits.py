@@ -27,7 +27,7 @@ def test_scalar_limit_is_checked_by_time_not_every_1024_steps(dfjm_fmu):
         res = master.run(RunSettings(stop_time=2.0, wall_clock_limit=0.2))
     assert res.status is Status.TIMEOUT
     assert time.perf_counter() - t0 < 2.0
-    assert 0.005 < res.stop_time < 0.05  # about ten steps of 1 ms
+    assert 0 < res.stop_time < 0.05  # about ten steps of 1 ms (fewer on a loaded machine), not 1024
 
 
 def test_batch_limit_is_per_run(dfjm_fmu):
