@@ -3,7 +3,10 @@
 Workers are managed here rather than by ``concurrent.futures``: a worker that dies (an FMU that
 segfaults) breaks a ``ProcessPoolExecutor`` and every run in flight with it, whereas here only the
 run it was executing fails (``fmu_error``, naming the signal) and a fresh worker takes its place.
-FMU objects never cross process boundaries: specifications go in, results come out.
+The same goes for a worker that outlives its runs' wall-clock limits (stuck in native code): it
+is killed and its run reported ``timeout``. Workers ignore Ctrl-C (the parent stops them) and exit
+on their own when the parent is gone. FMU objects never cross process boundaries: specifications
+go in, results come out.
 """
 
 from __future__ import annotations
