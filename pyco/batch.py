@@ -2,7 +2,8 @@
 
 Same semantics as :class:`pyco.master.Master`, run by run: each instance has its own blocks (one
 NSGA-II individual each), parameters and initial state, and its own status, so one diverging
-instance stops only itself. What changes is the cost: the N scalar blocks at each position are
+instance stops only itself (and a wall-clock limit is per instance: each is charged its share of
+the batch's time). What changes is the cost: the N scalar blocks at each position are
 stacked into one block computing on arrays of shape ``(N,)`` (:mod:`pyco.blocks.stack`), and the FMI
 calls for all instances are made by one compiled call per step (:class:`pyco.fmi.BatchStepper`).
 
@@ -248,7 +249,7 @@ class BatchMaster:
                         # ended between grid points: stopped at this row (the scalar master adds one at its time)
                         stop(ended & ~on_grid, Status.TERMINATED, t, lambda i: str(stepper.error(i)), r)
                     stop(failed & ~ended, Status.FMU_ERROR, t, lambda i: f"at t = {t:.6g}: {stepper.error(i)}", r)
-                if limit is not None:
+                if limit is not None and (k & 7) == 0:  # every 8 lockstep steps: a few us, late by at most 7 steps
                     last_clock = _charge(charged, alive, last_clock)
                     over = alive & (charged > limit)
                     if over.any():

@@ -20,8 +20,9 @@ min/max unless ``RunSettings.allow_out_of_range``.
 The run stops early, with a status instead of an exception, when a signal becomes non-finite or a
 plant output leaves ``bound`` (``diverged``), an FMI call fails (``fmu_error``, with the FMU's
 log), the FMU itself ends the simulation (``terminated``: its data is kept, the reason is in the
-message) or the wall-clock limit passes (``timeout``).  Configuration mistakes (unknown names, a bad
-step, an algebraic loop) raise before anything runs.
+message), a block raises (``error``, naming the exception) or the wall-clock limit passes
+(``timeout``, checked after every step).  Configuration mistakes (unknown names, a bad step, an
+algebraic loop, a block breaking its declaration) raise before anything runs.
 
 The FMU is extracted and instantiated once per :class:`Plant`; each run resets it, so many masters
 (one per controller design) can share one plant.
@@ -295,20 +296,18 @@ def error_message(t: float, exc: BaseException) -> str:
     return f"at t = {t:.6g}: {type(exc).__name__}: {exc}"
 
 
-def record_buffer(rows: int, columns: int, runs: int = 1, dtype=float) -> np.ndarray:
-    """The array recording a run, or :class:`SettingsError` naming its size when it cannot be had.
-
-    ``dtype`` is ``object`` when a recorded signal is text (String variables).
-    """
-    shape = (rows, columns) if runs == 1 else (rows, columns, runs)
+def record_buffer(rows: int, columns: int, runs: int | None = None, dtype=float) -> np.ndarray:
+    """The array recording a run (``runs``: a batch's, one more axis), or :class:`SettingsError`
+    naming its size when it cannot be had; ``dtype`` is ``object`` when a recorded signal is text."""
+    shape = (rows, columns) if runs is None else (rows, columns, runs)
     try:
         return np.empty(shape, dtype=dtype)
     except (MemoryError, ValueError) as exc:
         raise SettingsError(
             f"recording {rows} communication points of {columns} signals"
-            + (f" for {runs} runs" if runs > 1 else "")
-            + f" needs {rows * columns * runs * 8 / 1e9:.3g} GB ({type(exc).__name__}): use fewer steps, a larger step "
-            "or decimation"
+            + (f" for {runs} runs" if runs is not None else "")
+            + f" needs {rows * columns * (runs or 1) * 8 / 1e9:.3g} GB ({type(exc).__name__}): use fewer steps, a "
+            "larger step or decimation"
         ) from None
 
 

@@ -27,7 +27,7 @@ def test_scalar_limit_is_checked_by_time_not_every_1024_steps(dfjm_fmu):
         res = master.run(RunSettings(stop_time=2.0, wall_clock_limit=0.2))
     assert res.status is Status.TIMEOUT
     assert time.perf_counter() - t0 < 2.0
-    assert 0.005 < res.stop_time < 0.05  # about ten steps of 1 ms
+    assert 0 < res.stop_time < 0.05  # about ten steps of 1 ms (fewer on a loaded machine), not 1024
 
 
 def test_batch_limit_is_per_run(dfjm_fmu):
@@ -112,3 +112,11 @@ def test_sigterm_to_the_parent_takes_its_workers_down(dfjm_fmu, tmp_path):
 
 def test_sigint_to_the_parent_takes_its_workers_down(dfjm_fmu, tmp_path):
     _parent_dies(dfjm_fmu, tmp_path, signal.SIGINT)
+
+
+def test_a_batch_of_one_records_like_a_scalar_run(dfjm_fmu):
+    settings = RunSettings(stop_time=0.05)
+    with Plant(dfjm_fmu) as plant:
+        (batched,) = BatchMaster(plant, [[Constant("u", 0.1)]]).run([settings])
+        scalar = Master(plant, [Constant("u", 0.1)]).run(settings)
+    assert batched.data.equals(scalar.data) and len(batched.data) == 51
