@@ -21,7 +21,7 @@ import pandas as pd
 from .blocks.base import Block
 from .blocks.stack import stack_blocks
 from .fmi import BatchStepper, FMUError
-from .master import (RunSettings, _getter, _plain, begin_instance, diverged_message, record_slots, typed_frame,
+from .master import (RunSettings, _getter, _plain, _ranged, begin_instance, diverged_message, record_slots, typed_frame,
                      typed_input_error, wire)
 from .variables import VariableValueError
 from .plant import Plant
@@ -60,9 +60,10 @@ class BatchMaster:
             raise ValueError(f"{len(settings)} settings for a batch of {self.n}")
         s0 = settings[0]
         for s in settings[1:]:
-            if (s.stop_time, s.step, s.start_time, s.record, s.decimation, s.bound, s.wall_clock_limit, s.tolerance) != (
+            if (s.stop_time, s.step, s.start_time, s.record, s.decimation, s.bound, s.wall_clock_limit, s.tolerance,
+                    s.allow_out_of_range) != (
                     s0.stop_time, s0.step, s0.start_time, s0.record, s0.decimation, s0.bound, s0.wall_clock_limit,
-                    s0.tolerance):
+                    s0.tolerance, s0.allow_out_of_range):
                 raise ValueError("runs of a batch must share horizon, step, recording, bound and limits")
         tags = list(tags) if tags is not None else [None] * self.n
         n_steps = s0.n_steps()
@@ -150,6 +151,7 @@ class BatchMaster:
         refresh_params(alive)
         float_out = w.float_outputs
         all_float = len(float_out) == n_out
+        ranged = [] if s0.allow_out_of_range else w.ranged_inputs
         ending = np.zeros(N, bool)  # the FMU ended the run at the next grid point: record it, then stop
         n_rec = n_steps // dec + (1 if n_steps % dec else 0) + 1
         text = any(w.kinds[i] in ("str", "bytes") for i in rec_slots)
@@ -207,10 +209,10 @@ class BatchMaster:
                     changed = alive & (v != last_param[p])
                     if changed.any():
                         for i in np.nonzero(changed)[0]:
-                            if var.kind == "float":
+                            if var.kind == "float" and not _ranged(var):
                                 insts[i].set_real([var.value_reference], [float(v[i])])
                             else:
-                                insts[i].set_values([var], [var.coerce(_plain(v[i]), check_range=False)])
+                                insts[i].set_values([var], [var.coerce(_plain(v[i]), check_range=not s0.allow_out_of_range)])
                         last_param[p] = np.where(changed, v, last_param[p])
                         refresh_params(changed)
                 for c, slot in enumerate(in_slots):
@@ -225,6 +227,9 @@ class BatchMaster:
                     stop(bad, Status.DIVERGED, t, lambda i: f"non-finite plant input at t = {t:.6g}", r)
                 stepper.active[:] = alive
                 try:
+                    for c, var in ranged:  # declared min/max of the inputs: refused, as for start values
+                        for i in np.nonzero(alive)[0]:
+                            var.coerce(_plain(stepper.u[i, c]))
                     Y = stepper.step(t, h)
                 except VariableValueError as exc:
                     raise typed_input_error(self.blocks, w, exc, t) from None

@@ -22,11 +22,22 @@ from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Sequence
 
-__all__ = ["main", "pairs"]
+__all__ = ["main", "pairs", "text_pairs"]
 
 
-def pairs(items: Sequence[str], flag: str) -> dict[str, str]:
-    """``NAME=VALUE`` arguments as a dict of strings (each value is parsed by its variable's type later)."""
+def pairs(items: Sequence[str], flag: str) -> dict[str, float]:
+    """``NAME=VALUE`` arguments with numeric values (what the case commands such as ``evaluate`` take)."""
+    out = {}
+    for name, value in text_pairs(items, flag).items():
+        try:
+            out[name] = float(value)
+        except ValueError:
+            raise ValueError(f"{flag} {name}={value}: {value!r} is not a number") from None
+    return out
+
+
+def text_pairs(items: Sequence[str], flag: str) -> dict[str, str]:
+    """``NAME=VALUE`` arguments as strings (each value is parsed by its variable's type later)."""
     out = {}
     for item in items:
         name, sep, value = item.partition("=")
@@ -82,7 +93,7 @@ def _open_loop(args):
 
     check = not args.allow_out_of_range
     plant = Plant(args.fmu, compile_sources=args.compile, fmu_names=True, interface=args.interface)
-    texts = pairs(args.input, "--input")
+    texts = text_pairs(args.input, "--input")
     missing = [n for n in texts if n not in plant.roles.inputs]
     if missing:
         plant.close()
@@ -91,7 +102,7 @@ def _open_loop(args):
             f"Its inputs: {', '.join(plant.roles.inputs) or 'none'}"
         )
     inputs = {n: plant.variable(n).parse(v, check_range=check) for n, v in texts.items()}
-    parameters = {n: plant.variable(n).parse(v, check_range=check) for n, v in pairs(args.set, "--set").items()}
+    parameters = {n: plant.variable(n).parse(v, check_range=check) for n, v in text_pairs(args.set, "--set").items()}
     ex = plant.fmu.experiment()
     start = ex.start or 0.0
     stop = args.stop_time if args.stop_time is not None else (ex.stop if ex.stop is not None else start + 1.0)

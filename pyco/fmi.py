@@ -326,6 +326,7 @@ class Instance:
             raise FMUError("fmi2Instantiate", 3, self.log) from exc
         self._component = self._slave.component
         self._lib = self._slave.dll
+        self._do_step = None  # fmi2DoStep without fmpy's wrapper (which raises on Discard, losing the status)
 
     def _on_log(self, env, instance, status, category, message):
         text = message.decode(errors="replace") if isinstance(message, bytes) else str(message)
@@ -374,9 +375,10 @@ class Instance:
 
     def do_step(self, t: float, h: float) -> None:
         """One communication step; raises :class:`FMUTerminated` when the FMU ends the simulation."""
-        fn = self._lib["fmi2DoStep"]
-        fn.restype = ctypes.c_int
-        status = fn(ctypes.c_void_p(self._component), ctypes.c_double(t), ctypes.c_double(h), ctypes.c_int(1))
+        if self._do_step is None:
+            self._do_step = self._lib["fmi2DoStep"]
+            self._do_step.restype = ctypes.c_int
+        status = self._do_step(ctypes.c_void_p(self._component), ctypes.c_double(t), ctypes.c_double(h), ctypes.c_int(1))
         if status > 1:
             _raise_step(self, status, t)
 

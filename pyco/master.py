@@ -147,6 +147,11 @@ class _Wiring:
     kinds: list[str]  # value kind of every signal slot (block outputs: "float" unless they feed a typed input)
 
     @property
+    def ranged_inputs(self) -> list[tuple[int, Variable]]:
+        """(position among the plant inputs, variable) of the inputs with a declared range or items."""
+        return [(i, v) for i, (_, v) in enumerate(self.plant_inputs) if _ranged(v)]
+
+    @property
     def output_vrs(self) -> list[int]:
         return [v.value_reference for v in self.outputs]
 
@@ -154,6 +159,10 @@ class _Wiring:
     def float_outputs(self) -> list[int]:
         """Indices of the plant outputs that are floats (the ones the bound applies to)."""
         return [i for i, v in enumerate(self.outputs) if v.kind == "float"]
+
+
+def _ranged(v: Variable) -> bool:
+    return v.min is not None or v.max is not None or bool(v.items)
 
 
 def wire(plant: Plant, blocks: Sequence[Block], recorded: Sequence[str] = ()) -> _Wiring:
@@ -493,6 +502,7 @@ class Master:
         status, message, t = Status.OK, "", t0
         first = True
         ended: FMUTerminated | None = None  # the FMU ended the run: one last row at its time
+        ranged = [] if settings.allow_out_of_range else w.ranged_inputs
 
         try:
             y = stepper.read()
@@ -540,10 +550,10 @@ class Master:
                     for i, (slot_, var) in enumerate(w.param_writes):
                         v = sig[slot_]
                         if v != last_param[i]:
-                            if var.kind == "float":
+                            if var.kind == "float" and not _ranged(var):
                                 inst.set_real([var.value_reference], [v])
                             else:
-                                inst.set_values([var], [var.coerce(_plain(v), check_range=False)])
+                                inst.set_values([var], [var.coerce(_plain(v), check_range=not settings.allow_out_of_range)])
                             last_param[i] = v
                             changed = True
                     if changed:
@@ -557,6 +567,8 @@ class Master:
                     status = Status.DIVERGED
                     message = self._nonfinite_input_message(t, sig)
                     break
+                for i, var in ranged:  # declared min/max of the inputs: refused, as for start values
+                    var.coerce(_plain(u_plant[i]))
                 try:
                     y = stepper.step(t, h, u_plant)
                 except FMUTerminated as exc:

@@ -11,9 +11,10 @@ so both give the same trajectories):
   FMU's ``nextEventTime``) and **step events** (``completedIntegratorStep``), and handle each in
   event mode: ``newDiscreteStates`` / ``updateDiscreteStates`` until no new discrete states are
   needed (a bouncing ball's velocity is re-initialised there), then restart the solver;
-* an input written between steps is an event at that communication point (piecewise-constant
-  inputs: discrete ones may switch the model, continuous ones make a corner the solver must not
-  smooth over).
+* a value written between steps (an input, a tunable parameter from a schedule) is an event at
+  that communication point: it is applied in event mode, the only mode where FMI allows tunable
+  parameters and discrete inputs to change, and the solver restarts (piecewise-constant inputs
+  make a corner it must not smooth over).
 
 ``terminateSimulation`` from the FMU raises :class:`pyco.fmi.FMUTerminated` at the time reached.
 
@@ -90,7 +91,7 @@ class MEInstance:
         self._solver = None
         self.time = 0.0
         self._next_event: float | None = None
-        self._inputs_changed = False
+        self._pending: list = []  # writes made in continuous-time mode, applied in event mode at the next step
 
     # -- logging and calls -----------------------------------------------------------------------
 
@@ -138,7 +139,7 @@ class MEInstance:
         self._event_iteration(self.time, entering=False)
         self._call(self._fn("EnterContinuousTimeMode"), self._model.enterContinuousTimeMode)
         self._make_solver()
-        self._inputs_changed = False
+        self._pending = []
 
     def _make_solver(self) -> None:
         from fmpy.sundials import CVodeSolver
@@ -169,16 +170,19 @@ class MEInstance:
     def reset(self) -> None:
         self.log.clear()
         self._solver = None
+        self._pending = []
         self._call(self._fn("Reset"), self._model.reset)
 
     # -- values ----------------------------------------------------------------------------------
 
     def set_real(self, vrs: Sequence[int], values: Sequence[float]) -> None:
+        if self._solver is not None:  # continuous-time mode: applied in event mode at the next step
+            self._pending.append((self.set_real, list(vrs), [float(v) for v in values]))
+            return
         if self._v3:
             self._call("fmi3SetFloat64", self._model.setFloat64, list(vrs), [float(v) for v in values])
         else:
             self._call("fmi2SetReal", self._model.setReal, list(vrs), [float(v) for v in values])
-        self._inputs_changed = self._solver is not None
 
     def get_real(self, vrs: Sequence[int]) -> list[float]:
         if self._v3:
@@ -186,13 +190,15 @@ class MEInstance:
         return self._call("fmi2GetReal", self._model.getReal, list(vrs))
 
     def set_values(self, variables: Sequence[Variable], values: Sequence) -> None:
+        if self._solver is not None:  # continuous-time mode: applied in event mode at the next step
+            self._pending.append((self.set_values, list(variables), list(values)))
+            return
         if self._v3:
             from .fmi3 import fmi3_set_values
 
             fmi3_set_values(self, self._model, variables, values)
         else:
             fmi2_set_values(self, self._model, variables, values)
-        self._inputs_changed = self._solver is not None
 
     def get_values(self, variables: Sequence[Variable]) -> list:
         if self._v3:
@@ -209,12 +215,20 @@ class MEInstance:
             raise FMUError(self._fn("DoStep (Model Exchange)"), 3, ["the instance is not initialized"])
         target = t + h
         time = self.time
-        if self._inputs_changed:
-            # new inputs at this communication point: an input event, as fmpy handles one
-            self._event_iteration(time)
+        if self._pending:
+            # values written at this communication point: an input event, as fmpy handles one (and
+            # the only mode where tunable parameters and discrete inputs may change)
+            self._call(self._fn("EnterEventMode"), self._model.enterEventMode)
+            pending, self._pending = self._pending, []
+            solver, self._solver = self._solver, None  # so the writes go to the FMU now
+            try:
+                for write, refs, values in pending:
+                    write(refs, values)
+            finally:
+                self._solver = solver
+            self._event_iteration(time, entering=False)
             self._call(self._fn("EnterContinuousTimeMode"), self._model.enterContinuousTimeMode)
             self._solver.reset(time)
-            self._inputs_changed = False
         m = self._model
         while time < target and not _close(time, target):
             t_next = target
@@ -274,10 +288,10 @@ class MEInstance:
         return dx
 
     def state_names(self) -> list[str]:
-        """Names of the continuous states, in the FMU's order."""
+        """Names of the continuous states, in the FMU's order (each derivative's ``derivative`` state)."""
         md = self.fmu.model_description
-        return [d.variable.name for d in md.derivatives] if not self._v3 else \
-            [d.variable.derivative.name if d.variable.derivative else d.variable.name for d in md.derivatives]
+        return [d.variable.derivative.name if d.variable.derivative is not None else d.variable.name
+                for d in md.derivatives]
 
     def get_state(self):
         return (self._call(self._fn("GetFMUstate"), self._model.getFMUstate if not self._v3 else self._model.getFMUState),

@@ -258,3 +258,66 @@ def test_batch_equals_scalar_on_typed_and_terminating_plants(reference_fmus):
         for r in b:
             assert r.status is Status.TERMINATED and r.stop_time == pytest.approx(s.stop_time)
             pd.testing.assert_frame_equal(r.data, s.data)
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_me_instance_gives_states_and_derivatives_for_linearization(reference_fmus, version):
+    # VanDerPol: der(x0) = x1, der(x1) = mu (1 - x0^2) x1 - x0 with mu = 1, typed by hand
+    fmu = FMU(reference_fmus("VanDerPol", version), interface="me")
+    inst = fmu.instantiate()
+    inst.setup_experiment(0.0, None, 1.0)
+    inst.enter_initialization_mode()
+    inst.exit_initialization_mode()
+    assert inst.state_names() == ["x0", "x1"]
+    np.testing.assert_array_equal(inst.states(), [2.0, 0.0])
+    inst.set_states([0.5, 0.3])
+    np.testing.assert_allclose(inst.derivatives(), [0.3, (1 - 0.25) * 0.3 - 0.5], rtol=1e-15)
+    inst.free()
+    fmu.close()
+
+
+def test_schedules_and_inputs_outside_their_range_are_refused(reference_fmus, tmp_path):
+    import zipfile
+
+    from pyco import Schedule
+
+    # BouncingBall: e (coefficient of restitution) is tunable with min 0.5, max 1
+    with Plant(reference_fmus("BouncingBall", 2, ("cs",)), fmu_names=True) as plant:
+        ok = Master(plant, [Schedule({"e": [(0.0, 0.7), (0.5, 0.9)]})]).run(RunSettings(stop_time=1.0, step=0.01))
+        assert ok.ok
+        with pytest.raises(WiringError, match=r"block Schedule gives plant variable e .*1.2 is outside its declared "
+                                              r"range \[0.5, 1\]"):
+            Master(plant, [Schedule({"e": [(0.0, 0.7), (0.5, 1.2)]})]).run(RunSettings(stop_time=1.0, step=0.01))
+        over = Master(plant, [Schedule({"e": [(0.0, 0.7), (0.5, 1.2)]})]).run(
+            RunSettings(stop_time=1.0, step=0.01, allow_out_of_range=True))
+        assert over.status is not None  # the override lets it through: what the FMU makes of it is its own
+    # an input with a declared max, written by a block beyond it
+    src = reference_fmus("Feedthrough")
+    dst = tmp_path / "Feedthrough.fmu"
+    with zipfile.ZipFile(src) as a, zipfile.ZipFile(dst, "w") as b:
+        for item in a.infolist():
+            data = a.read(item.filename)
+            if item.filename == "modelDescription.xml":
+                text = data.decode()
+                i = text.index('name="Float64_continuous_input"')
+                j = text.index("<Real start=\"0\"/>", i)
+                data = (text[:j] + '<Real start="0" max="10"/>' + text[j + len('<Real start="0"/>'):]).encode()
+            b.writestr(item, data)
+    with Plant(dst, fmu_names=True) as plant:
+        assert Master(plant, [Constant("Float64_continuous_input", 10.0)]).run(RunSettings(stop_time=0.1, step=0.05)).ok
+        with pytest.raises(WiringError, match="block Constant gives plant variable Float64_continuous_input.*"
+                                              r"outside its declared range \[, 10\]"):
+            Master(plant, [Constant("Float64_continuous_input", 11.0)]).run(RunSettings(stop_time=0.1, step=0.05))
+
+
+@pytest.mark.parametrize("version, interface", [(3, "cs"), (2, "me"), (3, "me")])
+def test_batch_equals_scalar_for_fmi3_and_model_exchange(reference_fmus, version, interface):
+    with Plant(reference_fmus("BouncingBall", version), fmu_names=True, interface=interface) as plant:
+        runs = [[Constant("e", 0.6 + 0.1 * k)] for k in range(3)]  # a tunable parameter written by a block
+        settings = [RunSettings(stop_time=2.0, step=0.01, parameters={"g": -9.81 + k}) for k in range(3)]
+        batch = BatchMaster(plant, runs).run(settings)
+        for k, b in enumerate(batch):
+            s = Master(plant, runs[k]).run(settings[k])
+            assert b.status is s.status is Status.OK
+            pd.testing.assert_frame_equal(b.data, s.data)
+        assert not batch[0].data["h"].equals(batch[2].data["h"])  # e reaches the plant
