@@ -1,4 +1,4 @@
-"""pyco: co-simulation of FMI 2.0 plant FMUs with Python blocks, and controller tuning studies.
+"""pyco: co-simulation of FMI 2.0 / 3.0 plant FMUs (Co-Simulation or Model Exchange) with Python blocks, and controller tuning studies.
 
 The public API, re-exported::
 
@@ -6,7 +6,8 @@ The public API, re-exported::
 """
 
 from .blocks import Block, BlockContractError, Constant, Gain, Schedule, SineBurst, StateFeedback, Step
-from .fmi import FMUError, FMUFormatError, UnknownVariableError
+from .fmi import FMUError, FMUFormatError, FMUTerminated, UnknownVariableError
+from .variables import VariableValueError
 from .master import AlgebraicLoopError, Master, RunSettings, SettingsError, WiringError
 from .plant import Plant, PlantConfigError, PlantRoles
 from .result import Result, Status, plot_results
@@ -15,7 +16,7 @@ from .runners import ProcessRunner, RunSpec, SerialRunner, run_many  # noqa: E40
 
 __all__ = [
     "Block", "BlockContractError", "Constant", "Gain", "Schedule", "SineBurst", "StateFeedback", "Step",
-    "FMUError", "FMUFormatError", "UnknownVariableError",
+    "FMUError", "FMUFormatError", "FMUTerminated", "UnknownVariableError", "VariableValueError",
     "AlgebraicLoopError", "Master", "RunSettings", "SettingsError", "WiringError",
     "Plant", "PlantConfigError", "PlantRoles",
     "Result", "Status", "plot_results",

@@ -201,8 +201,10 @@ def test_crosscheck_every_reference_fmu(reference_fmus, capsys, model, version):
     ref = _fmpy(path)
     with Plant(path, fmu_names=True) as plant:  # every output a column, typed as its variable
         outputs = plant.role_variables("outputs")
-    names = [v.name for v in outputs]
-    assert set(n for n in names if n in ref.dtype.names) == set(ref.dtype.names) - {"time"}
+        res = Master(plant).run(RunSettings(stop_time=0.5, step=0.1))
+    assert set(v.name for v in outputs) >= set(ref.dtype.names) - {"time"}
+    expected = {"float": "float64", "int": "int64", "bool": "bool", "str": "object", "bytes": "object"}
+    assert {v.name: str(res.data[v.name].dtype) for v in outputs} == {v.name: expected[v.kind] for v in outputs}
 
 
 @pytest.mark.parametrize("model", ["BouncingBall", "VanDerPol", "Stair", "Dahlquist"])
@@ -321,3 +323,23 @@ def test_batch_equals_scalar_for_fmi3_and_model_exchange(reference_fmus, version
             assert b.status is s.status is Status.OK
             pd.testing.assert_frame_equal(b.data, s.data)
         assert not batch[0].data["h"].equals(batch[2].data["h"])  # e reaches the plant
+
+
+@pytest.mark.parametrize("model, version, interfaces", [("BouncingBall", 3, ("cs",)), ("VanDerPol", 2, ("me",))])
+def test_runners_run_fmi3_and_me_only_plants(reference_fmus, model, version, interfaces):
+    from pyco import ProcessRunner, RunSpec, SerialRunner, run_many
+
+    path = reference_fmus(model, version, interfaces)
+    settings = RunSettings(stop_time=1.0, step=0.01)
+    ref = _fmpy(path, stop_time=1.0, output_interval=0.01,
+                fmi_type="CoSimulation" if interfaces == ("cs",) else "ModelExchange",
+                **({} if interfaces == ("cs",) else {"record_events": False}))
+    specs = [RunSpec(str(path), [], settings, tag=k) for k in range(2)]
+    with SerialRunner() as serial:
+        serial_results = run_many(specs, serial, progress=False)
+    with ProcessRunner(workers=2) as procs:
+        proc_results = run_many(specs, procs, progress=False)
+    for res in (*serial_results, *proc_results):
+        assert res.ok
+        for name in ref.dtype.names[1:]:
+            np.testing.assert_allclose(res.data[name].to_numpy(), ref[name], rtol=1e-6, atol=1e-9)
