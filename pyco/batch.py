@@ -130,7 +130,7 @@ class BatchMaster:
                 refresh_params(alive)
                 for outputs, _, get_in, out_slots, xb, _ in plan:
                     for j, v in zip(out_slots, outputs(t0, xb, get_in(sig))):
-                        sig[j] = v if type(v) is np.ndarray and v.shape == shape else np.full(N, v, dtype=float)
+                        sig[j] = v if type(v) is np.ndarray and v.shape == shape else np.full(N, v, dtype=object if isinstance(v, (str, bytes)) else float)
                 for c, slot in enumerate(in_slots):
                     stepper.u[:, c] = sig[slot]
                 stepper.active[:] = alive & np.array([all(np.isfinite(x) for x in row if not isinstance(x, (str, bytes)))
@@ -154,8 +154,7 @@ class BatchMaster:
         ranged = [] if s0.allow_out_of_range else w.ranged_inputs
         ending = np.zeros(N, bool)  # the FMU ended the run at the next grid point: record it, then stop
         n_rec = n_steps // dec + (1 if n_steps % dec else 0) + 1
-        text = any(w.kinds[i] in ("str", "bytes") for i in rec_slots)
-        rec = np.empty((n_rec, len(rec_slots), N), dtype=object if text else float)
+        rec = np.empty((n_rec, len(rec_slots), N), dtype=w.record_dtype(rec_slots))
         times = np.empty(n_rec)
         r = 0
 
@@ -183,7 +182,7 @@ class BatchMaster:
                     u = get_in(sig)
                     out = outputs(t, xb, u)
                     for j, v in zip(out_slots, out):
-                        sig[j] = v if type(v) is np.ndarray and v.shape == shape else np.full(N, v, dtype=float)
+                        sig[j] = v if type(v) is np.ndarray and v.shape == shape else np.full(N, v, dtype=object if isinstance(v, (str, bytes)) else float)
                     if derivatives is not None:
                         dx = derivatives(t, xb, u)
                         for i, d in enumerate(dx):
@@ -253,7 +252,7 @@ class BatchMaster:
         results = []
         for i in range(N):
             n_i = r if rows[i] < 0 else int(rows[i])
-            data = typed_frame(rec[:n_i, :, i], names, [w.kinds[j] for j in rec_slots])
+            data = typed_frame(rec[:n_i, :, i], names, [w.dtypes[j] for j in rec_slots])
             data.insert(0, "time", times[:n_i].copy())
             results.append(Result(status=status[i], stop_time=float(end_t if status[i] is Status.OK else stop_t[i]),
                                   data=data, message=message[i], step=h,

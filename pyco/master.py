@@ -43,7 +43,7 @@ import pandas as pd
 from .blocks.base import Block, BlockContractError
 from .fmi import FMUError, FMUTerminated, Instance, UnknownVariableError
 from .plant import Plant
-from .variables import DTYPE, Variable, VariableValueError
+from .variables import Variable, VariableValueError
 from .result import Result, Status
 
 __all__ = ["RunSettings", "Master", "WiringError", "AlgebraicLoopError", "SettingsError"]
@@ -145,6 +145,12 @@ class _Wiring:
     n_out: int
     outputs: list[Variable]  # the plant outputs, in role order (signal slots 0..n_out-1)
     kinds: list[str]  # value kind of every signal slot (block outputs: "float" unless they feed a typed input)
+    dtypes: list[str]  # column type of every signal slot when recorded
+    exact: list[bool]  # slots a float record would round (text, 64-bit integers): recorded as objects
+
+    def record_dtype(self, slots: Sequence[int]):
+        """The record array's dtype for ``slots``: float, unless one of them needs exact values."""
+        return object if any(self.exact[i] for i in slots) else float
 
     @property
     def ranged_inputs(self) -> list[tuple[int, Variable]]:
@@ -214,9 +220,14 @@ def wire(plant: Plant, blocks: Sequence[Block], recorded: Sequence[str] = ()) ->
     param_writes = [(slot[r], plant.variable(r)) for r in roles.parameters if r in producer]
     param_reads = [(slot[r], plant.variable(r)) for r in roles.parameters if r not in producer]
     kinds = ["float"] * len(signals)
+    dtypes = ["float64"] * len(signals)
+    exact = [False] * len(signals)
     for name, i in slot.items():
         if name in roles.outputs or name in roles.parameters or name in roles.inputs:
-            kinds[i] = plant.variable(name).kind
+            v = plant.variable(name)
+            kinds[i], dtypes[i] = v.kind, v.dtype
+            exact[i] = v.kind in ("str", "bytes") or v.type in ("Int64", "UInt64") or (
+                v.type == "Enumeration" and plant.fmu.fmi_version == 3)
     return _Wiring(
         signals=signals,
         order=order,
@@ -228,6 +239,8 @@ def wire(plant: Plant, blocks: Sequence[Block], recorded: Sequence[str] = ()) ->
         n_out=len(roles.outputs),
         outputs=[plant.variable(r) for r in roles.outputs],
         kinds=kinds,
+        dtypes=dtypes,
+        exact=exact,
     )
 
 
@@ -374,17 +387,19 @@ def checked_outputs(block: Block, out) -> list:
     return block._check("outputs", out, block.outputs)
 
 
-def typed_frame(rec: np.ndarray, names: Sequence[str], kinds: Sequence[str]) -> pd.DataFrame:
+def typed_frame(rec: np.ndarray, names: Sequence[str], dtypes: Sequence[str]) -> pd.DataFrame:
     """Recorded rows as a DataFrame whose columns have their variables' types (int64, bool, object for text)."""
-    if rec.dtype != object and all(k == "float" for k in kinds):
+    if rec.dtype != object and all(d == "float64" for d in dtypes):
         return pd.DataFrame(rec, columns=names)
     cols = {}
-    for c, (name, kind) in enumerate(zip(names, kinds)):
+    for c, (name, dtype) in enumerate(zip(names, dtypes)):
         col = rec[:, c]
-        if kind in ("str", "bytes"):
+        if dtype == "object":
             cols[name] = pd.Series(list(col), dtype=object)
+        elif rec.dtype == object:  # exact integers (no detour through float)
+            cols[name] = pd.Series(np.array(list(col), dtype=dtype) if len(col) else np.empty(0, dtype))
         else:
-            cols[name] = pd.Series(col.astype(DTYPE[kind]) if len(col) else np.empty(0, DTYPE[kind]))
+            cols[name] = pd.Series(col.astype(dtype) if len(col) else np.empty(0, dtype))
     return pd.DataFrame(cols, columns=list(names))
 
 
@@ -495,8 +510,7 @@ class Master:
         last_param = [math.nan] * len(w.param_writes)
         rec_get = _getter(rec_slots)
         n_rec = n // dec + (1 if n % dec else 0) + 1
-        text = any(w.kinds[i] in ("str", "bytes") for i in rec_slots)
-        rec = np.empty((n_rec, len(rec_slots)), dtype=object if text else float)
+        rec = np.empty((n_rec, len(rec_slots)), dtype=w.record_dtype(rec_slots))
         times = np.empty(n_rec)
         r = 0
         status, message, t = Status.OK, "", t0
@@ -592,7 +606,7 @@ class Master:
 
     def _result(self, status, t, rec, times, rec_slots, h, message, states, wall0, tag) -> Result:
         names = [self.wiring.signals[i] for i in rec_slots]
-        data = typed_frame(rec, names, [self.wiring.kinds[i] for i in rec_slots])
+        data = typed_frame(rec, names, [self.wiring.dtypes[i] for i in rec_slots])
         data.insert(0, "time", np.asarray(times, dtype=float))
         return Result(status=status, stop_time=float(t), data=data, message=message, step=h,
                       block_states={b: list(x) for b, x in states.items()}, wall_time=time.perf_counter() - wall0,

@@ -279,6 +279,21 @@ class MEInstance:
         self._call(self._fn("SetContinuousStates"), self._model.setContinuousStates,
                    arr.ctypes.data_as(_double_p()), self.nx)
 
+    def set_inputs_now(self, variables: Sequence[Variable], values: Sequence) -> None:
+        """Write continuous inputs at once, in continuous-time mode (where FMI allows exactly these).
+
+        For evaluating ``f(x, u)`` and ``g(x, u)`` at a point (linearization); the loop's writes go
+        through :meth:`set_values`, which applies them as an event at the next step.
+        """
+        bad = [v.name for v in variables if v.causality != "input" or v.variability != "continuous"]
+        if bad:
+            raise ValueError(f"only continuous inputs can be set in continuous-time mode, not {', '.join(bad)}")
+        solver, self._solver = self._solver, None
+        try:
+            self.set_values(variables, values)
+        finally:
+            self._solver = solver
+
     def derivatives(self) -> np.ndarray:
         """dx/dt at the current point (states, inputs and time as set)."""
         dx = np.zeros(self.nx)

@@ -92,8 +92,8 @@ class Variable:
 
     @property
     def dtype(self) -> str:
-        """The pandas dtype of this variable's recorded column."""
-        return DTYPE.get(self.kind, "object")
+        """The pandas dtype of this variable's recorded column (uint64 for UInt64: its values pass int64's)."""
+        return "uint64" if self.type == "UInt64" else DTYPE.get(self.kind, "object")
 
     def range_text(self) -> str:
         """``[min, max]`` as declared (empty when neither is)."""
@@ -130,6 +130,9 @@ class Variable:
             if isinstance(value, numbers.Integral):
                 v = int(value)
             elif math.isfinite(value) and float(value).is_integer():
+                if abs(value) > 2 ** 53:  # a float this large stands for many integers: which one is lost
+                    raise VariableValueError(f"{where} got the float {value!r}, beyond 2**53 where floats skip "
+                                             "integers: pass a Python int (the batch master carries floats)")
                 v = int(value)
             else:
                 raise VariableValueError(f"{where} takes an integer, got {value!r}: a Real value for an integer "

@@ -13,11 +13,11 @@ __all__ = ["Constant", "Step", "SineBurst", "Schedule"]
 
 
 class Constant(Block):
-    """``signal = value`` at every step."""
+    """``signal = value`` at every step (an int, bool or str value stays typed, for such plant inputs)."""
 
-    def __init__(self, signal: str, value: float):
+    def __init__(self, signal: str, value: float | int | bool | str):
         self.outputs = (signal,)
-        self.value = float(value)
+        self.value = value if isinstance(value, (bool, int, str, bytes)) else float(value)
 
     def _outputs(self, t, x, u):
         return (self.value,)

@@ -204,7 +204,8 @@ def test_crosscheck_every_reference_fmu(reference_fmus, capsys, model, version):
         res = Master(plant).run(RunSettings(stop_time=0.5, step=0.1))
     assert set(v.name for v in outputs) >= set(ref.dtype.names) - {"time"}
     expected = {"float": "float64", "int": "int64", "bool": "bool", "str": "object", "bytes": "object"}
-    assert {v.name: str(res.data[v.name].dtype) for v in outputs} == {v.name: expected[v.kind] for v in outputs}
+    assert {v.name: str(res.data[v.name].dtype) for v in outputs} == {
+        v.name: "uint64" if v.type == "UInt64" else expected[v.kind] for v in outputs}
 
 
 @pytest.mark.parametrize("model", ["BouncingBall", "VanDerPol", "Stair", "Dahlquist"])
@@ -343,3 +344,36 @@ def test_runners_run_fmi3_and_me_only_plants(reference_fmus, model, version, int
         assert res.ok
         for name in ref.dtype.names[1:]:
             np.testing.assert_allclose(res.data[name].to_numpy(), ref[name], rtol=1e-6, atol=1e-9)
+
+
+def test_me_inputs_set_now_reach_outputs_at_once(reference_fmus):
+    fmu = FMU(reference_fmus("Feedthrough", 2, ("me",)))
+    inst = fmu.instantiate()
+    inst.setup_experiment(0.0, None, 1.0)
+    inst.enter_initialization_mode()
+    inst.exit_initialization_mode()
+    u, y = fmu.variables["Float64_continuous_input"], fmu.variables["Float64_continuous_output"]
+    inst.set_inputs_now([u], [2.5])
+    assert inst.get_values([y]) == [2.5]  # the model's equation: y = u
+    with pytest.raises(ValueError, match="only continuous inputs"):
+        inst.set_inputs_now([fmu.variables["Int32_input"]], [1])
+    inst.free()
+    fmu.close()
+
+
+def test_fmi3_64_bit_integers_and_strings_pass_exactly(reference_fmus):
+    # values a float would round (2**64 - 1, -(2**63 - 1)) and a string, through a block and back
+    big, low = 2 ** 64 - 1, -(2 ** 63 - 1)
+    with Plant(reference_fmus("Feedthrough", 3), fmu_names=True) as plant:
+        blocks = [Constant("UInt64_input", big), Constant("Int64_input", low), Constant("String_input", "hi")]
+        res = Master(plant, blocks).run(RunSettings(stop_time=0.1, step=0.05))
+        assert res.ok and res.data["UInt64_output"].dtype == np.uint64
+        assert (res.data["UInt64_output"] == big).all() and (res.data["Int64_output"] == low).all()
+        assert (res.data["String_output"] == "hi").all()
+        # the batch stacks block numbers as float64 arrays: exact to 2**53, beyond that refused, never rounded
+        small = [Constant("UInt64_input", 2 ** 53), Constant("String_input", "hi")]
+        batch = BatchMaster(plant, [small, small]).run([RunSettings(stop_time=0.1, step=0.05)] * 2)
+        for r in batch:
+            assert r.ok and (r.data["UInt64_output"] == 2 ** 53).all() and (r.data["String_output"] == "hi").all()
+        with pytest.raises(WiringError, match="beyond 2..53 where floats skip integers"):
+            BatchMaster(plant, [blocks, blocks]).run([RunSettings(stop_time=0.1, step=0.05)] * 2)
