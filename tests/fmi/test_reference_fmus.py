@@ -326,6 +326,7 @@ def test_batch_equals_scalar_for_fmi3_and_model_exchange(reference_fmus, version
         assert not batch[0].data["h"].equals(batch[2].data["h"])  # e reaches the plant
 
 
+@pytest.mark.slow  # starts worker processes
 @pytest.mark.parametrize("model, version, interfaces", [("BouncingBall", 3, ("cs",)), ("VanDerPol", 2, ("me",))])
 def test_runners_run_fmi3_and_me_only_plants(reference_fmus, model, version, interfaces):
     from pyco import ProcessRunner, RunSpec, SerialRunner, run_many
