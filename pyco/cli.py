@@ -141,7 +141,11 @@ def _cmd_simulate(args) -> int:
         plant.close()
     out = Path(args.output_file)
     out.parent.mkdir(parents=True, exist_ok=True)
-    result.data.to_csv(out, index=False, float_format="%.17g")
+    data = result.data.copy()
+    for name in plant.roles.outputs:  # Binary values as hexadecimal, as --set takes them
+        if plant.variable(name).kind == "bytes" and name in data:
+            data[name] = [v.hex() if isinstance(v, bytes) else v for v in data[name]]
+    data.to_csv(out, index=False, float_format="%.17g")
     if args.plot:
         numeric = [c for c in result.data.columns[1:] if result.data[c].dtype != object]
         plot_results(result, numeric, labels=[plant.name], path=args.plot, title=f"{plant.name}: open loop")

@@ -378,3 +378,10 @@ def test_fmi3_64_bit_integers_and_strings_pass_exactly(reference_fmus):
             assert r.ok and (r.data["UInt64_output"] == 2 ** 53).all() and (r.data["String_output"] == "hi").all()
         with pytest.raises(WiringError, match="beyond 2..53 where floats skip integers"):
             BatchMaster(plant, [blocks, blocks]).run([RunSettings(stop_time=0.1, step=0.05)] * 2)
+
+
+def test_cli_binary_values_in_and_out_as_hex(reference_fmus, tmp_path):
+    out = tmp_path / "f.csv"
+    assert main(["simulate", str(reference_fmus("Feedthrough", 3)), "--set", "Binary_input=0aff", "--stop-time", "0.1",
+                 "--step", "0.05", "--output-file", str(out)]) == 0
+    assert pd.read_csv(out, dtype=str)["Binary_output"].tolist() == ["0aff"] * 3  # Binary_output = Binary_input
