@@ -111,8 +111,13 @@ def crosscheck(plant: Plant, inputs: Mapping[str, object], settings: RunSettings
     rtol, atol:
         A value agrees when ``|pyco - fmpy| <= atol + rtol * |fmpy|``.
     """
+    from dataclasses import replace
+
     from .blocks import Constant
 
+    if settings.tolerance is None and plant.fmu.experiment().tolerance is not None:
+        # fmpy passes the default experiment's tolerance to the FMU (CS) or its solver (ME): so do both here
+        settings = replace(settings, tolerance=plant.fmu.experiment().tolerance)
     res = Master(plant, [Constant(n, v) for n, v in inputs.items()]).run(settings)
     ref = fmpy_reference(plant, inputs, settings)
     report = CrosscheckReport(plant.fmu.path.name, plant.fmu.interface, res.status.value, (len(res.data), len(ref)),

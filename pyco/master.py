@@ -88,7 +88,8 @@ class RunSettings:
         Seconds after which the run stops as ``timeout`` (``None``: no limit).
     tolerance:
         Integrator tolerance passed to ``fmi2SetupExperiment`` (``None``: the FMU's default); for
-        a Model Exchange plant, pyco's integrator's relative tolerance (``None``: 1e-5).
+        a Model Exchange plant, pyco's integrator's relative tolerance (``None``: the FMU's default
+        experiment's, else 1e-5, as fmpy).
     allow_out_of_range:
         Set parameters and initial states even outside their declared min/max (the type is
         still checked).

@@ -6,7 +6,8 @@ what fmpy's own ``simulate_fmu`` does between two output points (the same loop, 
 so both give the same trajectories):
 
 * integrate with SUNDIALS CVode (BDF, fmpy's ``CVodeSolver``, relative tolerance the run's
-  ``tolerance`` or 1e-5, at most (stop - start) / 50 per internal step) up to ``t + h``;
+  ``tolerance``, else the FMU's default experiment's, else 1e-5; at most (stop - start) / 50 per
+  internal step) up to ``t + h``;
 * stop at **state events** (a root of an event indicator, found by CVode), **time events** (the
   FMU's ``nextEventTime``) and **step events** (``completedIntegratorStep``), and handle each in
   event mode: ``newDiscreteStates`` / ``updateDiscreteStates`` until no new discrete states are
@@ -152,7 +153,14 @@ class MEInstance:
             nx=self.nx, nz=self.nz, get_x=m.getContinuousStates, set_x=m.setContinuousStates,
             get_dx=m.getContinuousStateDerivatives if self._v3 else m.getDerivatives, get_z=m.getEventIndicators,
             input=_HeldInputs(), get_nominals=m.getNominalsOfContinuousStates, set_time=m.setTime,
-            startTime=self.time, maxStep=span / 50.0, relativeTolerance=1e-5 if tol is None else float(tol))
+            startTime=self.time, maxStep=span / 50.0, relativeTolerance=self._tolerance(tol))
+
+    def _tolerance(self, tol: float | None) -> float:
+        # as fmpy.simulate_fmu: the run's, else the FMU's default experiment's, else 1e-5
+        if tol is not None:
+            return float(tol)
+        default = self.fmu.experiment().tolerance
+        return default if default is not None else 1e-5
 
     def _event_iteration(self, t: float, entering: bool = True) -> None:
         """Event mode at ``t``: update discrete states until settled; ``FMUTerminated`` if the FMU ends the run."""

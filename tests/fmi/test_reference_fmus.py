@@ -385,3 +385,10 @@ def test_cli_binary_values_in_and_out_as_hex(reference_fmus, tmp_path):
     assert main(["simulate", str(reference_fmus("Feedthrough", 3)), "--set", "Binary_input=0aff", "--stop-time", "0.1",
                  "--step", "0.05", "--output-file", str(out)]) == 0
     assert pd.read_csv(out, dtype=str)["Binary_output"].tolist() == ["0aff"] * 3  # Binary_output = Binary_input
+
+
+@pytest.mark.parametrize("interface", ["cs", "me"])
+def test_crosscheck_the_dfjm_both_ways(dfjm_fmu, capsys, interface):
+    # pyco's own exported plant (default experiment with a tolerance, which fmpy applies)
+    assert main(["crosscheck", str(dfjm_fmu), "--interface", interface, "--stop-time", "0.3", "--step", "0.001"]) == 0, \
+        capsys.readouterr().out
