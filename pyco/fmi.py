@@ -47,6 +47,7 @@ __all__ = [
     "FMUError",
     "FMUTerminated",
     "FMUFormatError",
+    "UnsupportedFMUError",
     "UnknownVariableError",
     "Variable",
     "VariableValueError",
@@ -60,6 +61,10 @@ _STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pend
 
 class FMUFormatError(ValueError):
     """The file is not an FMU pyco can run (missing, corrupt, wrong FMI version or kind, no binary)."""
+
+
+class UnsupportedFMUError(FMUFormatError):
+    """A well-formed FMU using what pyco cannot run yet (array or clock variables)."""
 
 
 class UnknownVariableError(KeyError):
@@ -182,7 +187,7 @@ class FMU:
         unsupported = [f"{v.name} ({'array' if v.dimensions else v.type if v.kind == 'clock' else 'clocked'})"
                        for v in self.variables.values() if v.dimensions or v.kind == "clock" or v.clocked]
         if unsupported:
-            raise FMUFormatError(
+            raise UnsupportedFMUError(
                 f"{self.path} uses what pyco does not support yet: array and clock variables "
                 f"({', '.join(unsupported[:8])}{', ...' if len(unsupported) > 8 else ''}); pyco runs scalar "
                 "Float/Int/UInt/Boolean/String/Enumeration/Binary variables without clocks"

@@ -182,10 +182,16 @@ def test_fmi3_typed_feedthrough_with_inputs_and_ranges(reference_fmus):
 
 
 @pytest.mark.parametrize("model", ["Clocks", "StateSpace"])
-def test_fmi3_clocks_and_arrays_are_refused_by_name(reference_fmus, model):
+def test_fmi3_clocks_and_arrays_are_refused_by_name(reference_fmus, capsys, tmp_path, model):
     what = {"Clocks": r"inClock1 \(Clock\)", "StateSpace": r"A \(array\)"}[model]
     with pytest.raises(FMUFormatError, match=f"array and clock variables.*{what}"):
         FMU(reference_fmus(model, 3))
+    assert main(["simulate", str(reference_fmus(model, 3)), "--output-file", str(tmp_path / "x.csv")]) == 2
+    assert "does not support yet" in capsys.readouterr().err
+    # info still describes it, and says why pyco cannot run it
+    assert main(["info", str(reference_fmus(model, 3))]) == 0
+    out = capsys.readouterr().out
+    assert "pyco runs it as not at all" in out and {"Clocks": "inClock1", "StateSpace": "x0"}[model] in out
 
 
 # -- done when: every CS Reference FMU as fmpy runs it ------------------------------------------------
