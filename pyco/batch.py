@@ -22,8 +22,8 @@ import pandas as pd
 from .blocks.base import Block
 from .blocks.stack import stack_blocks
 from .fmi import BatchStepper, FMUError
-from .master import (RunSettings, _getter, _plain, begin_instance, diverged_message, record_buffer, record_slots,
-                     typed_frame, typed_input_error, wire)
+from .master import (RunSettings, _getter, _plain, _ranged, begin_instance, diverged_message, record_buffer,
+                     record_slots, typed_frame, typed_input_error, wire)
 from .variables import VariableValueError
 from .plant import Plant
 from .result import Result, Status
@@ -70,9 +70,10 @@ class BatchMaster:
             raise ValueError(f"{len(settings)} settings for a batch of {self.n}")
         s0 = settings[0]
         for s in settings[1:]:
-            if (s.stop_time, s.step, s.start_time, s.record, s.decimation, s.bound, s.wall_clock_limit, s.tolerance) != (
+            if (s.stop_time, s.step, s.start_time, s.record, s.decimation, s.bound, s.wall_clock_limit, s.tolerance,
+                    s.allow_out_of_range) != (
                     s0.stop_time, s0.step, s0.start_time, s0.record, s0.decimation, s0.bound, s0.wall_clock_limit,
-                    s0.tolerance):
+                    s0.tolerance, s0.allow_out_of_range):
                 raise ValueError("runs of a batch must share horizon, step, recording, bound and limits")
         tags = list(tags) if tags is not None else [None] * self.n
         n_steps = s0.n_steps()
@@ -139,7 +140,7 @@ class BatchMaster:
                 refresh_params(alive)
                 for outputs, _, get_in, out_slots, xb, _ in plan:
                     for j, v in zip(out_slots, outputs(t0, xb, get_in(sig))):
-                        sig[j] = v if type(v) is np.ndarray and v.shape == shape else np.full(N, v, dtype=float)
+                        sig[j] = v if type(v) is np.ndarray and v.shape == shape else np.full(N, v, dtype=object if isinstance(v, (str, bytes)) else float)
                 for c, slot in enumerate(in_slots):
                     stepper.u[:, c] = sig[slot]
                 stepper.active[:] = alive & np.array([all(np.isfinite(x) for x in row if not isinstance(x, (str, bytes)))
@@ -160,10 +161,10 @@ class BatchMaster:
         refresh_params(alive)
         float_out = w.float_outputs
         all_float = len(float_out) == n_out
+        ranged = [] if s0.allow_out_of_range else w.ranged_inputs
         ending = np.zeros(N, bool)  # the FMU ended the run at the next grid point: record it, then stop
         n_rec = n_steps // dec + (1 if n_steps % dec else 0) + 1
-        text = any(w.kinds[i] in ("str", "bytes") for i in rec_slots)
-        rec = record_buffer(n_rec, len(rec_slots), N, dtype=object if text else float)
+        rec = record_buffer(n_rec, len(rec_slots), N, dtype=w.record_dtype(rec_slots))
         charged = np.zeros(N)  # each instance's share of the wall clock: the limit is per run, not per batch
         last_clock = wall0
         times = np.empty(n_rec)
@@ -193,7 +194,7 @@ class BatchMaster:
                     u = get_in(sig)
                     out = outputs(t, xb, u)
                     for j, v in zip(out_slots, out):
-                        sig[j] = v if type(v) is np.ndarray and v.shape == shape else np.full(N, v, dtype=float)
+                        sig[j] = v if type(v) is np.ndarray and v.shape == shape else np.full(N, v, dtype=object if isinstance(v, (str, bytes)) else float)
                     if derivatives is not None:
                         dx = derivatives(t, xb, u)
                         for i, d in enumerate(dx):
@@ -219,10 +220,10 @@ class BatchMaster:
                     changed = alive & (v != last_param[p])
                     if changed.any():
                         for i in np.nonzero(changed)[0]:
-                            if var.kind == "float":
+                            if var.kind == "float" and not _ranged(var):
                                 insts[i].set_real([var.value_reference], [float(v[i])])
                             else:
-                                insts[i].set_values([var], [var.coerce(_plain(v[i]), check_range=False)])
+                                insts[i].set_values([var], [var.coerce(_plain(v[i]), check_range=not s0.allow_out_of_range)])
                         last_param[p] = np.where(changed, v, last_param[p])
                         refresh_params(changed)
                 for c, slot in enumerate(in_slots):
@@ -237,6 +238,9 @@ class BatchMaster:
                     stop(bad, Status.DIVERGED, t, lambda i: f"non-finite plant input at t = {t:.6g}", r)
                 stepper.active[:] = alive
                 try:
+                    for c, var in ranged:  # declared min/max of the inputs: refused, as for start values
+                        for i in np.nonzero(alive)[0]:
+                            var.coerce(_plain(stepper.u[i, c]))
                     Y = stepper.step(t, h)
                 except VariableValueError as exc:
                     raise typed_input_error(self.blocks, w, exc, t) from None
@@ -264,7 +268,7 @@ class BatchMaster:
         results = []
         for i in range(N):
             n_i = r if rows[i] < 0 else int(rows[i])
-            data = typed_frame(rec[:n_i, :, i], names, [w.kinds[j] for j in rec_slots])
+            data = typed_frame(rec[:n_i, :, i], names, [w.dtypes[j] for j in rec_slots])
             data.insert(0, "time", times[:n_i].copy())
             results.append(Result(status=status[i], stop_time=float(end_t if status[i] is Status.OK else stop_t[i]),
                                   data=data, message=message[i], step=h,

@@ -51,6 +51,7 @@ __all__ = [
     "FMUError",
     "FMUTerminated",
     "FMUFormatError",
+    "UnsupportedFMUError",
     "UnknownVariableError",
     "Variable",
     "VariableValueError",
@@ -64,6 +65,10 @@ _STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pend
 
 class FMUFormatError(ValueError):
     """The file is not an FMU pyco can run (missing, corrupt, wrong FMI version or kind, no binary)."""
+
+
+class UnsupportedFMUError(FMUFormatError):
+    """A well-formed FMU using what pyco cannot run yet (array or clock variables)."""
 
 
 class UnknownVariableError(KeyError):
@@ -217,7 +222,7 @@ class FMU:
         unsupported = [f"{v.name} ({'array' if v.dimensions else v.type if v.kind == 'clock' else 'clocked'})"
                        for v in self.variables.values() if v.dimensions or v.kind == "clock" or v.clocked]
         if unsupported:
-            raise FMUFormatError(
+            raise UnsupportedFMUError(
                 f"{self.path} uses what pyco does not support yet: array and clock variables "
                 f"({', '.join(unsupported[:8])}{', ...' if len(unsupported) > 8 else ''}); pyco runs scalar "
                 "Float/Int/UInt/Boolean/String/Enumeration/Binary variables without clocks"
@@ -377,6 +382,7 @@ class Instance:
             raise FMUError("fmi2Instantiate", 3, self.log) from exc
         self._component = self._slave.component
         self._lib = self._slave.dll
+        self._do_step = None  # fmi2DoStep without fmpy's wrapper (which raises on Discard, losing the status)
 
     def _on_log(self, env, instance, status, category, message):
         text = message.decode(errors="replace") if isinstance(message, bytes) else str(message)
@@ -425,9 +431,10 @@ class Instance:
 
     def do_step(self, t: float, h: float) -> None:
         """One communication step; raises :class:`FMUTerminated` when the FMU ends the simulation."""
-        fn = self._lib["fmi2DoStep"]
-        fn.restype = ctypes.c_int
-        status = fn(ctypes.c_void_p(self._component), ctypes.c_double(t), ctypes.c_double(h), ctypes.c_int(1))
+        if self._do_step is None:
+            self._do_step = self._lib["fmi2DoStep"]
+            self._do_step.restype = ctypes.c_int
+        status = self._do_step(ctypes.c_void_p(self._component), ctypes.c_double(t), ctypes.c_double(h), ctypes.c_int(1))
         if status > 1:
             _raise_step(self, status, t)
 

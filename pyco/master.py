@@ -44,7 +44,7 @@ import pandas as pd
 from .blocks.base import Block, BlockContractError
 from .fmi import FMUError, FMUTerminated, Instance, UnknownVariableError
 from .plant import Plant
-from .variables import DTYPE, Variable, VariableValueError
+from .variables import Variable, VariableValueError
 from .result import Result, Status
 
 __all__ = ["RunSettings", "Master", "WiringError", "AlgebraicLoopError", "SettingsError"]
@@ -89,7 +89,8 @@ class RunSettings:
         Seconds after which the run stops as ``timeout`` (``None``: no limit).
     tolerance:
         Integrator tolerance passed to ``fmi2SetupExperiment`` (``None``: the FMU's default); for
-        a Model Exchange plant, pyco's integrator's relative tolerance (``None``: 1e-5).
+        a Model Exchange plant, pyco's integrator's relative tolerance (``None``: the FMU's default
+        experiment's, else 1e-5, as fmpy).
     allow_out_of_range:
         Set parameters and initial states even outside their declared min/max (the type is
         still checked).
@@ -148,6 +149,17 @@ class _Wiring:
     n_out: int
     outputs: list[Variable]  # the plant outputs, in role order (signal slots 0..n_out-1)
     kinds: list[str]  # value kind of every signal slot (block outputs: "float" unless they feed a typed input)
+    dtypes: list[str]  # column type of every signal slot when recorded
+    exact: list[bool]  # slots a float record would round (text, 64-bit integers): recorded as objects
+
+    def record_dtype(self, slots: Sequence[int]):
+        """The record array's dtype for ``slots``: float, unless one of them needs exact values."""
+        return object if any(self.exact[i] for i in slots) else float
+
+    @property
+    def ranged_inputs(self) -> list[tuple[int, Variable]]:
+        """(position among the plant inputs, variable) of the inputs with a declared range or items."""
+        return [(i, v) for i, (_, v) in enumerate(self.plant_inputs) if _ranged(v)]
 
     @property
     def output_vrs(self) -> list[int]:
@@ -157,6 +169,10 @@ class _Wiring:
     def float_outputs(self) -> list[int]:
         """Indices of the plant outputs that are floats (the ones the bound applies to)."""
         return [i for i, v in enumerate(self.outputs) if v.kind == "float"]
+
+
+def _ranged(v: Variable) -> bool:
+    return v.min is not None or v.max is not None or bool(v.items)
 
 
 def wire(plant: Plant, blocks: Sequence[Block], recorded: Sequence[str] = ()) -> _Wiring:
@@ -208,9 +224,14 @@ def wire(plant: Plant, blocks: Sequence[Block], recorded: Sequence[str] = ()) ->
     param_writes = [(slot[r], plant.variable(r)) for r in roles.parameters if r in producer]
     param_reads = [(slot[r], plant.variable(r)) for r in roles.parameters if r not in producer]
     kinds = ["float"] * len(signals)
+    dtypes = ["float64"] * len(signals)
+    exact = [False] * len(signals)
     for name, i in slot.items():
         if name in roles.outputs or name in roles.parameters or name in roles.inputs:
-            kinds[i] = plant.variable(name).kind
+            v = plant.variable(name)
+            kinds[i], dtypes[i] = v.kind, v.dtype
+            exact[i] = v.kind in ("str", "bytes") or v.type in ("Int64", "UInt64") or (
+                v.type == "Enumeration" and plant.fmu.fmi_version == 3)
     return _Wiring(
         signals=signals,
         order=order,
@@ -222,6 +243,8 @@ def wire(plant: Plant, blocks: Sequence[Block], recorded: Sequence[str] = ()) ->
         n_out=len(roles.outputs),
         outputs=[plant.variable(r) for r in roles.outputs],
         kinds=kinds,
+        dtypes=dtypes,
+        exact=exact,
     )
 
 
@@ -392,17 +415,19 @@ def checked_outputs(block: Block, out) -> list:
     return block._check("outputs", out, block.outputs)
 
 
-def typed_frame(rec: np.ndarray, names: Sequence[str], kinds: Sequence[str]) -> pd.DataFrame:
+def typed_frame(rec: np.ndarray, names: Sequence[str], dtypes: Sequence[str]) -> pd.DataFrame:
     """Recorded rows as a DataFrame whose columns have their variables' types (int64, bool, object for text)."""
-    if rec.dtype != object and all(k == "float" for k in kinds):
+    if rec.dtype != object and all(d == "float64" for d in dtypes):
         return pd.DataFrame(rec, columns=names)
     cols = {}
-    for c, (name, kind) in enumerate(zip(names, kinds)):
+    for c, (name, dtype) in enumerate(zip(names, dtypes)):
         col = rec[:, c]
-        if kind in ("str", "bytes"):
+        if dtype == "object":
             cols[name] = pd.Series(list(col), dtype=object)
+        elif rec.dtype == object:  # exact integers (no detour through float)
+            cols[name] = pd.Series(np.array(list(col), dtype=dtype) if len(col) else np.empty(0, dtype))
         else:
-            cols[name] = pd.Series(col.astype(DTYPE[kind]) if len(col) else np.empty(0, DTYPE[kind]))
+            cols[name] = pd.Series(col.astype(dtype) if len(col) else np.empty(0, dtype))
     return pd.DataFrame(cols, columns=list(names))
 
 
@@ -525,13 +550,13 @@ class Master:
         last_param = [math.nan] * len(w.param_writes)
         rec_get = _getter(rec_slots)
         n_rec = n // dec + (1 if n % dec else 0) + 1
-        text = any(w.kinds[i] in ("str", "bytes") for i in rec_slots)
-        rec = record_buffer(n_rec, len(rec_slots), dtype=object if text else float)
+        rec = record_buffer(n_rec, len(rec_slots), dtype=w.record_dtype(rec_slots))
         times = np.empty(n_rec)
         r = 0
         status, message, t = Status.OK, "", t0
         first = True
         ended: FMUTerminated | None = None  # the FMU ended the run: one last row at its time
+        ranged = [] if settings.allow_out_of_range else w.ranged_inputs
 
         try:
             y = stepper.read()
@@ -579,10 +604,10 @@ class Master:
                     for i, (slot_, var) in enumerate(w.param_writes):
                         v = sig[slot_]
                         if v != last_param[i]:
-                            if var.kind == "float":
+                            if var.kind == "float" and not _ranged(var):
                                 inst.set_real([var.value_reference], [v])
                             else:
-                                inst.set_values([var], [var.coerce(_plain(v), check_range=False)])
+                                inst.set_values([var], [var.coerce(_plain(v), check_range=not settings.allow_out_of_range)])
                             last_param[i] = v
                             changed = True
                     if changed:
@@ -596,6 +621,8 @@ class Master:
                     status = Status.DIVERGED
                     message = self._nonfinite_input_message(t, sig)
                     break
+                for i, var in ranged:  # declared min/max of the inputs: refused, as for start values
+                    var.coerce(_plain(u_plant[i]))
                 try:
                     y = stepper.step(t, h, u_plant)
                 except FMUTerminated as exc:
@@ -623,7 +650,7 @@ class Master:
 
     def _result(self, status, t, rec, times, rec_slots, h, message, states, wall0, tag) -> Result:
         names = [self.wiring.signals[i] for i in rec_slots]
-        data = typed_frame(rec, names, [self.wiring.kinds[i] for i in rec_slots])
+        data = typed_frame(rec, names, [self.wiring.dtypes[i] for i in rec_slots])
         data.insert(0, "time", np.asarray(times, dtype=float))
         return Result(status=status, stop_time=float(t), data=data, message=message, step=h,
                       block_states={b: list(x) for b, x in states.items()}, wall_time=time.perf_counter() - wall0,

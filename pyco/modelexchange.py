@@ -6,14 +6,16 @@ what fmpy's own ``simulate_fmu`` does between two output points (the same loop, 
 so both give the same trajectories):
 
 * integrate with SUNDIALS CVode (BDF, fmpy's ``CVodeSolver``, relative tolerance the run's
-  ``tolerance`` or 1e-5, at most (stop - start) / 50 per internal step) up to ``t + h``;
+  ``tolerance``, else the FMU's default experiment's, else 1e-5; at most (stop - start) / 50 per
+  internal step) up to ``t + h``;
 * stop at **state events** (a root of an event indicator, found by CVode), **time events** (the
   FMU's ``nextEventTime``) and **step events** (``completedIntegratorStep``), and handle each in
   event mode: ``newDiscreteStates`` / ``updateDiscreteStates`` until no new discrete states are
   needed (a bouncing ball's velocity is re-initialised there), then restart the solver;
-* an input written between steps is an event at that communication point (piecewise-constant
-  inputs: discrete ones may switch the model, continuous ones make a corner the solver must not
-  smooth over).
+* a value written between steps (an input, a tunable parameter from a schedule) is an event at
+  that communication point: it is applied in event mode, the only mode where FMI allows tunable
+  parameters and discrete inputs to change, and the solver restarts (piecewise-constant inputs
+  make a corner it must not smooth over).
 
 ``terminateSimulation`` from the FMU raises :class:`pyco.fmi.FMUTerminated` at the time reached.
 
@@ -90,7 +92,7 @@ class MEInstance:
         self._solver = None
         self.time = 0.0
         self._next_event: float | None = None
-        self._inputs_changed = False
+        self._pending: list = []  # writes made in continuous-time mode, applied in event mode at the next step
 
     # -- logging and calls -----------------------------------------------------------------------
 
@@ -138,7 +140,7 @@ class MEInstance:
         self._event_iteration(self.time, entering=False)
         self._call(self._fn("EnterContinuousTimeMode"), self._model.enterContinuousTimeMode)
         self._make_solver()
-        self._inputs_changed = False
+        self._pending = []
 
     def _make_solver(self) -> None:
         from fmpy.sundials import CVodeSolver
@@ -151,7 +153,14 @@ class MEInstance:
             nx=self.nx, nz=self.nz, get_x=m.getContinuousStates, set_x=m.setContinuousStates,
             get_dx=m.getContinuousStateDerivatives if self._v3 else m.getDerivatives, get_z=m.getEventIndicators,
             input=_HeldInputs(), get_nominals=m.getNominalsOfContinuousStates, set_time=m.setTime,
-            startTime=self.time, maxStep=span / 50.0, relativeTolerance=1e-5 if tol is None else float(tol))
+            startTime=self.time, maxStep=span / 50.0, relativeTolerance=self._tolerance(tol))
+
+    def _tolerance(self, tol: float | None) -> float:
+        # as fmpy.simulate_fmu: the run's, else the FMU's default experiment's, else 1e-5
+        if tol is not None:
+            return float(tol)
+        default = self.fmu.experiment().tolerance
+        return default if default is not None else 1e-5
 
     def _event_iteration(self, t: float, entering: bool = True) -> None:
         """Event mode at ``t``: update discrete states until settled; ``FMUTerminated`` if the FMU ends the run."""
@@ -169,16 +178,19 @@ class MEInstance:
     def reset(self) -> None:
         self.log.clear()
         self._solver = None
+        self._pending = []
         self._call(self._fn("Reset"), self._model.reset)
 
     # -- values ----------------------------------------------------------------------------------
 
     def set_real(self, vrs: Sequence[int], values: Sequence[float]) -> None:
+        if self._solver is not None:  # continuous-time mode: applied in event mode at the next step
+            self._pending.append((self.set_real, list(vrs), [float(v) for v in values]))
+            return
         if self._v3:
             self._call("fmi3SetFloat64", self._model.setFloat64, list(vrs), [float(v) for v in values])
         else:
             self._call("fmi2SetReal", self._model.setReal, list(vrs), [float(v) for v in values])
-        self._inputs_changed = self._solver is not None
 
     def get_real(self, vrs: Sequence[int]) -> list[float]:
         if self._v3:
@@ -186,13 +198,15 @@ class MEInstance:
         return self._call("fmi2GetReal", self._model.getReal, list(vrs))
 
     def set_values(self, variables: Sequence[Variable], values: Sequence) -> None:
+        if self._solver is not None:  # continuous-time mode: applied in event mode at the next step
+            self._pending.append((self.set_values, list(variables), list(values)))
+            return
         if self._v3:
             from .fmi3 import fmi3_set_values
 
             fmi3_set_values(self, self._model, variables, values)
         else:
             fmi2_set_values(self, self._model, variables, values)
-        self._inputs_changed = self._solver is not None
 
     def get_values(self, variables: Sequence[Variable]) -> list:
         if self._v3:
@@ -209,12 +223,20 @@ class MEInstance:
             raise FMUError(self._fn("DoStep (Model Exchange)"), 3, ["the instance is not initialized"])
         target = t + h
         time = self.time
-        if self._inputs_changed:
-            # new inputs at this communication point: an input event, as fmpy handles one
-            self._event_iteration(time)
+        if self._pending:
+            # values written at this communication point: an input event, as fmpy handles one (and
+            # the only mode where tunable parameters and discrete inputs may change)
+            self._call(self._fn("EnterEventMode"), self._model.enterEventMode)
+            pending, self._pending = self._pending, []
+            solver, self._solver = self._solver, None  # so the writes go to the FMU now
+            try:
+                for write, refs, values in pending:
+                    write(refs, values)
+            finally:
+                self._solver = solver
+            self._event_iteration(time, entering=False)
             self._call(self._fn("EnterContinuousTimeMode"), self._model.enterContinuousTimeMode)
             self._solver.reset(time)
-            self._inputs_changed = False
         m = self._model
         while time < target and not _close(time, target):
             t_next = target
@@ -265,6 +287,21 @@ class MEInstance:
         self._call(self._fn("SetContinuousStates"), self._model.setContinuousStates,
                    arr.ctypes.data_as(_double_p()), self.nx)
 
+    def set_inputs_now(self, variables: Sequence[Variable], values: Sequence) -> None:
+        """Write continuous inputs at once, in continuous-time mode (where FMI allows exactly these).
+
+        For evaluating ``f(x, u)`` and ``g(x, u)`` at a point (linearization); the loop's writes go
+        through :meth:`set_values`, which applies them as an event at the next step.
+        """
+        bad = [v.name for v in variables if v.causality != "input" or v.variability != "continuous"]
+        if bad:
+            raise ValueError(f"only continuous inputs can be set in continuous-time mode, not {', '.join(bad)}")
+        solver, self._solver = self._solver, None
+        try:
+            self.set_values(variables, values)
+        finally:
+            self._solver = solver
+
     def derivatives(self) -> np.ndarray:
         """dx/dt at the current point (states, inputs and time as set)."""
         dx = np.zeros(self.nx)
@@ -274,10 +311,10 @@ class MEInstance:
         return dx
 
     def state_names(self) -> list[str]:
-        """Names of the continuous states, in the FMU's order."""
+        """Names of the continuous states, in the FMU's order (each derivative's ``derivative`` state)."""
         md = self.fmu.model_description
-        return [d.variable.name for d in md.derivatives] if not self._v3 else \
-            [d.variable.derivative.name if d.variable.derivative else d.variable.name for d in md.derivatives]
+        return [d.variable.derivative.name if d.variable.derivative is not None else d.variable.name
+                for d in md.derivatives]
 
     def get_state(self):
         return (self._call(self._fn("GetFMUstate"), self._model.getFMUstate if not self._v3 else self._model.getFMUState),

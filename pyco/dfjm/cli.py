@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..cli import number_pairs
+from ..cli import pairs
 
 __all__ = ["register"]
 
@@ -25,7 +25,7 @@ def _cmd_evaluate(args) -> int:
     from ..runners import PlantCache, execute
     from .scenario import DEFAULT_PLANT, Scenario, controller_variables
 
-    values = number_pairs(args.set, "--set")
+    values = pairs(args.set, "--set")
     design = {k: v for k, v in values.items() if k in controller_variables(args.controller)}
     plant_params = {k: v for k, v in values.items() if k not in design}
     scenario = Scenario(controller=args.controller, plant=str(args.plant or DEFAULT_PLANT), stop_time=args.stop_time,

@@ -182,10 +182,16 @@ def test_fmi3_typed_feedthrough_with_inputs_and_ranges(reference_fmus):
 
 
 @pytest.mark.parametrize("model", ["Clocks", "StateSpace"])
-def test_fmi3_clocks_and_arrays_are_refused_by_name(reference_fmus, model):
+def test_fmi3_clocks_and_arrays_are_refused_by_name(reference_fmus, capsys, tmp_path, model):
     what = {"Clocks": r"inClock1 \(Clock\)", "StateSpace": r"A \(array\)"}[model]
     with pytest.raises(FMUFormatError, match=f"array and clock variables.*{what}"):
         FMU(reference_fmus(model, 3))
+    assert main(["simulate", str(reference_fmus(model, 3)), "--output-file", str(tmp_path / "x.csv")]) == 2
+    assert "does not support yet" in capsys.readouterr().err
+    # info still describes it, and says why pyco cannot run it
+    assert main(["info", str(reference_fmus(model, 3))]) == 0
+    out = capsys.readouterr().out
+    assert "pyco runs it as not at all" in out and {"Clocks": "inClock1", "StateSpace": "x0"}[model] in out
 
 
 # -- done when: every CS Reference FMU as fmpy runs it ------------------------------------------------
@@ -201,8 +207,11 @@ def test_crosscheck_every_reference_fmu(reference_fmus, capsys, model, version):
     ref = _fmpy(path)
     with Plant(path, fmu_names=True) as plant:  # every output a column, typed as its variable
         outputs = plant.role_variables("outputs")
-    names = [v.name for v in outputs]
-    assert set(n for n in names if n in ref.dtype.names) == set(ref.dtype.names) - {"time"}
+        res = Master(plant).run(RunSettings(stop_time=0.5, step=0.1))
+    assert set(v.name for v in outputs) >= set(ref.dtype.names) - {"time"}
+    expected = {"float": "float64", "int": "int64", "bool": "bool", "str": "object", "bytes": "object"}
+    assert {v.name: str(res.data[v.name].dtype) for v in outputs} == {
+        v.name: "uint64" if v.type == "UInt64" else expected[v.kind] for v in outputs}
 
 
 @pytest.mark.parametrize("model", ["BouncingBall", "VanDerPol", "Stair", "Dahlquist"])
@@ -258,3 +267,134 @@ def test_batch_equals_scalar_on_typed_and_terminating_plants(reference_fmus):
         for r in b:
             assert r.status is Status.TERMINATED and r.stop_time == pytest.approx(s.stop_time)
             pd.testing.assert_frame_equal(r.data, s.data)
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_me_instance_gives_states_and_derivatives_for_linearization(reference_fmus, version):
+    # VanDerPol: der(x0) = x1, der(x1) = mu (1 - x0^2) x1 - x0 with mu = 1, typed by hand
+    fmu = FMU(reference_fmus("VanDerPol", version), interface="me")
+    inst = fmu.instantiate()
+    inst.setup_experiment(0.0, None, 1.0)
+    inst.enter_initialization_mode()
+    inst.exit_initialization_mode()
+    assert inst.state_names() == ["x0", "x1"]
+    np.testing.assert_array_equal(inst.states(), [2.0, 0.0])
+    inst.set_states([0.5, 0.3])
+    np.testing.assert_allclose(inst.derivatives(), [0.3, (1 - 0.25) * 0.3 - 0.5], rtol=1e-15)
+    inst.free()
+    fmu.close()
+
+
+def test_schedules_and_inputs_outside_their_range_are_refused(reference_fmus, tmp_path):
+    import zipfile
+
+    from pyco import Schedule
+
+    # BouncingBall: e (coefficient of restitution) is tunable with min 0.5, max 1
+    with Plant(reference_fmus("BouncingBall", 2, ("cs",)), fmu_names=True) as plant:
+        ok = Master(plant, [Schedule({"e": [(0.0, 0.7), (0.5, 0.9)]})]).run(RunSettings(stop_time=1.0, step=0.01))
+        assert ok.ok
+        with pytest.raises(WiringError, match=r"block Schedule gives plant variable e .*1.2 is outside its declared "
+                                              r"range \[0.5, 1\]"):
+            Master(plant, [Schedule({"e": [(0.0, 0.7), (0.5, 1.2)]})]).run(RunSettings(stop_time=1.0, step=0.01))
+        over = Master(plant, [Schedule({"e": [(0.0, 0.7), (0.5, 1.2)]})]).run(
+            RunSettings(stop_time=1.0, step=0.01, allow_out_of_range=True))
+        assert over.status is not None  # the override lets it through: what the FMU makes of it is its own
+    # an input with a declared max, written by a block beyond it
+    src = reference_fmus("Feedthrough")
+    dst = tmp_path / "Feedthrough.fmu"
+    with zipfile.ZipFile(src) as a, zipfile.ZipFile(dst, "w") as b:
+        for item in a.infolist():
+            data = a.read(item.filename)
+            if item.filename == "modelDescription.xml":
+                text = data.decode()
+                i = text.index('name="Float64_continuous_input"')
+                j = text.index("<Real start=\"0\"/>", i)
+                data = (text[:j] + '<Real start="0" max="10"/>' + text[j + len('<Real start="0"/>'):]).encode()
+            b.writestr(item, data)
+    with Plant(dst, fmu_names=True) as plant:
+        assert Master(plant, [Constant("Float64_continuous_input", 10.0)]).run(RunSettings(stop_time=0.1, step=0.05)).ok
+        with pytest.raises(WiringError, match="block Constant gives plant variable Float64_continuous_input.*"
+                                              r"outside its declared range \[, 10\]"):
+            Master(plant, [Constant("Float64_continuous_input", 11.0)]).run(RunSettings(stop_time=0.1, step=0.05))
+
+
+@pytest.mark.parametrize("version, interface", [(3, "cs"), (2, "me"), (3, "me")])
+def test_batch_equals_scalar_for_fmi3_and_model_exchange(reference_fmus, version, interface):
+    with Plant(reference_fmus("BouncingBall", version), fmu_names=True, interface=interface) as plant:
+        runs = [[Constant("e", 0.6 + 0.1 * k)] for k in range(3)]  # a tunable parameter written by a block
+        settings = [RunSettings(stop_time=2.0, step=0.01, parameters={"g": -9.81 + k}) for k in range(3)]
+        batch = BatchMaster(plant, runs).run(settings)
+        for k, b in enumerate(batch):
+            s = Master(plant, runs[k]).run(settings[k])
+            assert b.status is s.status is Status.OK
+            pd.testing.assert_frame_equal(b.data, s.data)
+        assert not batch[0].data["h"].equals(batch[2].data["h"])  # e reaches the plant
+
+
+@pytest.mark.slow  # starts worker processes
+@pytest.mark.parametrize("model, version, interfaces", [("BouncingBall", 3, ("cs",)), ("VanDerPol", 2, ("me",))])
+def test_runners_run_fmi3_and_me_only_plants(reference_fmus, model, version, interfaces):
+    from pyco import ProcessRunner, RunSpec, SerialRunner, run_many
+
+    path = reference_fmus(model, version, interfaces)
+    settings = RunSettings(stop_time=1.0, step=0.01)
+    ref = _fmpy(path, stop_time=1.0, output_interval=0.01,
+                fmi_type="CoSimulation" if interfaces == ("cs",) else "ModelExchange",
+                **({} if interfaces == ("cs",) else {"record_events": False}))
+    specs = [RunSpec(str(path), [], settings, tag=k) for k in range(2)]
+    with SerialRunner() as serial:
+        serial_results = run_many(specs, serial, progress=False)
+    with ProcessRunner(workers=2) as procs:
+        proc_results = run_many(specs, procs, progress=False)
+    for res in (*serial_results, *proc_results):
+        assert res.ok
+        for name in ref.dtype.names[1:]:
+            np.testing.assert_allclose(res.data[name].to_numpy(), ref[name], rtol=1e-6, atol=1e-9)
+
+
+def test_me_inputs_set_now_reach_outputs_at_once(reference_fmus):
+    fmu = FMU(reference_fmus("Feedthrough", 2, ("me",)))
+    inst = fmu.instantiate()
+    inst.setup_experiment(0.0, None, 1.0)
+    inst.enter_initialization_mode()
+    inst.exit_initialization_mode()
+    u, y = fmu.variables["Float64_continuous_input"], fmu.variables["Float64_continuous_output"]
+    inst.set_inputs_now([u], [2.5])
+    assert inst.get_values([y]) == [2.5]  # the model's equation: y = u
+    with pytest.raises(ValueError, match="only continuous inputs"):
+        inst.set_inputs_now([fmu.variables["Int32_input"]], [1])
+    inst.free()
+    fmu.close()
+
+
+def test_fmi3_64_bit_integers_and_strings_pass_exactly(reference_fmus):
+    # values a float would round (2**64 - 1, -(2**63 - 1)) and a string, through a block and back
+    big, low = 2 ** 64 - 1, -(2 ** 63 - 1)
+    with Plant(reference_fmus("Feedthrough", 3), fmu_names=True) as plant:
+        blocks = [Constant("UInt64_input", big), Constant("Int64_input", low), Constant("String_input", "hi")]
+        res = Master(plant, blocks).run(RunSettings(stop_time=0.1, step=0.05))
+        assert res.ok and res.data["UInt64_output"].dtype == np.uint64
+        assert (res.data["UInt64_output"] == big).all() and (res.data["Int64_output"] == low).all()
+        assert (res.data["String_output"] == "hi").all()
+        # the batch stacks block numbers as float64 arrays: exact to 2**53, beyond that refused, never rounded
+        small = [Constant("UInt64_input", 2 ** 53), Constant("String_input", "hi")]
+        batch = BatchMaster(plant, [small, small]).run([RunSettings(stop_time=0.1, step=0.05)] * 2)
+        for r in batch:
+            assert r.ok and (r.data["UInt64_output"] == 2 ** 53).all() and (r.data["String_output"] == "hi").all()
+        with pytest.raises(WiringError, match="beyond 2..53 where floats skip integers"):
+            BatchMaster(plant, [blocks, blocks]).run([RunSettings(stop_time=0.1, step=0.05)] * 2)
+
+
+def test_cli_binary_values_in_and_out_as_hex(reference_fmus, tmp_path):
+    out = tmp_path / "f.csv"
+    assert main(["simulate", str(reference_fmus("Feedthrough", 3)), "--set", "Binary_input=0aff", "--stop-time", "0.1",
+                 "--step", "0.05", "--output-file", str(out)]) == 0
+    assert pd.read_csv(out, dtype=str)["Binary_output"].tolist() == ["0aff"] * 3  # Binary_output = Binary_input
+
+
+@pytest.mark.parametrize("interface", ["cs", "me"])
+def test_crosscheck_the_dfjm_both_ways(dfjm_fmu, capsys, interface):
+    # pyco's own exported plant (default experiment with a tolerance, which fmpy applies)
+    assert main(["crosscheck", str(dfjm_fmu), "--interface", interface, "--stop-time", "0.3", "--step", "0.001"]) == 0, \
+        capsys.readouterr().out
