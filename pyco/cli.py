@@ -146,11 +146,11 @@ def _add_tune_parser(sub) -> None:
     tn = sub.add_parser("tune", help="tune a controller for a plant FMU from a study file")
     tn.add_argument("study", help="the study file (TOML; see docs/tune.md)")
     # checked by the study (one line, exit 2) rather than by argparse's choices
-    tn.add_argument("--budget", default="default", help="smoke (a quick check) or default (the study's own)")
-    tn.add_argument("--out", help="output folder (default: results/tune/<study name>)")
+    tn.add_argument("--budget", default="default", metavar="{smoke,default}", help="smoke (a quick check) or default (the study's own)")
+    tn.add_argument("--out", metavar="DIR", help="output folder (default: results/tune/<study name>)")
     tn.add_argument("--resume", action="store_true", help="continue from the checkpoint in --out")
-    tn.add_argument("--workers", type=int, help="local worker processes (default 1: this process)")
-    tn.add_argument("--scheduler", help="Dask scheduler address: evaluate on that cluster")
+    tn.add_argument("--workers", type=int, metavar="N", help="local worker processes (default 1: this process)")
+    tn.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler address: evaluate on that cluster")
     tn.add_argument("--stop-after", type=int, metavar="N", help="stop after N generations (resume with --resume)")
     tn.set_defaults(func=_cmd_tune)
 
@@ -175,7 +175,7 @@ def _add_linearize_parser(sub) -> None:
     ln.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                     help="a start value (parameter, initial state parameter) set before initialisation")
     ln.add_argument("--input", action="append", default=[], metavar="NAME=VALUE", help="an input at the point")
-    ln.add_argument("--at-time", type=float, help="simulate to this time (inputs held) and linearise there")
+    ln.add_argument("--at-time", type=float, metavar="T", help="simulate to this time (inputs held) and linearise there")
     ln.add_argument("--json", action="store_true", help="print one JSON object")
     ln.set_defaults(func=_cmd_linearize)
 
