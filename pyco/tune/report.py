@@ -115,15 +115,21 @@ def _plot_front(outcome: TuneOutcome, units: dict, path: Path) -> None:
     else:
         pairs = [(i, j) for i in range(len(obj)) for j in range(i + 1, len(obj))]
         n = len(pairs)
-        fig, axes = plt.subplots(1, n, figsize=(7.5 * min(n, 3) + 2.5, 5), squeeze=False)
-        for ax, (i, j) in zip(axes[0], pairs):
+        cols = min(n, 3)
+        rows = -(-n // cols)
+        size = (8.0, 5.0) if n == 1 else (5.2, 4.2)
+        fig, axes = plt.subplots(rows, cols, figsize=(size[0] * cols + 2.5, size[1] * rows), squeeze=False)
+        for extra in axes.flat[n:]:
+            extra.set_visible(False)
+        for ax, (i, j) in zip(axes.flat, pairs):
             a, b = obj[i], obj[j]
             fin = ok[np.isfinite(ok[a]) & np.isfinite(ok[b])]
             ax.plot(fin[a], fin[b], ".", ms=3, color="0.75", label=f"finished runs ({len(ok)})", zorder=1)
             ax.plot(front[a], front[b], "o", ms=5, color="C0", label=f"front ({len(front)} designs)", zorder=2)
             for k, (name, r) in enumerate(outcome.picks.items()):
-                ax.plot(front.at[r, a], front.at[r, b], "*", ms=13, color=f"C{k + 1}", label=name, zorder=3,
-                        markeredgecolor="k", markeredgewidth=0.5)
+                # shrinking stars: picks that are the same design stay visible one inside the other
+                ax.plot(front.at[r, a], front.at[r, b], "*", ms=max(17 - 4 * k, 6), color=f"C{k + 1}", label=name,
+                        zorder=3 + k, markeredgecolor="k", markeredgewidth=0.5)
             ax.set_xlabel(label[a])
             ax.set_ylabel(label[b])
             span = [front[c].replace([np.inf], np.nan) for c in (a, b)]
@@ -131,7 +137,7 @@ def _plot_front(outcome: TuneOutcome, units: dict, path: Path) -> None:
                 if len(s.dropna()) and (s > 0).all() and s.max() / max(s.min(), 1e-300) > 50:
                     setter("log")
             ax.grid(True, which="both", alpha=0.3)
-        ax = axes[0, -1]
+        ax = axes.flat[n - 1]
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
     failed = int((ev["status"] != "ok").sum())
     fig.suptitle(f"{outcome.study.path.stem}: {len(ev)} runs, {failed} failed (penalised), "
@@ -154,8 +160,9 @@ def _plot_response(outcome: TuneOutcome, units: dict, path: Path) -> None:
     ay.plot(d0["time"], d0[s.reference], "--", color="k", linewidth=1.4, label=f"reference {s.reference}", zorder=5)
     for k, name in enumerate(outcome.picks):
         d = outcome.runs[name].data
-        ay.plot(d["time"], d[s.measured], color=f"C{k + 1}", linewidth=1.3, label=name)
-        au.plot(d["time"], d[s.actuated], color=f"C{k + 1}", linewidth=1.1, label=name)
+        width = max(2.8 - 0.7 * k, 0.8)  # thinner on top: picks that are the same design stay visible
+        ay.plot(d["time"], d[s.measured], color=f"C{k + 1}", linewidth=width, label=name, zorder=2 + k)
+        au.plot(d["time"], d[s.actuated], color=f"C{k + 1}", linewidth=width, label=name, zorder=2 + k)
     ol = outcome.runs["open loop"]
     ay.plot(ol.data["time"], ol.data[s.measured], ":", color="0.45", linewidth=1.5,
             label=f"open loop ({s.actuated} = 0)" + ("" if ol.ok else f", {ol.status.value}"))
