@@ -164,7 +164,7 @@ def _plot_response(outcome: TuneOutcome, units: dict, path: Path) -> None:
         ay.plot(d["time"], d[s.measured], color=f"C{k + 1}", linewidth=width, label=name, zorder=2 + k)
         au.plot(d["time"], d[s.actuated], color=f"C{k + 1}", linewidth=width, label=name, zorder=2 + k)
     ol = outcome.runs["open loop"]
-    ay.plot(ol.data["time"], ol.data[s.measured], ":", color="0.45", linewidth=1.5,
+    ay.plot(ol.data["time"], ol.data[s.measured], ":", color="0.3", linewidth=1.6, zorder=10,  # dotted, on top
             label=f"open loop ({s.actuated} = 0)" + ("" if ol.ok else f", {ol.status.value}"))
     lim = outcome.study.controller.limits
     if lim:
