@@ -251,6 +251,24 @@ def write_report(outcome: TuneOutcome, out: Path) -> dict[str, Path]:
                   "Nothing to pick: see `evaluations.csv` (`status`, `message`) for why the runs failed. "
                   "The open loop holds the input at 0. " + units_line, ""]
     lines += [_md_table(picked), "", "![front](front.png)", "", "![response](response.png)", ""]
+    linear = outcome.scenario.design.linear
+    if linear is not None:
+        model = linear[0]
+        poles = ", ".join(f"{p.real:.4g}" + (f"{'+' if p.imag >= 0 else '-'}{abs(p.imag):.4g}j" if p.imag else "")
+                          for p in model.poles)
+        lines += ["## Linearisation (lqr)", "",
+                  f"At {', '.join(f'{n} = {v:.6g}' for n, v in zip(model.states, model.x0))}"
+                  + (f"; {', '.join(f'{n} = {v:.6g}' for n, v in zip(model.inputs, model.u0))}" if model.inputs else "")
+                  + f" ({model.method}); {'an equilibrium' if model.equilibrium else 'not an equilibrium'}; "
+                  f"open-loop poles {poles} ({'stable' if model.stable else 'not stable'}).", ""]
+        if outcome.picks:
+            lines += ["Gains of the picked designs, u = u_op - K (y - y_ref) over "
+                      + ", ".join(outcome.study.controller.measure) + ":", ""]
+            for name, i in outcome.picks.items():
+                block = outcome.scenario.design.controller({v: float(outcome.front.at[i, v])
+                                                            for v in outcome.scenario.variables})
+                lines.append(f"- {name}: K = [{', '.join(f'{k:.6g}' for k in block.gains)}]")
+            lines.append("")
     n_show = 30
     lines += [f"## Front{' (first %d of %d, all in front.csv)' % (n_show, len(outcome.front)) if len(outcome.front) > n_show else ''}",
               "", _md_table(outcome.front.head(n_show)) if len(outcome.front) else "(empty)", "",

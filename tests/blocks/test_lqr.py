@@ -66,3 +66,15 @@ def test_the_lqr_example_study_runs_at_smoke_budget(tmp_path):
     assert front["q_phi"].between(0.01, 1000.0).all() and front["r_tau"].between(0.01, 100.0).all()
     picked = pd.read_csv(out / "picked.csv")
     assert picked.iloc[-1]["status"].startswith("diverged")  # the open loop falls
+    report = (out / "report.md").read_text()
+    assert "an equilibrium; open-loop poles" in report and "(not stable)" in report
+    # the reported gains are the Riccati solution for the knee's weights, on the hand-typed Jacobian
+    import re
+
+    knee = picked[picked["point"] == "knee"].iloc[0]
+    A = np.array([[0.0, 1.0], [G / L, -B_ / J]])
+    B = np.array([[0.0], [1.0 / J]])
+    P = solve_continuous_are(A, B, np.diag([knee["q_phi"], knee["q_omega"]]), np.array([[knee["r_tau"]]]))
+    K = (B.T @ P / knee["r_tau"]).ravel()
+    reported = [float(v) for v in re.search(r"- knee: K = \[(.*?)\]", report).group(1).split(",")]
+    assert reported == pytest.approx(K.tolist(), rel=1e-5)
