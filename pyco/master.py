@@ -110,10 +110,11 @@ class RunSettings:
 
     def n_steps(self) -> int:
         """The number of communication steps; raises :class:`SettingsError` if the grid is off."""
-        if not (self.step > 0) or not math.isfinite(self.step):
-            raise SettingsError(f"the communication step must be positive and finite, got {self.step}")
+        # the times first: an infinite stop time also makes a default step (stop / 500) infinite
         if not (math.isfinite(self.start_time) and math.isfinite(self.stop_time)):
             raise SettingsError(f"start and stop time must be finite, got {self.start_time} and {self.stop_time}")
+        if not (self.step > 0) or not math.isfinite(self.step):
+            raise SettingsError(f"the communication step must be positive and finite, got {self.step}")
         span = self.stop_time - self.start_time
         if not (span > 0):
             raise SettingsError(f"stop time {self.stop_time} must be after start time {self.start_time}")

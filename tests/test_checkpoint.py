@@ -37,7 +37,7 @@ def test_uninterrupted_run_is_pymoos_minimize(tmp_path):
     np.testing.assert_array_equal(algo.pop.get("F"), ref.pop.get("F"))
     assert seen == [(1, 2), (2, 3), (3, 4), (4, 5)]  # pymoo's n_gen runs one ahead of the generations done
     with open(tmp_path / "sub" / "ck.pkl", "rb") as f:
-        state = pickle.load(f)
+        state = pickle.load(f)["state"]  # beside its identity (pyco.optim.checkpoint)
     assert state["generations_done"] == 4
     np.testing.assert_array_equal(state["algorithm"].pop.get("X"), ref.pop.get("X"))
     assert [p.name for p in (tmp_path / "sub").iterdir()] == ["ck.pkl"]  # no temporary file left
@@ -53,7 +53,7 @@ def test_interrupted_run_resumes_to_the_same_result(tmp_path):
     with pytest.raises(Stop):
         run_checkpointed(NSGA2(pop_size=8), Quadratics(), 5, path, seed=11, on_generation=interrupt)
     with open(path, "rb") as f:
-        assert pickle.load(f)["generations_done"] == 2
+        assert pickle.load(f)["state"]["generations_done"] == 2
     done = []
     resumed = run_checkpointed(NSGA2(pop_size=8), Quadratics(runner="fresh"), 5, path, seed=11, resume=True,
                                on_generation=lambda a, d: done.append(d))

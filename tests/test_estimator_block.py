@@ -14,6 +14,12 @@ from pyco.blocks import EstimatorBlock
 NAMES = ("a", "b")
 
 
+def _recorded(block):
+    """Nothing reads the estimates here: declare them recorded-only, as strict wiring asks."""
+    block.recorded = tuple(block.outputs)
+    return block
+
+
 class Linear:
     """a = 1000 m + 1, b = 10 h - 2 m (a fixed map, typed in again in the test)."""
 
@@ -39,7 +45,7 @@ def plant(dfjm_fmu):
 def test_scalar_run_follows_m_and_recomputes_only_on_a_change(plant):
     est = Linear()
     Linear.calls = 0
-    res = Master(plant, [EstimatorBlock(est, NAMES), Step("m", time=0.05, after=0.42, before=0.39)]).run(
+    res = Master(plant, [_recorded(EstimatorBlock(est, NAMES)), Step("m", time=0.05, after=0.42, before=0.39)]).run(
         RunSettings(stop_time=0.1, step=1e-3, record=["a", "b", "m"]))
     assert res.ok
     for _, row in res.data.iterrows():
@@ -50,7 +56,7 @@ def test_scalar_run_follows_m_and_recomputes_only_on_a_change(plant):
 def test_batched_instances_get_their_own_estimates(plant):
     est = Linear()
     ms = [0.385, 0.40, 0.415]
-    runs = [[EstimatorBlock(est, NAMES), Step("m", time=0.02 * (i + 1), after=0.42, before=m)]
+    runs = [[_recorded(EstimatorBlock(est, NAMES)), Step("m", time=0.02 * (i + 1), after=0.42, before=m)]
             for i, m in enumerate(ms)]
     settings = [RunSettings(stop_time=0.1, step=1e-3, record=["a", "b", "m", "h"], parameters={"h": 0.057 + 0.002 * i})
                 for i in range(3)]

@@ -174,8 +174,10 @@ def _limit_file_size():
 def test_a_full_disk_fails_the_run_in_one_line_and_keeps_the_old_file(pendulum_fmu, tmp_path):
     out = tmp_path / "o.csv"
     out.write_text("old results\n")
-    proc = subprocess.run([sys.executable, "-m", "pyco", "simulate", str(pendulum_fmu), "--output-file", str(out)],
-                          capture_output=True, text=True, preexec_fn=_limit_file_size)
+    # 10001 rows of four columns at 17 digits: well over the 300 kB the limit allows
+    proc = subprocess.run([sys.executable, "-m", "pyco", "simulate", str(pendulum_fmu), "--stop-time", "10", "--step",
+                           "0.001", "--output-file", str(out)], capture_output=True, text=True,
+                          preexec_fn=_limit_file_size)
     assert proc.returncode == 1
     one_line(proc.stderr, f"cannot write {out}", "File too large")
     assert out.read_text() == "old results\n"
