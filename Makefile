@@ -7,7 +7,7 @@ BUDGET ?= default
 MODELS := $(wildcard modelica/*.mo)
 FMUS   := $(patsubst modelica/%.mo,fmus/%.fmu,$(MODELS))
 
-.PHONY: venv test fmu fmu-omc study-table2 study-table4 study-table3 bench mutation clean
+.PHONY: venv test fmu fmu-omc study-table2 study-table4 study-table3 tune bench mutation clean
 
 venv: $(STAMP)
 
@@ -41,6 +41,11 @@ study-table4: $(STAMP)
 study-table3: $(STAMP)
 	test -f results/table4/estimators.pkl || $(MAKE) study-table4
 	$(BIN)/python studies/table3.py --budget $(BUDGET)
+
+# Tune a controller for any plant FMU from a study file (docs/tune.md); results/tune/<study>/ by default.
+STUDY ?= studies/tune_pendulum.toml
+tune: $(STAMP)
+	$(BIN)/pyco tune $(STUDY) --budget $(BUDGET) $(TUNE_ARGS)
 
 bench: $(STAMP)
 	$(BIN)/python studies/bench.py --budget $(BUDGET) --scaling $(BENCH_ARGS)
