@@ -6,6 +6,13 @@ three readings of the paper's equations are selectable by name (``ERRATA.md``):
 ``"errata"`` (default; the reading that is stable for the paper's points B and C)
     ``u = (v - alpha)/beta - (Lam + K sat(sigma/phi))/beta``  (Eq. 50 with alpha cancelled once),
     ``K' = gamma1 sigma sat(sigma/phi)``, ``phi' = gamma2 K dsat (sigma/phi)^2`` (Eqs. 60-61, b cancelled).
+    The sign of phi' is the printed one, *not* the one the paper's own derivation (gradient descent
+    on sigma sigma', Eqs. 55-59) gives for this control law: phi only grows, so the effective gain
+    K/phi falls over a run. A documented deviation (``docs/dfjm.md``): it is the stable one.
+``"gradient"``
+    The same control law and K', with the sign Eqs. 55-59 give for it:
+    ``phi' = -gamma2 K dsat (sigma/phi)^2``; the boundary layer narrows while ``|sigma| < phi``
+    and phi is held at its floor ``phi_min`` once it reaches it.
 ``"eq49+65"`` (literal)
     ``u = u_FBL + u_eq + K sat(sigma/phi)`` with ``u_eq = -(alpha + Lam)/beta`` and K in volts,
     ``K' = -gamma1 sigma beta sat``, ``phi' = gamma2 K beta dsat (sigma/phi)^2`` (Eqs. 60-61 as printed).
@@ -18,21 +25,23 @@ K and phi are the block's states (``K(0) = K0``, ``phi(0) = phi0``); phi is kept
 
 from __future__ import annotations
 
+from typing import Sequence
+
 from ..blocks.base import Block
-from .fbl import STATE_ROLES
-from .lie import PLANT_PARAMETERS, linearise, ops_for
+from .fbl import STATE_ROLES, ModelKnowledge
+from .lie import linearise, ops_for
+from .model import PlantModel
 
 __all__ = ["ARSMCController", "READINGS", "DESIGN_VARIABLES", "ONLINE_COEFFICIENTS"]
 
-READINGS = ("errata", "eq49+65", "eq50-double-alpha")
+READINGS = ("errata", "gradient", "eq49+65", "eq50-double-alpha")
 # the paper's design vector, in its order (Section 7)
 DESIGN_VARIABLES = ("k1", "k2", "k3", "k4", "gamma1", "gamma2", "lam", "K0", "phi0")
 # what an online controller reads each step (K0 and phi0 only start the states)
 ONLINE_COEFFICIENTS = ("k1", "k2", "k3", "k4", "lam", "gamma1", "gamma2")
-_N_FIXED = 12  # state roles + plant parameters, before the online coefficients
 
 
-class ARSMCController(Block):
+class ARSMCController(ModelKnowledge, Block):
     """ARSMC-FBL controller of the DFJM.
 
     Parameters
@@ -48,33 +57,42 @@ class ARSMCController(Block):
     reading:
         One of :data:`READINGS` (default ``"errata"``).
     phi_min:
-        Floor of the boundary-layer width.
+        Floor of the boundary-layer width (positive).
     expose_states:
         Also output ``K`` and ``phi`` as signals, so they are recorded (Figs. 16-17).
     online:
         Read ``k1..k4, lam, gamma1, gamma2`` as input signals each step (from an estimator block)
         instead of the constructor's values; K and phi carry on undisturbed when they change (K0
         and phi0 set only the initial state).
+    model, measured:
+        What the controller believes about the plant, and which constants it reads from the plant
+        instead (as :class:`~pyco.dfjm.fbl.FBLController`; default: Table 1, nothing measured).
 
-    Inputs: state roles and plant parameters (as :class:`~pyco.dfjm.fbl.FBLController`).
+    Inputs: state roles, measured parameters, then the online coefficients (if ``online``).
     Outputs: ``u`` (V), ``v_cmd = beta * u``, ``sigma``. States: ``K``, ``phi``.
     """
 
     states = ("K", "phi")
 
     def __init__(self, k1, k2, k3, k4, lam, K0, phi0, gamma1, gamma2, reading: str = "errata",
-                 phi_min: float = 1e-9, output: str = "u", online: bool = False, expose_states: bool = False):
+                 phi_min: float = 1e-9, output: str = "u", online: bool = False, expose_states: bool = False,
+                 model: PlantModel | None = None, measured: Sequence[str] = ()):
         if reading not in READINGS:
             raise ValueError(f"unknown ARSMC reading {reading!r}; choose one of {', '.join(READINGS)}")
         if not phi0 > 0:
             raise ValueError(f"phi0 must be positive, got {phi0}")
+        if not phi_min > 0:
+            raise ValueError(f"phi_min must be positive (it keeps the boundary layer open), got {phi_min}")
         self.k = (float(k1), float(k2), float(k3), float(k4))
         self.lam, self.K0, self.phi0 = float(lam), float(K0), float(phi0)
         self.gamma1, self.gamma2 = float(gamma1), float(gamma2)
         self.reading = reading
         self.phi_min = float(phi_min)
         self.online = bool(online)
-        self.inputs = STATE_ROLES + PLANT_PARAMETERS + (ONLINE_COEFFICIENTS if self.online else ())
+        self._init_model(model, measured)
+        # a slice, not an int: stacking turns numbers into arrays
+        self._online_at = slice(len(STATE_ROLES) + len(self.measured), None)
+        self.inputs = STATE_ROLES + self.measured + (ONLINE_COEFFICIENTS if self.online else ())
         self.expose_states = bool(expose_states)
         self.outputs = (output, "v_cmd", "sigma") + (("K", "phi") if self.expose_states else ())
         self._last = None
@@ -92,10 +110,10 @@ class ARSMCController(Block):
 
     def _outputs(self, t, x, u):
         ops = ops_for(u[0])
-        lin = linearise(*u[:_N_FIXED], ops=ops)
+        lin = linearise(*u[:4], *self._believed(u), ops=ops)
         K, phi = x
         if self.online:
-            k1, k2, k3, k4, lam, g1, g2 = u[_N_FIXED:]
+            k1, k2, k3, k4, lam, g1, g2 = u[self._online_at]
             c1, c2, c3 = 3 * lam, 3 * lam ** 2, lam ** 3
             self._gammas = (g1, g2)
         else:
@@ -108,7 +126,7 @@ class ARSMCController(Block):
         v = -(k1 * lin.z1 + k2 * lin.z2 + k3 * lin.z3 + k4 * lin.z4)
         beta = lin.beta
         u_fbl = (v - lin.alpha) / beta
-        if self.reading == "errata":
+        if self.reading in ("errata", "gradient"):
             volts = u_fbl - (big_lam + K * sat) / beta
         elif self.reading == "eq49+65":
             volts = u_fbl - (lin.alpha + big_lam) / beta + K * sat
@@ -126,6 +144,8 @@ class ARSMCController(Block):
         g1, g2 = self._gammas if self.online else (self.gamma1, self.gamma2)
         if self.reading == "errata":
             return (g1 * sigma * sat, g2 * K * dsat * ratio * ratio)
+        if self.reading == "gradient":
+            return (g1 * sigma * sat, -g2 * K * dsat * ratio * ratio)
         return (-g1 * sigma * beta * sat, g2 * K * beta * dsat * ratio * ratio)
 
     def _constrain(self, x):

@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 
 from ..cli import pairs
+from .arsmc import READINGS
 
 __all__ = ["register"]
 
@@ -22,9 +23,10 @@ def _cmd_evaluate(args) -> int:
     values = pairs(args.set, "--set")
     design = {k: v for k, v in values.items() if k in controller_variables(args.controller)}
     plant_params = {k: v for k, v in values.items() if k not in design}
+    model, measured = _model_arguments(args)
     scenario = Scenario(controller=args.controller, plant=str(args.plant or DEFAULT_PLANT), stop_time=args.stop_time,
                         step=args.step, disturbance=args.disturbance, parameters=plant_params, reading=args.reading,
-                        wall_clock_limit=None)
+                        wall_clock_limit=None, model=model, measured=measured, phi_min=args.phi_min)
     cache = PlantCache()
     try:
         result = execute(scenario.spec(design, keep_data=True), cache)
@@ -44,17 +46,42 @@ def _cmd_evaluate(args) -> int:
     return 0 if result.ok else 1
 
 
+def _model_arguments(args) -> tuple[dict[str, float], tuple[str, ...]]:
+    """``--model NAME=VALUE`` (what the controller believes) and ``--measured m,h``, checked here so a
+    typo is refused in one line instead of silently leaving the model nominal."""
+    from .lie import PLANT_PARAMETERS
+    from .model import PRIMARY_PARAMETERS
+
+    model = pairs(args.model, "--model")
+    unknown = [k for k in model if k not in PRIMARY_PARAMETERS]
+    if unknown:
+        raise ValueError(f"--model {unknown[0]}: not a model parameter; choose from {', '.join(PRIMARY_PARAMETERS)}")
+    measured = tuple(n for n in (args.measured or "").split(",") if n)
+    bad = [n for n in measured if n not in PLANT_PARAMETERS]
+    if bad:
+        raise ValueError(f"--measured {bad[0]}: a controller can measure {', '.join(PLANT_PARAMETERS)}")
+    if args.controller == "none" and (model or measured):
+        raise ValueError("--model and --measured describe a controller; --controller none has none")
+    return model, measured
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``evaluate`` to the ``pyco`` command's subparsers ``sub``."""
     ev = sub.add_parser("evaluate", help="run the DFJM closed loop with a controller and print its metrics")
     ev.add_argument("--plant", help="plant FMU with roles (default: fmus/DFJM.fmu)")
     ev.add_argument("--controller", required=True, choices=["fbl", "arsmc-fbl", "none"])
     ev.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                    help="a design variable (k1..k4 lam K0 phi0 gamma1 gamma2) or a plant parameter (m, h, ...)")
+                    help="a design variable (k1..k4 lam K0 phi0 gamma1 gamma2) or a parameter of the plant's truth "
+                         "(m, h, ...; the controller does not see it)")
+    ev.add_argument("--model", action="append", default=[], metavar="NAME=VALUE",
+                    help="what the controller believes (Table 1 names: m, h, g, J_l, K_s, B_eq, ...); default nominal")
+    ev.add_argument("--measured", metavar="NAMES",
+                    help="comma-separated plant constants the controller reads from the plant instead (e.g. m,h)")
+    ev.add_argument("--phi-min", type=float, default=1e-9, help="ARSMC-FBL's floor of the boundary layer phi")
     ev.add_argument("--stop-time", type=float, default=15.0)
     ev.add_argument("--step", type=float, default=1e-3)
     ev.add_argument("--disturbance", choices=["eq75"], help="add the Eq. 75 push on the link at 8 s")
-    ev.add_argument("--reading", default="errata", choices=["errata", "eq49+65", "eq50-double-alpha"],
-                    help="which reading of the paper's ARSMC equations")
+    ev.add_argument("--reading", default="errata", choices=list(READINGS),
+                    help="which reading of the paper's ARSMC equations (gradient: the sign of phi' Eqs. 55-59 give)")
     ev.add_argument("--json", action="store_true", help="print one JSON object")
     ev.set_defaults(func=_cmd_evaluate)

@@ -17,6 +17,7 @@ from ..runners import RunSpec
 from .arsmc import DESIGN_VARIABLES, ARSMCController
 from .fbl import FBLController
 from .metrics import metrics
+from .model import parse_model
 
 __all__ = ["CONTROLLERS", "DEFAULT_PLANT", "Scenario", "make_controller", "controller_variables"]
 
@@ -30,8 +31,15 @@ def controller_variables(name: str) -> tuple[str, ...]:
     return {"fbl": _FBL_VARS, "arsmc-fbl": DESIGN_VARIABLES, "none": ()}[name]
 
 
-def make_controller(name: str, values: Mapping[str, float], reading: str = "errata") -> list[Block]:
-    """The blocks of a controller by name (``none``: no block, the plant keeps u = 0)."""
+def make_controller(name: str, values: Mapping[str, float], reading: str = "errata",
+                    model: Mapping[str, float] | None = None, measured: Sequence[str] = (),
+                    phi_min: float = 1e-9) -> list[Block]:
+    """The blocks of a controller by name (``none``: no block, the plant keeps u = 0).
+
+    ``model`` changes what the controller believes (Table 1's primary parameters by name, nominal
+    otherwise), ``measured`` names the constants it reads from the plant instead, ``phi_min`` is
+    ARSMC-FBL's floor of the boundary layer.
+    """
     if name not in CONTROLLERS:
         raise ValueError(f"unknown controller {name!r}; choose one of {', '.join(CONTROLLERS)}")
     needed = controller_variables(name)
@@ -40,10 +48,12 @@ def make_controller(name: str, values: Mapping[str, float], reading: str = "erra
     if missing or extra:
         raise ValueError(f"controller {name} takes {', '.join(needed) or 'no variables'}; "
                          + (f"missing {missing}" if missing else "") + (f" unknown {extra}" if extra else ""))
+    belief = parse_model(model)
     if name == "fbl":
-        return [FBLController(*(values[k] for k in _FBL_VARS))]
+        return [FBLController(*(values[k] for k in _FBL_VARS), model=belief, measured=measured)]
     if name == "arsmc-fbl":
-        return [ARSMCController.from_vector([values[k] for k in DESIGN_VARIABLES], reading=reading)]
+        return [ARSMCController.from_vector([values[k] for k in DESIGN_VARIABLES], reading=reading, model=belief,
+                                            measured=measured, phi_min=phi_min)]
     return []
 
 
@@ -62,13 +72,21 @@ class Scenario:
     disturbance:
         ``None`` or ``"eq75"`` (the push on the link at 8 s).
     parameters:
-        Plant parameters set before the run (e.g. ``{"m": 0.41}``).
+        The plant's true parameters set before the run (e.g. ``{"m": 0.41}``); the controller does
+        not see them unless it measures them.
     schedule:
         Piecewise-constant plant parameters during the run, as :class:`~pyco.blocks.Schedule` takes.
     reading:
         The ARSMC reading (see :mod:`pyco.dfjm.arsmc`).
     bound:
         Plant outputs beyond this stop the run as diverged.
+    model:
+        What the controller believes (Table 1's primary parameters by name; the rest nominal).
+    measured:
+        Plant constants the controller reads from the plant each step instead of its model
+        (``("m", "h")``: the paper's assumption that m and h are measured).
+    phi_min:
+        ARSMC-FBL's floor of the boundary-layer width.
     """
 
     controller: str = "arsmc-fbl"
@@ -81,9 +99,12 @@ class Scenario:
     reading: str = "errata"
     bound: float = 100.0
     wall_clock_limit: float | None = 120.0
+    model: Mapping[str, float] = field(default_factory=dict)
+    measured: tuple[str, ...] = ()
+    phi_min: float = 1e-9
 
     def blocks(self, values: Mapping[str, float]) -> list[Block]:
-        blocks = make_controller(self.controller, values, self.reading)
+        blocks = make_controller(self.controller, values, self.reading, self.model, self.measured, self.phi_min)
         if self.disturbance == "eq75":
             blocks.append(SineBurst("d"))
         elif self.disturbance is not None:
