@@ -10,6 +10,7 @@ from scipy.integrate import solve_ivp
 from pyco import Master, Plant, RunSettings
 from pyco.dfjm import ARSMCController, FBLController, linearise
 from pyco.dfjm.metrics import metrics
+from dfjm.controller_reference import arsmc, continuous_arsmc, lie, zoh_arsmc
 from reference import DFJM_PARAMS, DFJM_X0, dfjm_constants, dfjm_rhs
 
 sympy = pytest.importorskip("sympy")
@@ -57,48 +58,13 @@ def test_lie_derivatives_match_sympy():
     assert lin.beta == pytest.approx(17594, rel=1e-3)  # ERRATA.md
 
 
-def _arsmc_reference(d, stop=15.0):
-    """ARSMC-FBL (ERRATA reading) typed in again, as one continuous-time ODE of plant + K + phi."""
-    p = DFJM_PARAMS
-    n1, n2, n3 = dfjm_constants(p)
-    c = p["m"] * p["g"] * p["h"] / p["J_l"]
-    ks = p["K_s"] / p["J_l"]
-    beta = ks * n3
-    lam = d["lam"]
-
-    def control(x, K, phi):
-        A, B = c * np.cos(x[0] + x[1]), c * np.sin(x[0] + x[1])
-        z = [x[0] + x[1], x[2] + x[3], B - ks * x[1], A * (x[2] + x[3]) - ks * x[3]]
-        alpha = A * B - B * z[1] ** 2 - ks * (A + n1) * x[1] - ks * n2 * x[2] - ks * B
-        s = z[3] + 3 * lam * z[2] + 3 * lam ** 2 * z[1] + lam ** 3 * z[0]
-        L = 3 * lam * z[3] + 3 * lam ** 2 * z[2] + lam ** 3 * z[1]
-        r = s / phi
-        sat = min(1.0, max(-1.0, r))
-        v = -(d["k1"] * z[0] + d["k2"] * z[1] + d["k3"] * z[2] + d["k4"] * z[3])
-        u = (v - alpha) / beta - (L + K * sat) / beta
-        return u, d["gamma1"] * s * sat, d["gamma2"] * K * (1.0 if abs(r) < 1 else 0.0) * r * r
-
-    def rhs(t, y):
-        u, dK, dphi = control(y[:4], y[4], y[5])
-        return [*dfjm_rhs(y[:4], u, 0.0, p), dK, dphi]
-
-    t = np.linspace(0, stop, int(round(stop / 1e-3)) + 1)
-    sol = solve_ivp(rhs, (0, stop), [*DFJM_X0, d["K0"], d["phi0"]], method="LSODA", rtol=1e-9, atol=1e-12,
-                    t_eval=t, max_step=1e-3)
-    assert sol.success
-    us = np.array([control(sol.y[:4, k], sol.y[4, k], sol.y[5, k])[0] for k in range(len(t))])
-    f1 = np.trapezoid(np.abs(sol.y[0]), t) + np.trapezoid(np.abs(sol.y[1]), t)
-    f2 = np.trapezoid(np.abs(beta * us), t) + np.abs(beta * us).max()
-    return f1, f2
-
-
 @pytest.mark.parametrize("point", [POINT_B, POINT_C], ids=["B", "C"])
 def test_arsmc_through_the_fmu_matches_a_continuous_scipy_reference(dfjm_fmu, point):
     with Plant(dfjm_fmu) as plant:
         res = Master(plant, [ARSMCController(**point)]).run(RunSettings(stop_time=15.0, step=1e-3))
     assert res.ok, res.message
     m = metrics(res)
-    f1, f2 = _arsmc_reference(point)
+    f1, f2, _ = continuous_arsmc(point)
     assert m.f1 == pytest.approx(f1, rel=0.01)
     assert m.f2 == pytest.approx(f2, rel=0.01)
 
@@ -106,10 +72,9 @@ def test_arsmc_through_the_fmu_matches_a_continuous_scipy_reference(dfjm_fmu, po
 def test_fbl_closed_loop_poles_are_the_roots_of_its_polynomial():
     k = (40.0, 90.0, 60.0, 12.0)
     ctrl = FBLController(*k)
-    params = _params()
 
     def closed(x):
-        u = ctrl.outputs_at(0.0, [], [*map(float, x), *params])[0]
+        u = ctrl.outputs_at(0.0, [], [*map(float, x)])[0]
         return dfjm_rhs(x, u, 0.0, DFJM_PARAMS)
 
     eps = 1e-6
@@ -119,17 +84,71 @@ def test_fbl_closed_loop_poles_are_the_roots_of_its_polynomial():
     assert np.allclose(got, want, rtol=1e-5, atol=1e-5)
 
 
+POINT_A = dict(k1=57.5019, k2=843.9626, k3=217.6351, k4=18.7381, lam=1.5563, K0=3789.6495, phi0=1.118144,
+               gamma1=146.0856, gamma2=31.9456)
+STATES = ["theta", "alpha", "theta_dot", "alpha_dot"]
+
+
 def test_literal_readings_are_selectable_and_ill_posed(dfjm_fmu):
+    """ERRATA: read literally, Eq. 49+65 asks for thousands of volts at t = 0 and both literal
+    readings throw the link out of any bound within a second."""
+    z, alpha, beta = lie(DFJM_X0, DFJM_PARAMS)
+    d = POINT_B
+    lam = d["lam"]
+    sigma0 = z[3] + 3 * lam * z[2] + 3 * lam ** 2 * z[1] + lam ** 3 * z[0]
+    big_lam0 = 3 * lam * z[3] + 3 * lam ** 2 * z[2] + lam ** 3 * z[1]
+    v0 = -(d["k1"] * z[0] + d["k2"] * z[1] + d["k3"] * z[2] + d["k4"] * z[3])
+    u0_eq49 = (v0 - alpha) / beta - (alpha + big_lam0) / beta + d["K0"] * min(1.0, sigma0 / d["phi0"])
     with Plant(dfjm_fmu) as plant:
         for reading in ("eq49+65", "eq50-double-alpha"):
             res = Master(plant, [ARSMCController(**POINT_B, reading=reading)]).run(RunSettings(stop_time=1.0))
-            ok = res.ok and abs(res.data["u"]).max() < 10
-            assert not ok, f"{reading}: the literal reading was expected to fail (ERRATA.md)"
+            assert res.status.value == "diverged" and res.stop_time < 1.0, (reading, res.status, res.stop_time)
+            if reading == "eq49+65":
+                assert res.data["u"].iloc[0] == pytest.approx(u0_eq49, rel=1e-12)
+                assert res.data["u"].iloc[0] > 1000  # volts, for a servo that needs well under 1 V
     with pytest.raises(ValueError, match="unknown ARSMC reading"):
         ARSMCController(**POINT_B, reading="nope")
 
 
-def test_phi_is_kept_positive(dfjm_fmu):
+def test_phi_floor_holds_under_the_literal_reading(dfjm_fmu):
+    """The printed phi' drives phi negative within steps; the floor keeps it at phi_min instead."""
     with Plant(dfjm_fmu) as plant:
-        res = Master(plant, [ARSMCController(**POINT_B, reading="eq49+65")]).run(RunSettings(stop_time=0.5, bound=1e12))
-    assert res.block_states[0][1] > 0
+        res = Master(plant, [ARSMCController(**POINT_B, reading="eq49+65", phi_min=1e-6, expose_states=True)]).run(
+            RunSettings(stop_time=0.5, bound=1e12))
+    phi = res.data["phi"].to_numpy()
+    assert phi.min() == 1e-6 and (phi >= 1e-6).all()
+
+
+@pytest.mark.parametrize("floor", [1e-9, 1e-3])
+def test_gradient_reading_matches_the_sampled_loop_typed_in_again(dfjm_fmu, floor):
+    """phi' = -gamma2 K dsat (sigma/phi)^2 (Eqs. 55-59 for this law): phi falls to its floor at once
+    and stays there (ERRATA's correction); the FMU loop equals the scipy loop step for step."""
+    step, n = 1e-3, 500
+    with Plant(dfjm_fmu) as plant:
+        res = Master(plant, [ARSMCController(**POINT_B, reading="gradient", phi_min=floor, expose_states=True)]).run(
+            RunSettings(stop_time=n * step, step=step))
+    assert res.ok, res.message
+    xs, cmd, phis = zoh_arsmc(POINT_B, DFJM_PARAMS, DFJM_PARAMS, step, n, sign=-1.0, floor=floor)
+    assert np.abs(res.data[STATES].to_numpy() - xs).max() < 1e-9
+    assert np.abs(res.data["v_cmd"].to_numpy() - cmd).max() < 1e-9 * np.abs(cmd).max()
+    phi = res.data["phi"].to_numpy()
+    assert phi.min() == floor and (phi >= floor).all()
+    assert (phi[5:] == floor).all() and (phis[5:] == floor).all()
+    # the errata reading's phi instead only grows
+    with Plant(dfjm_fmu) as plant:
+        plus = Master(plant, [ARSMCController(**POINT_B, expose_states=True)]).run(RunSettings(stop_time=n * step))
+    assert (np.diff(plus.data["phi"].to_numpy()) >= 0).all() and plus.data["phi"].iloc[-1] > POINT_B["phi0"]
+
+
+def test_point_a_fails_in_continuous_time_too(dfjm_fmu):
+    """The corrected explanation of A: its phi only grows (1.1 -> ~55) and K/phi collapses; that, not
+    the 1 ms sampling, is why it fails. A continuous scipy reference is as bad as the sampled loop."""
+    f1_cont, _, sol = continuous_arsmc(POINT_A)
+    with Plant(dfjm_fmu) as plant:
+        res = Master(plant, [ARSMCController(**POINT_A, expose_states=True)]).run(RunSettings(stop_time=15.0))
+        zero = Master(plant, []).run(RunSettings(stop_time=15.0))
+    f1_sampled = metrics(res).f1
+    f1_zero = metrics(zero).f1
+    assert f1_cont > 20 * f1_zero and f1_sampled > 20 * f1_zero  # both far worse than u = 0
+    assert f1_cont > f1_sampled  # sampling is not what breaks it
+    assert sol.y[5, -1] > 40 * POINT_A["phi0"] and res.data["phi"].iloc[-1] > 40 * POINT_A["phi0"]
