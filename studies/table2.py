@@ -1,7 +1,8 @@
 """Table 2, Figs. 7-12: NSGA-II tuning of ARSMC-FBL and FBL through the FMU co-simulation.
 
     python studies/table2.py [--budget smoke|default|paper] [--workers N] [--scheduler ADDRESS]
-                             [--resume] [--out results/table2] [--seed 1]
+                             [--resume] [--out results/table2] [--seed 1 | --seeds 1,2,3,4,5]
+                             [--readings errata,gradient] [--g 9.81]
 
 For each controller, NSGA-II minimises (f1, f2) over its design variables (Section 7 bounds; K0 and
 phi0 bounds chosen here, see BOUNDS), evaluating every population as one batch through the master's
@@ -13,8 +14,21 @@ runners. A checkpoint is written after every generation; ``--resume`` continues 
 * the paper's own points A-D re-simulated by the same pipeline, and u = 0;
 * ``table2.md`` / ``table2.csv`` in the paper's layout, ours beside the paper's;
 * ``fig7_pareto.png`` and ``fig8_control.png`` .. ``fig12_alpha_dot.png``;
-* ``hypervolume.json``: each front's hypervolume against one fixed reference point and how many
-  FBL front points the ARSMC-FBL front dominates (the paper's claim).
+* ``hypervolume.json``: for the first seed, each front's hypervolume in objectives normalised over
+  the union of the fronts (reference point 5 % beyond the union's nadir) and the two-way coverage
+  C(ARSMC-FBL, FBL), C(FBL, ARSMC-FBL) (the paper's claim is about the first);
+* ``statistics.json`` / ``statistics.md``: the same over every seed of ``--seeds`` (the first seed's
+  results are the ones above; the others go to ``seed_<n>/``), as mean +/- sd;
+* ``manifest.json``: budget, seeds, readings, commit, times.
+
+``--readings errata,gradient`` tunes ARSMC-FBL under each reading of the phi law (fronts
+``front_arsmc-fbl.csv`` for errata, ``front_arsmc-fbl-gradient.csv``; their A-C and the paper's
+points in extra columns). ``--g 9.81`` flips gravity in the plant *and* the controller's model: the
+link above the joint, which falls without control.
+
+The design spaces are nested: lam = K0 = gamma1 = 0 makes ARSMC-FBL exactly FBL (a test checks it
+bit for bit), so an ARSMC-FBL front that dominates the FBL front is nearly guaranteed for an
+optimiser that finds FBL's optimum inside the larger space; the claim is stated with that beside it.
 """
 
 from __future__ import annotations
@@ -32,11 +46,13 @@ import pandas as pd
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from pyco.dfjm import DESIGN_VARIABLES  # noqa: E402
+from pyco.dfjm import DESIGN_VARIABLES, READINGS  # noqa: E402
+from pyco.dfjm.figures import time_plot  # noqa: E402
+from pyco.dfjm.fronts import bounds_of, coverage, normalised_hypervolume, strict_dominated_share  # noqa: E402
 from pyco.optim import ControllerProblem, run_checkpointed  # noqa: E402
-from pyco.result import plot_results  # noqa: E402
 from pyco.runners import make_runner, run_many  # noqa: E402
 from pyco.dfjm.scenario import Scenario, controller_variables  # noqa: E402
+from manifest import write_manifest  # noqa: E402
 
 # Section 7: k in [0, 1000], gamma in [0, 400], lambda in [0, 10]. The paper gives none for K0 and
 # phi0: K0 in [0, 10000] is about twice its largest published value (5214); phi0 in [0.01, 100]
@@ -58,7 +74,7 @@ PAPER = {
     "D": dict(f1=0.004816, f2=4913.5704, k1=636.8911, k2=570.1993, k3=32.1279, k4=10.5603),
 }
 POINT_CONTROLLER = {"A": "arsmc-fbl", "B": "arsmc-fbl", "C": "arsmc-fbl", "D": "fbl"}
-HV_REFERENCE = (0.02, 20000.0)  # fixed: f1 worse than 2.7x the uncontrolled plant's, f2 of 2e4
+HV_MARGIN = 0.05  # the reference point sits 5 % beyond the union's nadir in normalised objectives
 
 
 @dataclass(frozen=True)
@@ -76,14 +92,18 @@ BUDGETS = {
 }
 
 
-def optimise(controller: str, budget: Budget, runner, out: Path, seed: int, resume: bool) -> ControllerProblem:
+def optimise(controller: str, budget: Budget, runner, out: Path, seed: int, resume: bool,
+             scenario: Scenario | None = None, label: str | None = None) -> ControllerProblem:
+    """NSGA-II on one controller; ``label`` names its checkpoint (default: the controller)."""
     from pymoo.algorithms.moo.nsga2 import NSGA2
     from tqdm.auto import tqdm
 
+    label = label or controller
     names = controller_variables(controller)
     lo, hi = zip(*(BOUNDS[n] for n in names))
-    problem = ControllerProblem(Scenario(controller=controller), names, lo, hi, ("f1", "f2"), runner=runner)
-    bar = tqdm(total=budget.gens, desc=f"NSGA-II {controller}", unit="gen", dynamic_ncols=True)
+    scenario = scenario or Scenario(controller=controller)
+    problem = ControllerProblem(scenario, names, lo, hi, ("f1", "f2"), runner=runner)
+    bar = tqdm(total=budget.gens, desc=f"NSGA-II {label} (seed {seed})", unit="gen", dynamic_ncols=True)
     t0 = time.time()
 
     def report(alg, done):
@@ -92,7 +112,7 @@ def optimise(controller: str, budget: Budget, runner, out: Path, seed: int, resu
         bar.set_postfix(evals=p.n_evaluated, failed=p.n_failed, s=f"{time.time() - t0:.0f}")
         bar.refresh()
 
-    alg = run_checkpointed(NSGA2(pop_size=budget.pop), problem, budget.gens, out / f"checkpoint_{controller}.pkl",
+    alg = run_checkpointed(NSGA2(pop_size=budget.pop), problem, budget.gens, out / f"checkpoint_{label}.pkl",
                            seed=seed, resume=resume, on_generation=report)
     bar.n = budget.gens
     bar.close()
@@ -107,19 +127,112 @@ def pick_points(F: np.ndarray) -> dict[str, int]:
             "compromise": int(np.argmin(np.linalg.norm(norm, axis=1)))}
 
 
-def dominated_fraction(front: np.ndarray, other: np.ndarray) -> float:
-    """Share of ``other``'s points dominated by some point of ``front``."""
-    if len(other) == 0:
-        return float("nan")
-    dom = [(np.all(front <= q, axis=1) & np.any(front < q, axis=1)).any() for q in other]
-    return float(np.mean(dom))
+def arsmc_label(reading: str) -> str:
+    """File label of an ARSMC-FBL front: the default reading keeps the historic name."""
+    return "arsmc-fbl" if reading == "errata" else f"arsmc-fbl-{reading}"
 
 
-def hypervolume(F: np.ndarray) -> float:
-    from pymoo.indicators.hv import HV
+def parse_list(text: str, kind, what: str, allowed=None) -> list:
+    """A comma-separated option as a list; ValueError (one line) when empty, unknown or repeated."""
+    try:
+        items = [kind(t.strip()) for t in text.split(",") if t.strip()]
+    except ValueError:
+        raise ValueError(f"{what} {text!r}: not a comma-separated list of {kind.__name__}") from None
+    if not items:
+        raise ValueError(f"{what} is empty")
+    if allowed is not None:
+        bad = [i for i in items if i not in allowed]
+        if bad:
+            raise ValueError(f"unknown {what} {bad[0]!r}; choose from {', '.join(allowed)}")
+    if len(set(items)) != len(items):
+        raise ValueError(f"{what} repeats a value")
+    return items
 
-    inside = F[np.all(F < np.array(HV_REFERENCE), axis=1)]
-    return float(HV(ref_point=np.array(HV_REFERENCE))(inside)) if len(inside) else 0.0
+
+def base_scenario(controller: str, reading: str, g: float | None) -> Scenario:
+    """The study's closed loop; ``g`` set flips gravity in the plant and in the controller's model."""
+    if g is None:
+        return Scenario(controller=controller, reading=reading)
+    return Scenario(controller=controller, reading=reading, parameters={"g": g}, model={"g": g})
+
+
+def tune(budget: Budget, runner, out: Path, seed: int, resume: bool, readings: list[str], g: float | None):
+    """NSGA-II fronts of ARSMC-FBL under each reading and of FBL, for one seed."""
+    problems = {arsmc_label(r): optimise("arsmc-fbl", budget, runner, out, seed, resume,
+                                         base_scenario("arsmc-fbl", r, g), arsmc_label(r)) for r in readings}
+    problems["fbl"] = optimise("fbl", budget, runner, out, seed, resume, base_scenario("fbl", "errata", g))
+    fronts = {}
+    for c, p in problems.items():
+        X, F = p.front()
+        df = pd.DataFrame(X, columns=p.variables)
+        df.insert(0, "f2", F[:, 1])
+        df.insert(0, "f1", F[:, 0])
+        df.to_csv(out / f"front_{c}.csv", index=False, float_format="%.10g")
+        fronts[c] = df
+        print(f"seed {seed}, {c}: {p.n_evaluated} runs, {p.n_failed} did not finish, front of {len(df)} points")
+    return problems, fronts
+
+
+def our_points(fronts: dict, readings: list[str]) -> dict[str, tuple[str, str, dict]]:
+    """Our A, B, C on each ARSMC-FBL front and D on the FBL front: label -> (controller, reading, design)."""
+    ours = {}
+    for r in readings:
+        fa = fronts[arsmc_label(r)]
+        if len(fa):
+            idx = pick_points(fa[["f1", "f2"]].to_numpy())
+            suffix = "" if r == readings[0] else f", {r}"
+            for name, key in (("A", "least_f1"), ("B", "least_f2"), ("C", "compromise")):
+                ours[f"{name} (ours{suffix})"] = ("arsmc-fbl", r, fa.iloc[idx[key]][list(DESIGN_VARIABLES)].to_dict())
+    ff = fronts["fbl"]
+    if len(ff):
+        pick = pick_points(ff[["f1", "f2"]].to_numpy())["compromise"]
+        ours["D (ours)"] = ("fbl", "errata", ff.iloc[pick][["k1", "k2", "k3", "k4"]].to_dict())
+    return ours
+
+
+def front_statistics(per_seed: dict[int, dict[str, pd.DataFrame]]) -> dict:
+    """Per ARSMC-FBL front c against FBL: hypervolumes of both in objectives normalised over the union
+    of c's and FBL's fronts of every seed, and the two-way coverage; per seed and mean +/- sd."""
+    labels = [c for c in next(iter(per_seed.values())) if c != "fbl"]
+    arrays = {s: {c: df[["f1", "f2"]].to_numpy() for c, df in fr.items()} for s, fr in per_seed.items()}
+    frames = {c: bounds_of(*[fr[k] for fr in arrays.values() for k in (c, "fbl")]) for c in labels}
+    rows = {}
+    for s, fr in arrays.items():
+        row = {}
+        for c in labels:
+            ideal, nadir = frames[c]
+            row[f"hv {c} (vs fbl)"] = normalised_hypervolume(fr[c], ideal, nadir, HV_MARGIN)
+            row[f"hv fbl (vs {c})"] = normalised_hypervolume(fr["fbl"], ideal, nadir, HV_MARGIN)
+            row[f"C({c}, fbl)"] = coverage(fr[c], fr["fbl"])
+            row[f"C(fbl, {c})"] = coverage(fr["fbl"], fr[c])
+            row[f"fbl points strictly dominated by {c}"] = strict_dominated_share(fr[c], fr["fbl"])
+        rows[s] = row
+    table = pd.DataFrame(rows).T
+    sd = table.std(ddof=1) if len(table) > 1 else table.std(ddof=0)
+    return {"seeds": list(per_seed), "reference_point_normalised": [1 + HV_MARGIN] * 2,
+            "frames": {c: {"ideal": i.tolist(), "nadir": n.tolist()} for c, (i, n) in frames.items()},
+            "per_seed": {str(s): r for s, r in rows.items()},
+            "mean": table.mean().to_dict(), "sd": sd.to_dict()}
+
+
+def write_statistics(out: Path, stats: dict) -> None:
+    (out / "statistics.json").write_text(json.dumps(stats, indent=2) + "\n")
+    keys = list(stats["mean"])
+    lines = ["| measure | mean +/- sd | " + " | ".join(f"seed {s}" for s in stats["seeds"]) + " |",
+             "|---|---:|" + "---:|" * len(stats["seeds"])]
+    for k in keys:
+        lines.append(f"| {k} | {stats['mean'][k]:.4g} +/- {stats['sd'][k]:.2g} | "
+                     + " | ".join(f"{stats['per_seed'][str(s)][k]:.4g}" for s in stats["seeds"]) + " |")
+    (out / "statistics.md").write_text(
+        "# Table 2 over seeds: normalised hypervolume and coverage\n\n"
+        "For each ARSMC-FBL front against FBL's: objectives (f1, f2) scaled to [0, 1] by the ideal and nadir of "
+        "the union of both fronts over every seed (" + "; ".join(
+            f"{c}: ideal {[float(f'{v:.4g}') for v in fr['ideal']]}, nadir {[float(f'{v:.4g}') for v in fr['nadir']]}"
+            for c, fr in stats["frames"].items())
+        + f"); hypervolume against ({1 + HV_MARGIN:g}, {1 + HV_MARGIN:g}). "
+        "C(A, B) = share of B's front weakly dominated by A's. The design spaces are nested (lam = K0 = gamma1 "
+        "= 0 is FBL), so C(ARSMC-FBL, FBL) near 1 is what a good optimiser must find, not a discovery.\n\n"
+        + "\n".join(lines) + "\n")
 
 
 def main(argv=None) -> int:
@@ -130,6 +243,12 @@ def main(argv=None) -> int:
     parser.add_argument("--resume", action="store_true", help="continue from the checkpoints in --out")
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "table2")
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--seeds", help="comma-separated seeds (e.g. 1,2,3,4,5); the first one's results are "
+                                        "the table's, all enter statistics.md")
+    parser.add_argument("--readings", default="errata",
+                        help=f"comma-separated ARSMC readings to tune ({', '.join(READINGS)}); the first gives A-C")
+    parser.add_argument("--g", type=float, help="gravity of plant and model (9.81: the inverted link; default "
+                                                "Table 1's -9.81)")
     parser.add_argument("--generations", type=int, help="override the budget's number of generations")
     parser.add_argument("--population", type=int, help="override the budget's population size")
     args = parser.parse_args(argv)
@@ -137,149 +256,253 @@ def main(argv=None) -> int:
     if args.generations or args.population:
         budget = Budget(pop=args.population or budget.pop, gens=args.generations or budget.gens,
                         note=f"{args.budget} budget with overrides")
+    try:
+        seeds = parse_list(args.seeds, int, "--seeds") if args.seeds else [args.seed]
+        readings = parse_list(args.readings, str, "--readings", READINGS)
+    except ValueError as exc:
+        parser.error(str(exc))
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.time()
-    print(f"Table 2 study, budget {args.budget}: population {budget.pop}, {budget.gens} generations ({budget.note})")
+    print(f"Table 2 study, budget {args.budget}: population {budget.pop}, {budget.gens} generations ({budget.note}); "
+          f"seeds {seeds}, readings {readings}" + (f", g = {args.g}" if args.g is not None else ""))
 
     runner = make_runner(args.workers, args.scheduler)
     try:
-        problems = {c: optimise(c, budget, runner, out, args.seed, args.resume) for c in ("arsmc-fbl", "fbl")}
-        fronts = {}
-        for c, p in problems.items():
-            X, F = p.front()
-            df = pd.DataFrame(X, columns=p.variables)
-            df.insert(0, "f2", F[:, 1])
-            df.insert(0, "f1", F[:, 0])
-            df.to_csv(out / f"front_{c}.csv", index=False, float_format="%.10g")
-            fronts[c] = df
-            print(f"{c}: {p.n_evaluated} runs, {p.n_failed} did not finish, front of {len(df)} points")
+        per_seed, problems = {}, None
+        for k, seed in enumerate(seeds):
+            where = out if k == 0 else out / f"seed_{seed}"
+            where.mkdir(parents=True, exist_ok=True)
+            p, fr = tune(budget, runner, where, seed, args.resume, readings, args.g)
+            per_seed[seed] = fr
+            problems = problems or p
+        fronts = per_seed[seeds[0]]
 
-        # our points A-D, the paper's A-D, and u = 0, re-simulated with full data
-        ours = {}
-        fa, ff = fronts["arsmc-fbl"], fronts["fbl"]
-        if len(fa):
-            idx = pick_points(fa[["f1", "f2"]].to_numpy())
-            for name, key in (("A", "least_f1"), ("B", "least_f2"), ("C", "compromise")):
-                ours[name] = fa.iloc[idx[key]][list(DESIGN_VARIABLES)].to_dict()
-        if len(ff):
-            ours["D"] = ff.iloc[pick_points(ff[["f1", "f2"]].to_numpy())["compromise"]][["k1", "k2", "k3", "k4"]].to_dict()
-        cases = [(f"{n} (ours)", POINT_CONTROLLER[n], v) for n, v in ours.items()]
-        cases += [(f"{n} (paper, re-simulated)", POINT_CONTROLLER[n],
-                   {k: v for k, v in PAPER[n].items() if k not in ("f1", "f2")}) for n in PAPER]
-        cases.append(("u = 0", "none", {}))
-        specs = [Scenario(controller=c).spec(v, tag=label, keep_data=True) for label, c, v in cases]
+        # our points A-D, the paper's A-D (under every reading), and u = 0, re-simulated with full data
+        ours = our_points(fronts, readings)
+        cases = [(label, c, r, v) for label, (c, r, v) in ours.items()]
+        for r in readings:
+            suffix = "" if r == readings[0] else f", {r}"
+            cases += [(f"{n} (paper, re-simulated{suffix})", POINT_CONTROLLER[n], r,
+                       {k: v for k, v in PAPER[n].items() if k not in ("f1", "f2")}) for n in PAPER
+                      if suffix == "" or POINT_CONTROLLER[n] == "arsmc-fbl"]
+        cases.append(("u = 0", "none", "errata", {}))
+        specs = [base_scenario(c, r, args.g).spec(v, tag=label, keep_data=True) for label, c, r, v in cases]
         results = {r.tag: r for r in run_many(specs, runner, progress=True)}
     finally:
         runner.close()
 
-    write_table(out, ours, results)
-    write_figures(out, fronts, ours, results)
-    hv = {c: hypervolume(df[["f1", "f2"]].to_numpy()) for c, df in fronts.items()}
-    claim = dominated_fraction(fa[["f1", "f2"]].to_numpy(), ff[["f1", "f2"]].to_numpy()) if len(fa) else float("nan")
-    reverse = dominated_fraction(ff[["f1", "f2"]].to_numpy(), fa[["f1", "f2"]].to_numpy()) if len(ff) else float("nan")
-    summary = {"reference_point": HV_REFERENCE, "hypervolume": hv,
-               "fbl_front_points_dominated_by_arsmc_front": claim,
-               "arsmc_front_points_dominated_by_fbl_front": reverse,
-               "budget": args.budget, "population": budget.pop, "generations": budget.gens,
+    columns = write_table(out, ours, results, readings)
+    write_figures(out, fronts, ours, results, readings)
+    stats = front_statistics({s: fr for s, fr in per_seed.items()})
+    write_statistics(out, stats)
+    first = stats["per_seed"][str(seeds[0])]
+    main_label = arsmc_label(readings[0])
+    summary = {"hypervolume_normalised": {k[3:]: v for k, v in first.items() if k.startswith("hv ")},
+               "frames": stats["frames"], "reference_point_normalised": [1 + HV_MARGIN] * 2,
+               "coverage": {f"C({c}, fbl)": first[f"C({c}, fbl)"] for c in fronts if c != "fbl"}
+               | {f"C(fbl, {c})": first[f"C(fbl, {c})"] for c in fronts if c != "fbl"},
+               "fbl_front_points_dominated_by_arsmc_front": first[f"fbl points strictly dominated by {main_label}"],
+               "budget": args.budget, "population": budget.pop, "generations": budget.gens, "seed": seeds[0],
+               "readings": readings, "g": args.g,
                "evaluations": {c: p.n_evaluated for c, p in problems.items()},
                "failed": {c: p.n_failed for c, p in problems.items()},
                "seconds": round(time.time() - t_start, 1)}
     (out / "hypervolume.json").write_text(json.dumps(summary, indent=2) + "\n")
-    print(f"hypervolume (ref {HV_REFERENCE}): " + ", ".join(f"{c} {v:.4g}" for c, v in hv.items()))
-    print(f"FBL front points dominated by the ARSMC-FBL front: {claim:.0%}")
+    write_manifest(out, "table2", t_start, {"budget": args.budget, "population": budget.pop,
+                                            "generations": budget.gens, "seeds": seeds, "readings": readings,
+                                            "g": args.g, "workers": args.workers})
+    print_table(out, columns)
+    print("normalised hypervolume (ref 5 % beyond the union's nadir): "
+          + ", ".join(f"{c} {v:.4g}" for c, v in summary["hypervolume_normalised"].items()))
+    for c in fronts:
+        if c != "fbl":
+            m, sd = stats["mean"], stats["sd"]
+            print(f"coverage over {len(seeds)} seed(s): C({c}, FBL) = {m[f'C({c}, fbl)']:.2f} +/- "
+                  f"{sd[f'C({c}, fbl)']:.2f}, C(FBL, {c}) = {m[f'C(fbl, {c})']:.2f} +/- {sd[f'C(fbl, {c})']:.2f}")
+    print("(nested design spaces: lam = K0 = gamma1 = 0 is FBL, so ARSMC-FBL covering FBL is expected)")
     print(f"done in {summary['seconds']} s; results in {out}")
     return 0
 
 
-ROWS = ["f1", "f2", "f2_volts", "k1", "k2", "k3", "k4", "lam", "K0", "phi0", "gamma1", "gamma2",
-        "settling_time_theta", "settling_time_alpha", "overshoot_theta", "overshoot_alpha", "status"]
+ROWS = ["f1", "f2", "f1 vs paper", "f2 vs paper", "f2_volts", "f2 integral", "f2 peak", "k1", "k2", "k3", "k4", "lam",
+        "K0", "phi0", "gamma1", "gamma2", "settling_time_theta", "settling_time_alpha", "overshoot_theta",
+        "overshoot_alpha", "status"]
 
 
-def write_table(out: Path, ours: dict, results: dict) -> None:
+def _effort_parts(result) -> tuple[float, float]:
+    """f2 split into its integral and its peak (ERRATA: the peak is most of it for B and C)."""
+    if not result.ok:
+        return float("nan"), float("nan")
+    if "v_cmd" not in result.data:
+        return 0.0, 0.0
+    c = np.abs(result.data["v_cmd"].to_numpy())
+    t = result.data["time"].to_numpy()
+    return float(np.sum(c[:-1] * np.diff(t))), float(c.max())
+
+
+def _column(values: dict | None, result, paper: dict | None) -> dict:
+    col = {}
+    if values is not None:
+        col.update({k: values.get(k) for k in ROWS if k in values})
+    if result is not None:
+        m = result.summary
+        col.update({k: getattr(m, k) for k in ROWS if hasattr(m, k)})
+        col["f2 integral"], col["f2 peak"] = _effort_parts(result)
+        if m.penalised:  # a run that did not finish has no objectives to show, only its status
+            col["f1"] = col["f2"] = col["f2_volts"] = float("nan")
+        elif paper is not None:
+            col["f1 vs paper"] = col["f1"] / paper["f1"] - 1
+            col["f2 vs paper"] = col["f2"] / paper["f2"] - 1
+    return col
+
+
+def write_table(out: Path, ours: dict, results: dict, readings: list[str]) -> list[str]:
+    """``table2.csv`` / ``table2.md``; returns the column labels (for the terminal print)."""
     columns = {}
     for n in ("A", "B", "C", "D"):
-        for label, values in ((f"{n} (ours)", ours.get(n)), (f"{n} (paper)", PAPER[n]),
-                              (f"{n} (paper, re-simulated)", PAPER[n])):
-            col = {}
-            if label.endswith("(paper)"):
-                col = {k: PAPER[n].get(k) for k in ROWS}
-            elif values is not None:
-                m = results[label].summary
-                col = {**{k: values.get(k) for k in ROWS}, **{k: getattr(m, k) for k in ROWS if hasattr(m, k)}}
-            columns[label] = col
-    m0 = results["u = 0"].summary
-    columns["u = 0"] = {k: getattr(m0, k) for k in ROWS if hasattr(m0, k)}
+        label = f"{n} (ours)"
+        if label in ours:
+            columns[label] = _column(ours[label][2], results[label], PAPER[n])
+        columns[f"{n} (paper)"] = {k: PAPER[n].get(k) for k in ROWS if k in PAPER[n]}
+        label = f"{n} (paper, re-simulated)"
+        columns[label] = _column(PAPER[n], results[label], PAPER[n])
+    for r in readings[1:]:
+        for n in ("A", "B", "C"):
+            for label in (f"{n} (ours, {r})", f"{n} (paper, re-simulated, {r})"):
+                if label in results:
+                    columns[label] = _column(ours[label][2] if label in ours else PAPER[n], results[label], PAPER[n])
+    columns["u = 0"] = _column(None, results["u = 0"], None)
     table = pd.DataFrame(columns, index=ROWS)
     table.index.name = "row"
     table.to_csv(out / "table2.csv")
-
-    def fmt(v):
-        if v is None or (isinstance(v, float) and np.isnan(v)):
-            return "-"
-        if isinstance(v, str):
-            return v
-        return f"{v:.6g}"
+    diverged = [c for c in table.columns if isinstance(table.at["status", c], str) and table.at["status", c] != "ok"]
 
     head = "| | " + " | ".join(table.columns) + " |"
     sep = "|---|" + "---:|" * len(table.columns)
-    body = [f"| {r} | " + " | ".join(fmt(table.at[r, c]) for c in table.columns) + " |" for r in ROWS]
+    body = [f"| {r} | " + " | ".join(_fmt(table.at[r, c], r) for c in table.columns) + " |" for r in ROWS]
     (out / "table2.md").write_text(
         "# Table 2: optimum points of ARSMC-FBL (A, B, C) and FBL (D)\n\n"
         "A = least f1, B = least f2, C = compromise (nearest the utopia point, objectives normalised over "
         "the front) on our ARSMC-FBL front; D = the same compromise on our FBL front. f2 is on beta*u "
-        "(y'''' units), f2_volts on the armature voltage. '(paper)' is the paper's Table 2; "
-        "'(paper, re-simulated)' is the paper's design run through our pipeline.\n\n"
-        + "\n".join([head, sep, *body]) + "\n")
+        "(y'''' units; 'f2 integral' + 'f2 peak' = f2), f2_volts on the armature voltage. '(paper)' is the "
+        "paper's Table 2; '(paper, re-simulated)' is the paper's design run through our pipeline; "
+        "'vs paper' is the relative difference to the paper's published value. "
+        + (f"Did not finish (no objectives shown): {', '.join(diverged)}. " if diverged else "")
+        + (f"Columns marked with a reading ({', '.join(readings[1:])}) use that reading of the phi law." if
+           readings[1:] else "") + "\n\n" + "\n".join([head, sep, *body]) + "\n")
+    return list(table.columns)
 
 
-def write_figures(out: Path, fronts: dict, ours: dict, results: dict) -> None:
+def _fmt(v, row: str = "") -> str:
+    if v is None or (isinstance(v, float) and np.isnan(v)):
+        return "-"
+    if isinstance(v, str):
+        return v
+    if row.endswith("vs paper"):
+        return f"{v:+.0%}"
+    return f"{v:.6g}"
+
+
+def print_table(out: Path, columns: list[str]) -> None:
+    """Table 2 in the terminal: the objectives and time measures, one row per point."""
+    table = pd.read_csv(out / "table2.csv", index_col=0)
+    rows = ["f1", "f1 vs paper", "f2", "f2 vs paper", "f2 peak", "settling_time_theta", "status"]
+    width = max(len(c) for c in columns)
+    print(f"\nTable 2 (full table: {out / 'table2.md'})")
+    names = {"settling_time_theta": "settling θ"}
+    print(f"{'':{width}}  " + "  ".join(f"{names.get(r, r):>12.12}" for r in rows))
+    for c in columns:
+        cells = []
+        for r in rows:
+            v = table.at[r, c]
+            try:
+                v = float(v)
+            except (TypeError, ValueError):
+                pass
+            cells.append(f"{_fmt(v, r):>12.12}")
+        print(f"{c:{width}}  " + "  ".join(cells))
+
+
+def _place_labels(ax, fig, marks) -> None:
+    """Annotate each (x, y, text) at the first of a few offsets whose box overlaps no label placed yet."""
+    candidates = [(7, 6), (7, -13), (-9, 6), (-9, -13), (7, 18), (-9, 18), (7, -25), (-9, -25)]
+    ax.figure.canvas.draw()  # fixes the limits, so data -> pixel is final
+    placed = []
+    for x, y, text, colour, bold in sorted(marks, key=lambda m: (m[0], m[1])):
+        px, py = ax.transData.transform((x, y)) / fig.dpi * 72  # in points
+        w, h = 5.2 * len(text) + 4, 10
+        for dx, dy in candidates:
+            x0 = px + dx if dx > 0 else px + dx - w
+            box = (x0, py + dy, x0 + w, py + dy + h)
+            if not any(box[0] < b[2] and b[0] < box[2] and box[1] < b[3] and b[1] < box[3] for b in placed):
+                break
+        placed.append(box)
+        ax.annotate(text, (x, y), textcoords="offset points", xytext=(dx, dy), color=colour, fontsize=8,
+                    fontweight="bold" if bold else "normal", ha="left" if dx > 0 else "right")
+
+
+def write_figures(out: Path, fronts: dict, ours: dict, results: dict, readings: list[str]) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7.5, 5))
-    for c, style in (("arsmc-fbl", "o"), ("fbl", "s")):
-        df = fronts[c]
-        if len(df):
-            ax.plot(df["f1"], df["f2"], style, ms=4, label=f"{c.upper()} front ({len(df)} points)")
-    for n in ours:
-        m = results[f"{n} (ours)"].summary
-        ax.annotate(n, (m.f1, m.f2), textcoords="offset points", xytext=(6, 6), fontweight="bold")
-        ax.plot(m.f1, m.f2, "k*", ms=12)
-    for n in PAPER:
-        m = results[f"{n} (paper, re-simulated)"].summary
-        if not m.penalised:
-            ax.plot(m.f1, m.f2, "x", color="red", ms=9)
-            ax.annotate(f"{n}'", (m.f1, m.f2), textcoords="offset points", xytext=(6, -12), color="red")
-    ax.plot([], [], "x", color="red", label="paper's points re-simulated (A'..D')")
-    ax.set_xlabel("f1 = ∫|θ| + ∫|α| dt  [rad·s]")
-    ax.set_ylabel("f2 = ∫|βu| dt + max|βu|")
+    fig, ax = plt.subplots(figsize=(10.5, 5.5))
     ax.set_xscale("log")
-    ax.set_yscale("log")
+    ax.set_yscale("log")  # log axes: one far point cannot squash the fronts
+    for c, df in fronts.items():
+        if len(df):
+            style = "s" if c == "fbl" else "o"
+            ax.plot(df["f1"], df["f2"], style, ms=4, alpha=0.7, label=f"{c.upper()} front ({len(df)} points)")
+    marks = []  # (f1, f2, text, colour, bold)
+    groups: dict[tuple, list[str]] = {}
+    for label in ours:
+        m = results[label].summary
+        if not m.penalised:
+            text = label[0] if "," not in label else f"{label[0]} ({label.split(', ')[1][:-1]})"
+            groups.setdefault((m.f1, m.f2), []).append(text)
+    for (f1, f2), names in groups.items():  # one label for points that coincide (e.g. A = C)
+        ax.plot(f1, f2, "k*", ms=11)
+        marks.append((f1, f2, " = ".join(names), "black", True))
+    stopped = []
+    for n in PAPER:
+        res = results[f"{n} (paper, re-simulated)"]
+        m = res.summary
+        ax.plot(PAPER[n]["f1"], PAPER[n]["f2"], "D", color="tab:red", mfc="none", ms=8)
+        marks.append((PAPER[n]["f1"], PAPER[n]["f2"], f"{n} published", "tab:red", False))
+        if m.penalised:
+            stopped.append(f"{n}' {m.status} at {res.stop_time:.3g} s")
+        else:
+            ax.plot(m.f1, m.f2, "x", color="tab:purple", ms=9)
+            marks.append((m.f1, m.f2, f"{n}'", "tab:purple", False))
+    _place_labels(ax, fig, marks)
+    ax.plot([], [], "D", color="tab:red", mfc="none", label="paper's Table 2 as published")
+    ax.plot([], [], "x", color="tab:purple", label="paper's designs re-simulated here (A'..D')")
+    ax.plot([], [], "k*", label="our points A-D")
+    if stopped:
+        ax.text(1.02, 0.0, "not plotted (did not finish):\n" + "\n".join(stopped), transform=ax.transAxes,
+                fontsize=8, color="tab:purple", va="bottom")
+    ax.set_xlabel("f1 = ∫|θ| dt + ∫|α| dt  [rad·s]   (θ servo angle, α link deflection)")
+    ax.set_ylabel("f2 = ∫|βu| dt + max|βu|  (βu in rad/s⁴)")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     ax.set_title("Fig. 7: Pareto fronts of ARSMC-FBL and FBL")
     fig.tight_layout()
     fig.savefig(out / "fig7_pareto.png", dpi=130)
     plt.close(fig)
 
-    labels = [f"{n} (ours)" for n in ours] + ["u = 0"]
+    labels = [label for label in ours if "," not in label] + ["u = 0"]
     runs = [results[label] for label in labels]
     for name, signals, title in (
-        ("fig8_control", ["u", "v_cmd"], "Fig. 8: control input (armature voltage u and beta*u)"),
-        ("fig9_theta", ["theta"], "Fig. 9: link position theta"),
-        ("fig10_alpha", ["alpha"], "Fig. 10: link deflection alpha"),
-        ("fig11_theta_dot", ["theta_dot"], "Fig. 11: angular velocity of the link position"),
-        ("fig12_alpha_dot", ["alpha_dot"], "Fig. 12: angular velocity of the link deflection"),
+        ("fig8_control", ["u", "v_cmd"], "Fig. 8: control input (armature voltage u, command βu)"),
+        ("fig9_theta", ["theta"], "Fig. 9: servo angle θ"),
+        ("fig10_alpha", ["alpha"], "Fig. 10: link deflection α"),
+        ("fig11_theta_dot", ["theta_dot"], "Fig. 11: servo angular velocity θ'"),
+        ("fig12_alpha_dot", ["alpha_dot"], "Fig. 12: link deflection rate α'"),
     ):
-        fig = plot_results(runs, signals, labels=labels, title=title + " (first 3 s of 15)",
-                           units={"u": "V", "theta": "rad", "alpha": "rad", "theta_dot": "rad/s", "alpha_dot": "rad/s"})
-        for ax in fig.axes:
-            ax.set_xlim(0, 3)
-        fig.savefig(out / f"{name}.png", dpi=120)
-        plt.close(fig)  # plot_results leaves a figure it did not save open
+        time_plot(runs, signals, labels, title + ", all 15 s (first 2 s magnified)", out / f"{name}.png",
+                  log_abs=("v_cmd",) if name == "fig8_control" else ())
 
 
 if __name__ == "__main__":

@@ -152,3 +152,15 @@ def test_point_a_fails_in_continuous_time_too(dfjm_fmu):
     assert f1_cont > 20 * f1_zero and f1_sampled > 20 * f1_zero  # both far worse than u = 0
     assert f1_cont > f1_sampled  # sampling is not what breaks it
     assert sol.y[5, -1] > 40 * POINT_A["phi0"] and res.data["phi"].iloc[-1] > 40 * POINT_A["phi0"]
+
+
+def test_nested_design_space_arsmc_with_lam_k0_gamma1_zero_is_fbl_bit_for_bit(dfjm_fmu):
+    """Why "the ARSMC-FBL front dominates the FBL front" is nearly guaranteed: FBL is inside it."""
+    k = dict(k1=360.961, k2=940.895, k3=264.895, k4=12.5703)
+    with Plant(dfjm_fmu) as plant:
+        a = Master(plant, [ARSMCController(**k, lam=0.0, K0=0.0, phi0=1.0, gamma1=0.0, gamma2=42.0)]).run(
+            RunSettings(stop_time=2.0))
+        f = Master(plant, [FBLController(**k)]).run(RunSettings(stop_time=2.0))
+    for col in STATES + ["u", "v_cmd"]:
+        assert (a.data[col].to_numpy() == f.data[col].to_numpy()).all(), col
+    assert np.abs(f.data["u"]).max() > 0

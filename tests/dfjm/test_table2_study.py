@@ -1,4 +1,5 @@
-"""The Table 2 study at smoke budget, run as a user runs it; its outputs must agree with each other."""
+"""The Table 2 study at smoke budget, run as a user runs it; its outputs must agree with each other
+and with references computed here independently of the study."""
 
 from __future__ import annotations
 
@@ -11,6 +12,9 @@ import pandas as pd
 import pytest
 
 from conftest import ROOT
+from pyco.dfjm.fronts import bounds_of, coverage, normalised_hypervolume
+
+sys.path.insert(0, str(ROOT / "studies"))
 
 
 @pytest.fixture(scope="module")
@@ -19,13 +23,14 @@ def study(tmp_path_factory):
     proc = subprocess.run([sys.executable, str(ROOT / "studies" / "table2.py"), "--budget", "smoke", "--out", str(out),
                            "--workers", "2"], capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
+    (out / "stdout.txt").write_text(proc.stdout)
     return out
 
 
 def test_outputs_exist(study):
     for name in ["front_arsmc-fbl.csv", "front_fbl.csv", "table2.md", "table2.csv", "hypervolume.json",
-                 "fig7_pareto.png", "fig8_control.png", "fig9_theta.png", "fig10_alpha.png", "fig11_theta_dot.png",
-                 "fig12_alpha_dot.png"]:
+                 "statistics.json", "statistics.md", "manifest.json", "fig7_pareto.png", "fig8_control.png",
+                 "fig9_theta.png", "fig10_alpha.png", "fig11_theta_dot.png", "fig12_alpha_dot.png"]:
         assert (study / name).stat().st_size > 0, name
 
 
@@ -49,18 +54,70 @@ def test_table_rows_match_the_fronts(study):
         # the table's objectives come from a fresh re-simulation: the same value as in the front
         assert float(col["f1"]) == pytest.approx(row["f1"], rel=1e-9)
         assert float(col["f2"]) == pytest.approx(row["f2"], rel=1e-9)
+        assert float(col["f2 integral"]) + float(col["f2 peak"]) == pytest.approx(row["f2"], rel=1e-9)
     fbl = pd.read_csv(study / "front_fbl.csv")
     d = table["D (ours)"]
     assert any(np.isclose(float(d["k1"]), fbl["k1"], rtol=1e-9))
-    # the paper's values are beside ours
-    assert float(table.at["f1", "B (paper)"]) == 0.005863
 
 
-def test_hypervolume_summary(study):
+def test_relative_differences_are_against_the_papers_table(study):
+    """The 'vs paper' rows divide by the paper's column (typed in here from the paper, not imported)."""
+    published = {"A": (0.002804, 3802.9924), "B": (0.005863, 408.2462), "C": (0.003378, 776.6331),
+                 "D": (0.004816, 4913.5704)}
+    table = pd.read_csv(study / "table2.csv", index_col=0)
+    for n, (f1, f2) in published.items():
+        col = table[f"{n} (ours)"]
+        assert float(col["f1 vs paper"]) == pytest.approx(float(col["f1"]) / f1 - 1, rel=1e-9)
+        assert float(col["f2 vs paper"]) == pytest.approx(float(col["f2"]) / f2 - 1, rel=1e-9)
+
+
+def test_re_simulated_paper_point_b_matches_the_continuous_reference(study):
+    """Replaces a check of the paper's constant against itself: the re-simulated B is B's loop."""
+    from dfjm.controller_reference import continuous_arsmc
+
+    table = pd.read_csv(study / "table2.csv", index_col=0)
+    design = {k: float(table.at[k, "B (paper)"]) for k in ["k1", "k2", "k3", "k4", "lam", "K0", "phi0", "gamma1",
+                                                          "gamma2"]}
+    f1, f2, _ = continuous_arsmc(design)
+    assert float(table.at["f1", "B (paper, re-simulated)"]) == pytest.approx(f1, rel=0.01)
+    assert float(table.at["f2", "B (paper, re-simulated)"]) == pytest.approx(f2, rel=0.01)
+
+
+def test_a_diverged_design_shows_no_objectives(study):
+    table = pd.read_csv(study / "table2.csv", index_col=0)
+    col = table["D (paper, re-simulated)"]  # the paper's D: its gains fail Routh-Hurwitz
+    assert col["status"] == "diverged" and pd.isna(col["f1"]) and pd.isna(col["f2"])
+    assert "Did not finish" in (study / "table2.md").read_text()
+
+
+def test_statistics_recomputed_from_the_fronts(study):
     s = json.loads((study / "hypervolume.json").read_text())
-    assert s["reference_point"] == [0.02, 20000.0]
-    assert set(s["hypervolume"]) == {"arsmc-fbl", "fbl"}
+    fa = pd.read_csv(study / "front_arsmc-fbl.csv")[["f1", "f2"]].to_numpy()
+    ff = pd.read_csv(study / "front_fbl.csv")[["f1", "f2"]].to_numpy()
+    ideal, nadir = bounds_of(fa, ff)
+    assert s["hypervolume_normalised"]["arsmc-fbl (vs fbl)"] == pytest.approx(normalised_hypervolume(fa, ideal, nadir))
+    assert s["hypervolume_normalised"]["fbl (vs arsmc-fbl)"] == pytest.approx(normalised_hypervolume(ff, ideal, nadir))
+    assert s["coverage"]["C(arsmc-fbl, fbl)"] == coverage(fa, ff)
+    assert s["coverage"]["C(fbl, arsmc-fbl)"] == coverage(ff, fa)
     assert s["evaluations"]["arsmc-fbl"] == 36
+    m = json.loads((study / "manifest.json").read_text())
+    assert m["settings"]["seeds"] == [1] and m["settings"]["budget"] == "smoke" and len(m["commit"] or "x" * 40) == 40
+
+
+def test_the_end_of_the_study_prints_table2(study):
+    out = (study / "stdout.txt").read_text()
+    table = pd.read_csv(study / "table2.csv", index_col=0)
+    assert "Table 2" in out
+    line = next(ln for ln in out.splitlines() if ln.startswith("B (ours) "))
+    assert f"{float(table.at['f1', 'B (ours)']):.6g}" in line
+
+
+def test_readme_claim_controlled_designs_do_not_all_settle_faster_than_u0(study):
+    """The old README said every controlled design settles faster than u = 0; the paper's A never settles."""
+    table = pd.read_csv(study / "table2.csv", index_col=0)
+    u0 = float(table.at["settling_time_theta", "u = 0"])
+    assert 1.0 < u0 < 1.3  # the hanging link settles by itself in about 1.2 s
+    assert float(table.at["settling_time_theta", "A (paper, re-simulated)"]) == 15.0
 
 
 def _run(out, *extra):
@@ -78,3 +135,24 @@ def test_an_interrupted_study_resumes_to_the_same_result(study, tmp_path):
     assert resumed["evaluations"]["arsmc-fbl"] == 36  # only the third generation was run
     for c in ("arsmc-fbl", "fbl"):
         pd.testing.assert_frame_equal(pd.read_csv(study / f"front_{c}.csv"), pd.read_csv(tmp_path / f"front_{c}.csv"))
+
+
+@pytest.mark.slow
+def test_gradient_reading_and_seeds_at_smoke_budget(study, tmp_path):
+    """--readings errata,gradient --seeds 1,2: the errata front is the single-seed one, byte for byte;
+    the gradient reading gets its own front and columns; statistics cover both seeds."""
+    s = _run(tmp_path, "--workers", "2", "--generations", "2", "--readings", "errata,gradient", "--seeds", "1,2")
+    assert set(s["evaluations"]) == {"arsmc-fbl", "arsmc-fbl-gradient", "fbl"}
+    assert (tmp_path / "front_arsmc-fbl-gradient.csv").exists() and (tmp_path / "seed_2" / "front_fbl.csv").exists()
+    table = pd.read_csv(tmp_path / "table2.csv", index_col=0)
+    assert "B (ours, gradient)" in table.columns and "B (paper, re-simulated, gradient)" in table.columns
+    stats = json.loads((tmp_path / "statistics.json").read_text())
+    assert stats["seeds"] == [1, 2] and set(stats["per_seed"]) == {"1", "2"}
+    vals = [stats["per_seed"][k]["C(arsmc-fbl, fbl)"] for k in ("1", "2")]
+    assert stats["mean"]["C(arsmc-fbl, fbl)"] == pytest.approx(np.mean(vals))
+
+
+def test_bad_readings_are_refused_in_one_line(tmp_path):
+    proc = subprocess.run([sys.executable, str(ROOT / "studies" / "table2.py"), "--budget", "smoke", "--out",
+                           str(tmp_path), "--readings", "errata,nope"], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "unknown --readings 'nope'" in proc.stderr and "Traceback" not in proc.stderr

@@ -1,0 +1,70 @@
+"""Figures of the DFJM studies, named and labelled the same way everywhere.
+
+theta (x1) is the **servo angle**, alpha (x2) the link deflection; time plots show the whole run
+with the first instants magnified in an inset, so a reader sees both the transient and that the
+run settled (or did not).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Sequence
+
+__all__ = ["SIGNAL_NAMES", "SIGNAL_UNITS", "time_plot"]
+
+SIGNAL_NAMES = {
+    "theta": "servo angle θ", "alpha": "link deflection α", "theta_dot": "servo angular velocity θ'",
+    "alpha_dot": "deflection rate α'", "u": "armature voltage u", "v_cmd": "command βu (y'''' units)",
+    "phi": "boundary layer φ", "K": "switching gain K", "sigma": "sliding variable σ",
+}
+SIGNAL_UNITS = {"theta": "rad", "alpha": "rad", "theta_dot": "rad/s", "alpha_dot": "rad/s", "u": "V",
+                "v_cmd": "rad/s⁴", "phi": "rad/s³", "K": "rad/s⁴", "sigma": "rad/s³"}
+
+
+def time_plot(results: Sequence, signals: Sequence[str], labels: Sequence[str], title: str, path: str | Path,
+              zoom: tuple[float, float] | None = (0.0, 2.0), log_abs: Sequence[str] = ()) -> None:
+    """One panel per signal over the whole run, one line per result, a zoomed inset of ``zoom``.
+
+    A result that did not finish is drawn up to where it stopped and marked "(stopped at t s)" in
+    the legend. Signals in ``log_abs`` are drawn as ``|signal|`` on a log axis (an effort that
+    spans decades).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(len(signals), 1, figsize=(10.5, 3.0 * len(signals)), sharex=True, squeeze=False)
+    for ax, sig in zip(axes[:, 0], signals):
+        inset = ax.inset_axes([0.50, 0.42, 0.30, 0.50]) if zoom else None
+        for res, lab in zip(results, labels):
+            if sig not in res.data:
+                continue
+            t, y = res.data["time"].to_numpy(), res.data[sig].to_numpy()
+            if sig in log_abs:
+                y = abs(y)
+            if not res.ok:
+                lab = f"{lab} (stopped at {res.stop_time:.3g} s)"
+            line, = ax.plot(t, y, label=lab, linewidth=1.1)
+            if inset is not None:
+                keep = (t >= zoom[0]) & (t <= zoom[1])
+                inset.plot(t[keep], y[keep], linewidth=1.0, color=line.get_color())
+        unit = SIGNAL_UNITS.get(sig)
+        name = SIGNAL_NAMES.get(sig, sig)
+        ax.set_ylabel(f"{name} [{unit}]" if unit else name, fontsize=9)
+        if sig in log_abs:
+            ax.set_yscale("log")
+            if inset is not None:
+                inset.set_yscale("log")
+        ax.grid(True, alpha=0.3)
+        if inset is not None:
+            inset.set_xlim(*zoom)
+            inset.grid(True, alpha=0.3)
+            inset.tick_params(labelsize=7)
+            inset.set_title(f"first {zoom[1] - zoom[0]:g} s", fontsize=7)
+    axes[0, 0].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
+    axes[-1, 0].set_xlabel("time [s]")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

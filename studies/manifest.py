@@ -1,0 +1,51 @@
+"""Provenance of a results folder: what was run, from which commit, when, at which budget.
+
+Every study writes ``manifest.json`` beside its results, so a table can be traced to the code and
+settings that made it.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any, Mapping
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _git(*args: str) -> str:
+    try:
+        return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True, timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return ""
+
+
+def write_manifest(out: Path, study: str, started: float, settings: Mapping[str, Any]) -> Path:
+    """Write ``out/manifest.json``: study, settings, commit (and whether the tree was dirty), times."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    def ver(name):
+        try:
+            return version(name)
+        except PackageNotFoundError:
+            return None
+
+    manifest = {
+        "study": study,
+        "command": " ".join([Path(sys.argv[0]).name, *sys.argv[1:]]),
+        "settings": dict(settings),
+        "commit": _git("rev-parse", "HEAD") or None,
+        "uncommitted_changes": bool(_git("status", "--porcelain", "--untracked-files=no")),
+        "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(started)),
+        "finished_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "seconds": round(time.time() - started, 1),
+        "python": platform.python_version(),
+        "packages": {p: ver(p) for p in ("numpy", "scipy", "pymoo", "fmpy", "pandas")},
+    }
+    path = Path(out) / "manifest.json"
+    path.write_text(json.dumps(manifest, indent=2, default=str) + "\n")
+    return path
