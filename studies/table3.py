@@ -4,7 +4,17 @@
                              [--out results/table3]
 
 The plant's m and h change in steps during a 15 s run (SCHEDULE, within +/-5 %), without and with
-the Eq. 75 push at 8 s. Rows:
+the Eq. 75 push at 8 s. The steps fall *while the link moves* (during the initial transient and
+during the push): the plant feels m and h only through the gravity torque m g h sin(theta + alpha)
+(times 1/J_l), which is zero at rest, so a change while the link rests tests nothing.
+
+Two model conditions (``docs/dfjm.md``):
+
+* ``measured``: the paper's assumption, the controller's model is told the plant's current m and h;
+* ``nominal``: the controller's model keeps Table 1's m and h while the plant's change (the
+  estimators still read the measured m, h to schedule the coefficients).
+
+Rows:
 
 * ANFIS-PSO, ANNF, W.F.: an :class:`~pyco.blocks.EstimatorBlock` reads the current (m, h) and feeds
   the online ARSMC-FBL its coefficients every step (K and phi carry on across changes; K0 and phi0
@@ -36,14 +46,19 @@ sys.path.insert(0, str(ROOT))
 from pyco.blocks import EstimatorBlock, Schedule, SineBurst  # noqa: E402
 from pyco.dfjm import DESIGN_VARIABLES, ARSMCController  # noqa: E402
 from pyco.dfjm.metrics import metrics  # noqa: E402
-from pyco.result import plot_results  # noqa: E402
+from pyco.dfjm.figures import time_plot  # noqa: E402
 from pyco.runners import RunSpec, run_many  # noqa: E402
 from pyco.dfjm.scenario import Scenario  # noqa: E402
 from table2 import PAPER  # noqa: E402
+from manifest import write_manifest  # noqa: E402
 
-# m and h in steps within the paper's +/-5 % (none during the 8.0-8.2 s push)
-SCHEDULE = {"m": [(0.0, 0.403), (2.0, 0.42315), (5.0, 0.38285), (11.0, 0.41)],
-            "h": [(0.0, 0.06), (3.0, 0.063), (6.5, 0.057), (12.0, 0.0615)]}
+# m and h in steps within the paper's +/-5 %, while the link moves: in the first transient (0.2-0.5 s)
+# and during the 8.0-8.2 s push, and once more at rest (11-12 s)
+SCHEDULE = {"m": [(0.0, 0.403), (0.2, 0.42315), (8.05, 0.38285), (11.0, 0.41)],
+            "h": [(0.0, 0.06), (0.4, 0.063), (8.1, 0.057), (12.0, 0.0615)]}
+MODELS = ("measured", "nominal")
+MODEL_NOTES = {"measured": "told the plant's current m and h, as the paper assumes",
+               "nominal": "Table 1's m and h while the plant's change; the estimators read the measured m, h"}
 PAPER_TABLE3 = {  # settling theta, settling alpha, overshoot theta, overshoot alpha, f3; without | with push
     "ANFIS-PSO": [(1.237, 1.143, 0.00018, 0.0023, 949.4), (9.406, 9.651, 0.00156, 0.000124, 1045.5)],
     "ANNF": [(1.244, 1.085, 0.00017, 0.0022, 946.7), (9.499, 9.696, 0.00298, 0.000259, 1246.9)],
@@ -54,20 +69,22 @@ COLUMNS = ["settling_time_theta", "settling_time_alpha", "overshoot_theta", "ove
 POINT_B = {k: v for k, v in PAPER["B"].items() if k in DESIGN_VARIABLES}
 
 
-def cases(estimators: dict, names: list[str], nominal_sample: dict | None) -> dict[str, list]:
-    """Blocks of each row (the schedule and disturbance are added per condition)."""
+def cases(estimators: dict, names: list[str], nominal_sample: dict | None, model: str = "measured") -> dict[str, list]:
+    """Blocks of each row (the schedule and disturbance are added per condition); ``model``:
+    ``measured`` (the controller is told the plant's m, h) or ``nominal`` (Table 1's)."""
+    measured = ("m", "h") if model == "measured" else ()
     out = {}
     for label, est in estimators.items():
         start = dict(zip(names, est.predict(np.array([[SCHEDULE["m"][0][1], SCHEDULE["h"][0][1]]]))[0]))
         start["phi0"] = max(start["phi0"], 1e-3)  # an estimate must not close the boundary layer
         out[label] = [EstimatorBlock(est, names),
                       ARSMCController.from_vector([start[v] for v in DESIGN_VARIABLES], online=True,
-                                                  expose_states=True)]
+                                                  expose_states=True, measured=measured)]
     out["ARSMC-FBL (point B)"] = [ARSMCController.from_vector([POINT_B[v] for v in DESIGN_VARIABLES],
-                                                              expose_states=True)]
+                                                              expose_states=True, measured=measured)]
     if nominal_sample is not None:
         out["ARSMC-FBL (constant, sample at nominal m, h)"] = [ARSMCController.from_vector(
-            [nominal_sample[v] for v in DESIGN_VARIABLES], expose_states=True)]
+            [nominal_sample[v] for v in DESIGN_VARIABLES], expose_states=True, measured=measured)]
     out["u = 0"] = []
     return out
 
@@ -77,10 +94,23 @@ def main(argv=None) -> int:
     parser.add_argument("--budget", choices=["smoke", "default"], default="default")
     parser.add_argument("--estimators", type=Path, default=ROOT / "results" / "table4" / "estimators.pkl")
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "table3")
+    parser.add_argument("--models", default="measured,nominal",
+                        help="controller model conditions: measured (the paper's), nominal, or both")
     args = parser.parse_args(argv)
+    import time
+
+    t0 = time.time()
+    models = [m for m in args.models.split(",") if m]
+    if not models or any(m not in MODELS for m in models):
+        parser.error(f"--models takes a comma-separated subset of {', '.join(MODELS)}")
     if not args.estimators.exists():
         print(f"error: {args.estimators} not found: run `make study-table4` (or studies/table4.py) first",
               file=sys.stderr)
+        return 2
+    made = _estimator_budget(args.estimators)
+    if made is not None and made != args.budget:
+        print(f"error: {args.estimators} was built at budget {made!r}, not {args.budget!r}: run "
+              f"`make study-table4 BUDGET={args.budget}` (make study-table3 does it for you)", file=sys.stderr)
         return 2
     with open(args.estimators, "rb") as f:
         saved = pickle.load(f)
@@ -92,15 +122,37 @@ def main(argv=None) -> int:
         s = pd.read_csv(samples_csv)
         d = ((s["m"] - 0.403) / 0.403) ** 2 + ((s["h"] - 0.06) / 0.06) ** 2
         nominal = s.loc[d.idxmin()].to_dict()
-    rows = cases(saved["estimators"], saved["names"], nominal)
     scenario = Scenario(controller="none")
-    specs = []
-    for disturbed in (False, True):
-        for label, blocks in rows.items():
-            extra = [Schedule(SCHEDULE)] + ([SineBurst("d")] if disturbed else [])
-            specs.append(RunSpec(scenario.plant, [*blocks, *extra], scenario.settings(), tag=(label, disturbed)))
-    results = {r.tag: r for r in run_many(specs, progress=True)}
+    for model in models:
+        rows = cases(saved["estimators"], saved["names"], nominal, model)
+        specs = []
+        for disturbed in (False, True):
+            for label, blocks in rows.items():
+                extra = [Schedule(SCHEDULE)] + ([SineBurst("d")] if disturbed else [])
+                specs.append(RunSpec(scenario.plant, [*blocks, *extra], scenario.settings(), tag=(label, disturbed)))
+        results = {r.tag: r for r in run_many(specs, progress=True)}
+        where = out if model == models[0] else out / f"model_{model}"
+        where.mkdir(parents=True, exist_ok=True)
+        write_condition(where, rows, results, model)
+    write_manifest(out, "table3", t0, {"budget": args.budget, "estimators": str(args.estimators),
+                                       "estimators_budget": made, "estimator_names": list(saved["estimators"]),
+                                       "models": models, "schedule": SCHEDULE,
+                                       "nominal_sample": nominal and {k: nominal[k] for k in ("m", "h")}})
+    return 0
 
+
+def _estimator_budget(path: Path) -> str | None:
+    """The budget Table 4's estimators were built at (its summary.json), None if unknown."""
+    import json
+
+    summary = path.with_name("summary.json")
+    if not summary.exists():
+        return None
+    return json.loads(summary.read_text()).get("budget")
+
+
+def write_condition(out: Path, rows: dict, results: dict, model: str) -> None:
+    """table3.csv / table3.md and Figs. 13-17 of one model condition."""
     table = []
     for label in rows:
         row = {"method": label}
@@ -129,22 +181,21 @@ def main(argv=None) -> int:
     sched = "; ".join(f"{k}: " + ", ".join(f"{v} from {t:g} s" for t, v in pts) for k, pts in SCHEDULE.items())
     (out / "table3.md").write_text(
         "# Table 3: settling time, overshoot and f3 under drifting m and h\n\n"
+        f"Controller model: {model} ({MODEL_NOTES[model]}). "
         f"Schedule: {sched}. Settling band 2 % of pi/180 rad; f3 on beta*u.\n" + "\n".join(lines) + "\n")
 
     labels = list(rows)
     runs = [results[(label, True)] for label in labels]
-    units = {"theta": "rad", "alpha": "rad", "u": "V"}
-    for name, sig, title in (("fig13_theta", "theta", "Fig. 13: link position"),
-                             ("fig14_alpha", "alpha", "Fig. 14: link deflection"),
+    for name, sig, title in (("fig13_theta", "theta", "Fig. 13: servo angle θ"),
+                             ("fig14_alpha", "alpha", "Fig. 14: link deflection α"),
                              ("fig15_control", "u", "Fig. 15: control effort")):
-        plot_results(runs, [sig], labels=labels, title=f"{title}, drifting m and h, push at 8 s", units=units,
-                     path=out / f"{name}.png")
-    for name, sig, title in (("fig16_phi", "phi", "Fig. 16: boundary layer phi(t)"),
+        time_plot(runs, [sig], labels, f"{title}, drifting m and h, push at 8 s ({model} model)",
+                  out / f"{name}.png", zoom=(7.9, 9.5))
+    for name, sig, title in (("fig16_phi", "phi", "Fig. 16: boundary layer φ(t)"),
                              ("fig17_K", "K", "Fig. 17: switching gain K(t)")):
-        plot_results(runs[:-1], [sig], labels=labels[:-1], title=f"{title}, drifting m and h, push at 8 s",
-                     path=out / f"{name}.png")
+        time_plot(runs[:-1], [sig], labels[:-1], f"{title}, drifting m and h, push at 8 s ({model} model)",
+                  out / f"{name}.png", zoom=None)
     print((out / "table3.md").read_text())
-    return 0
 
 
 if __name__ == "__main__":

@@ -38,6 +38,7 @@ from pyco.dfjm.samples import optimise_samples  # noqa: E402
 from pyco.runners import make_runner  # noqa: E402
 from pyco.dfjm.scenario import Scenario  # noqa: E402
 from table2 import BOUNDS  # noqa: E402
+from manifest import write_manifest  # noqa: E402
 
 M_RANGE = (0.38285, 0.42315)
 H_RANGE = (0.057, 0.063)
@@ -144,7 +145,9 @@ def main(argv=None) -> int:
 
     runner = make_runner(args.workers, args.scheduler)
     try:
-        searches = optimise_samples(points, Scenario(controller="arsmc-fbl"), DESIGN_VARIABLES, lo, hi, runner,
+        # the paper's assumption for the samples: the controller is told the sample's m and h
+        searches = optimise_samples(points, Scenario(controller="arsmc-fbl", measured=("m", "h")), DESIGN_VARIABLES,
+                                    lo, hi, runner,
                                     out / "checkpoint_samples.pkl", budget.pop, budget.ga, budget.pso, seed=args.seed,
                                     resume=args.resume, on_iteration=report)
     finally:
@@ -189,6 +192,10 @@ def main(argv=None) -> int:
     (out / "summary.json").write_text(json.dumps({"budget": args.budget, "samples": len(X),
                                                   "runs": int(len(X) * budget.pop * (1 + budget.ga + budget.pso)),
                                                   "seconds": round(time.time() - t0, 1)}, indent=2) + "\n")
+    write_manifest(out, "table4", t0, {"budget": args.budget, "seed": args.seed, "samples": len(X),
+                                       "grid": budget.grid, "gapso": {"pop": budget.pop, "ga": budget.ga,
+                                                                      "pso": budget.pso},
+                                       "controller_model": "told the sample's m, h (measured)"})
     print(f"done in {time.time() - t0:.1f} s; results in {out}")
     return 0
 

@@ -35,7 +35,7 @@ def test_a_sample_best_re_simulates_to_its_f3(table4):
     from pyco.dfjm.scenario import Scenario
 
     row = pd.read_csv(table4 / "samples.csv").iloc[0]
-    sc = Scenario(parameters={"m": float(row["m"]), "h": float(row["h"])})
+    sc = Scenario(parameters={"m": float(row["m"]), "h": float(row["h"])}, measured=("m", "h"))
     res = run_many([sc.spec({v: float(row[v]) for v in DESIGN_VARIABLES})], progress=False)[0]
     assert res.summary.f3 == pytest.approx(row["f3"], rel=1e-9)
 
