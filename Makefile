@@ -7,7 +7,8 @@ BUDGET ?= default
 MODELS := $(wildcard modelica/*.mo)
 FMUS   := $(patsubst modelica/%.mo,fmus/%.fmu,$(MODELS))
 
-.PHONY: venv test fmu fmu-omc study-table2 study-table4 study-table3 bench clean
+.PHONY: venv test fmu fmu-omc study-table2 study-table2-inverted study-table4 study-table3 study-robustness \
+        study-convergence bench clean
 
 venv: $(STAMP)
 
@@ -30,17 +31,33 @@ fmu: $(STAMP)
 fmu-omc:
 	cd modelica && omc build_omc.mos
 
+# e.g. make study-table2 STUDY_ARGS="--seeds 1,2,3,4,5 --readings errata,gradient"
 study-table2: $(STAMP)
 	$(BIN)/python studies/table2.py --budget $(BUDGET) $(STUDY_ARGS)
+
+# the link above the joint (g = +9.81 in plant and model): u = 0 falls, control matters
+study-table2-inverted: $(STAMP)
+	$(BIN)/python studies/table2.py --budget $(BUDGET) --g 9.81 --out results/table2-inverted $(STUDY_ARGS)
 
 # optimal samples, Figs. 4-6, the three estimators, Table 4
 study-table4: $(STAMP)
 	$(BIN)/python studies/table4.py --budget $(BUDGET) $(STUDY_ARGS)
 
-# online estimation in the loop, Table 3, Figs. 13-17 (needs Table 4's estimators: built if missing)
+# online estimation in the loop, Table 3, Figs. 13-17 (needs Table 4's estimators: built if missing
+# or built at another budget)
 study-table3: $(STAMP)
-	test -f results/table4/estimators.pkl || $(MAKE) study-table4
+	$(BIN)/python -c "import json, sys; s = json.load(open('results/table4/summary.json')); \
+	  sys.exit(s.get('budget') != '$(BUDGET)')" 2>/dev/null && test -f results/table4/estimators.pkl \
+	  || $(MAKE) study-table4 BUDGET=$(BUDGET)
 	$(BIN)/python studies/table3.py --budget $(BUDGET)
+
+# Monte Carlo over the plant (controller model nominal): distributions of f1, f2, settling, failures
+study-robustness: $(STAMP)
+	$(BIN)/python studies/robustness.py --budget $(BUDGET) $(STUDY_ARGS)
+
+# f1, f2 of the points at 0.25-5 ms against a continuous reference
+study-convergence: $(STAMP)
+	$(BIN)/python studies/convergence.py --budget $(BUDGET) $(STUDY_ARGS)
 
 bench: $(STAMP)
 	$(BIN)/python studies/bench.py --budget $(BUDGET)
