@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 
@@ -10,6 +11,7 @@ import pandas as pd
 import pytest
 
 from conftest import ROOT
+from reference import DFJM_PARAMS, DFJM_X0, dfjm_rhs
 
 
 @pytest.fixture(scope="module")
@@ -46,19 +48,73 @@ def test_table4_has_every_method_and_measure(table4):
     assert t.groupby("method").size().eq(3).all()  # ours (training), the paper's, cross-validated
 
 
-def test_table3_runs_on_the_estimators(table4, tmp_path):
+@pytest.fixture(scope="module")
+def table3(table4, tmp_path_factory):
+    out = tmp_path_factory.mktemp("table3")
     proc = subprocess.run([sys.executable, str(ROOT / "studies" / "table3.py"), "--budget", "smoke",
-                           "--estimators", str(table4 / "estimators.pkl"), "--out", str(tmp_path)],
+                           "--estimators", str(table4 / "estimators.pkl"), "--out", str(out)],
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    t = pd.read_csv(tmp_path / "table3.csv")
+    return out
+
+
+def test_table3_runs_on_the_estimators(table3):
+    t = pd.read_csv(table3 / "table3.csv")
     assert list(t["method"]) == ["ANFIS-PSO", "ANNF", "W.F.", "ARSMC-FBL (point B)",
                                  "ARSMC-FBL (constant, sample at nominal m, h)", "u = 0"]
-    assert t.loc[3, "f3 (without push, paper)"] == 1050.9
     for name in ["fig13_theta.png", "fig14_alpha.png", "fig15_control.png", "fig16_phi.png", "fig17_K.png"]:
-        assert (tmp_path / name).stat().st_size > 0
+        assert (table3 / name).stat().st_size > 0
+        assert (table3 / "model_nominal" / name).stat().st_size > 0
     # the push at 8 s shows: the constant-coefficient controller settles after it
     assert t.loc[3, "settling_time_theta (with push)"] > 8.0 > t.loc[3, "settling_time_theta (without push)"]
+    m = json.loads((table3 / "manifest.json").read_text())
+    assert m["settings"]["estimator_names"] == ["ANFIS-PSO", "ANNF", "W.F."]
+    assert m["settings"]["estimators_budget"] == "smoke" and m["settings"]["models"] == ["measured", "nominal"]
+
+
+def test_table3_uncontrolled_row_is_the_scheduled_plant_typed_in_again(table3):
+    """u = 0 under the schedule: f3 = f1 of Eq. 9 integrated piecewise with the same m, h steps."""
+    from scipy.integrate import solve_ivp
+
+    sys.path.insert(0, str(ROOT / "studies"))
+    from table3 import SCHEDULE
+
+    times = sorted({t for pts in SCHEDULE.values() for t, _ in pts} | {15.0})
+    x, ts, xs = DFJM_X0, [], []
+    for a, b in zip(times[:-1], times[1:]):
+        p = {**DFJM_PARAMS, **{k: [v for t, v in pts if t <= a][-1] for k, pts in SCHEDULE.items()}}
+        grid = np.arange(round(a * 1000), round(b * 1000) + 1) / 1000
+        sol = solve_ivp(lambda _t, y: dfjm_rhs(y, 0.0, 0.0, p), (a, b), x, method="DOP853", rtol=1e-11, atol=1e-13,
+                        t_eval=grid)
+        ts.append(sol.t[:-1]), xs.append(sol.y[:, :-1])
+        x = sol.y[:, -1]
+    t = np.concatenate([*ts, [15.0]])
+    y = np.concatenate([*xs, x[:, None]], axis=1)
+    f1 = np.trapezoid(np.abs(y[0]), t) + np.trapezoid(np.abs(y[1]), t)
+    row = pd.read_csv(table3 / "table3.csv").set_index("method").loc["u = 0"]
+    assert float(row["f3 (without push)"]) == pytest.approx(f1, rel=1e-5)
+
+
+def test_table3_model_condition_matters_when_m_h_change_in_motion(table3):
+    """With the steps during the transient and the push, telling the controller m, h changes point B's f3."""
+    measured = pd.read_csv(table3 / "table3.csv").set_index("method")
+    nominal = pd.read_csv(table3 / "model_nominal" / "table3.csv").set_index("method")
+    b = "ARSMC-FBL (point B)"
+    for cond in ("without push", "with push"):
+        rel = abs(measured.at[b, f"f3 ({cond})"] / nominal.at[b, f"f3 ({cond})"] - 1)
+        assert rel > 1e-5, cond  # a step at rest moved it by 2e-8 (ERRATA)
+    assert measured.at["u = 0", "f3 (with push)"] == nominal.at["u = 0", "f3 (with push)"]  # no controller, no model
+
+
+def test_table3_refuses_estimators_of_another_budget(table4, tmp_path):
+    import shutil
+
+    shutil.copy(table4 / "estimators.pkl", tmp_path / "estimators.pkl")
+    (tmp_path / "summary.json").write_text(json.dumps({"budget": "default"}))
+    proc = subprocess.run([sys.executable, str(ROOT / "studies" / "table3.py"), "--budget", "smoke", "--estimators",
+                           str(tmp_path / "estimators.pkl"), "--out", str(tmp_path / "t3")], capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 2 and "built at budget 'default'" in proc.stderr
 
 
 def test_table3_without_estimators_says_what_to_run(tmp_path):
