@@ -33,7 +33,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from pyco.dfjm import DESIGN_VARIABLES  # noqa: E402
-from pyco.dfjm.estimate import ANFISPSO, ANNF, WeightingFunction, rmse  # noqa: E402
+from pyco.dfjm.estimate import ANFISPSO, ANNF, OnProduct, WeightingFunction, rmse  # noqa: E402
 from pyco.dfjm.samples import optimise_samples  # noqa: E402
 from pyco.runners import make_runner  # noqa: E402
 from pyco.dfjm.scenario import Scenario  # noqa: E402
@@ -61,12 +61,14 @@ class Budget:
     pso: int
     estimator_effort: float  # scales the estimators' own GA/PSO/LM iterations
     note: str
+    replicates: int = 1  # independent GA-PSO runs per (m, h): their spread is the optimiser's noise
 
 
 BUDGETS = {
-    "smoke": Budget((3, 2), pop=6, ga=2, pso=2, estimator_effort=0.25, note="a quick check (under 3 minutes)"),
-    "default": Budget((10, 6), pop=20, ga=15, pso=15, estimator_effort=1.0,
-                      note="60 samples, GA-PSO of 20 x (1 + 15 + 15): about 37000 runs"),
+    "smoke": Budget((3, 2), pop=6, ga=2, pso=2, estimator_effort=0.25, note="a quick check (under 3 minutes)",
+                    replicates=2),
+    "default": Budget((10, 6), pop=20, ga=15, pso=15, estimator_effort=1.0, replicates=3,
+                      note="60 samples x 3 GA-PSO replicates of 20 x (1 + 15 + 15): about 112000 runs"),
 }
 
 
@@ -77,11 +79,34 @@ def grid(shape: tuple[int, int]) -> np.ndarray:
 
 
 def estimators(effort: float, seed: int) -> dict:
+    """The paper's three on (m, h), and ANFIS-PSO and ANNF on m*h (the plant's only dependence)."""
+    def anfis():
+        return ANFISPSO(pop=max(8, int(30 * effort)), iterations=max(10, int(60 * effort)), seed=seed)
+
+    def annf():
+        return ANNF(hidden=10, seed=seed, max_nfev=max(200, int(2000 * effort)))
+
     return {
-        "ANFIS-PSO": ANFISPSO(pop=max(8, int(30 * effort)), iterations=max(10, int(60 * effort)), seed=seed),
-        "ANNF": ANNF(hidden=10, seed=seed, max_nfev=max(200, int(2000 * effort))),
+        "ANFIS-PSO": anfis(),
+        "ANNF": annf(),
         "W.F.": WeightingFunction(pop=max(10, int(40 * effort)), generations=max(10, int(60 * effort)), seed=seed),
+        "ANFIS-PSO (m*h)": OnProduct(anfis()),
+        "ANNF (m*h)": OnProduct(annf()),
     }
+
+
+def replicate_noise(samples: pd.DataFrame) -> pd.DataFrame:
+    """Per coefficient (and f3): the spread between GA-PSO replicates at one (m, h), against the spread
+    of the per-point means over the grid. A ratio near 1 or above: the 'map' is optimiser noise."""
+    rows = []
+    for c in [*ORDER, "f3"]:
+        g = samples.groupby(["m", "h"])[c]
+        within = float(np.sqrt(np.mean(g.var(ddof=1))))
+        across = float(g.mean().std(ddof=1))
+        rows.append({"coefficient": c, "replicate sd (within a point)": within,
+                     "sd of point means (across the grid)": across,
+                     "ratio": within / across if across > 0 else float("nan")})
+    return pd.DataFrame(rows)
 
 
 def cross_validated_rmse(make, X, Y, folds: int, seed: int) -> np.ndarray:
@@ -125,13 +150,18 @@ def main(argv=None) -> int:
     parser.add_argument("--resume", action="store_true")
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "table4")
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--replicates", type=int, help="GA-PSO runs per (m, h) (default: the budget's)")
     args = parser.parse_args(argv)
     budget = BUDGETS[args.budget]
+    if args.replicates is not None and args.replicates < 1:
+        parser.error("--replicates must be at least 1")
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.time()
-    points = grid(budget.grid)
-    print(f"Table 4 study, budget {args.budget}: {len(points)} samples ({budget.note})")
+    replicates = args.replicates or budget.replicates
+    points = np.repeat(grid(budget.grid), replicates, axis=0)  # row i has its own GA-PSO seed
+    print(f"Table 4 study, budget {args.budget}: {len(points) // replicates} samples x {replicates} replicates "
+          f"({budget.note})")
 
     from tqdm.auto import tqdm
 
@@ -154,12 +184,28 @@ def main(argv=None) -> int:
         runner.close()
         bar.close()
     rows = []
-    for (m, h), s in zip(points, searches):
+    for i, ((m, h), s) in enumerate(zip(points, searches)):
         x, f3 = s.best
-        rows.append({"m": m, "h": h, **dict(zip(DESIGN_VARIABLES, x)), "f3": f3})
-    samples = pd.DataFrame(rows)
+        rows.append({"m": m, "h": h, "m*h": m * h, "replicate": i % replicates, **dict(zip(DESIGN_VARIABLES, x)),
+                     "f3": f3})
+    every = pd.DataFrame(rows)
+    every.to_csv(out / "replicates.csv", index=False, float_format="%.10g")
+    # the estimators learn the best replicate of each point (the paper's 'optimal sample')
+    samples = every.loc[every.groupby(["m", "h"])["f3"].idxmin()].reset_index(drop=True)
     samples.to_csv(out / "samples.csv", index=False, float_format="%.10g")
     figures(samples, out)
+    noise = replicate_noise(every) if replicates > 1 else None
+    if noise is not None:
+        noise.to_csv(out / "replicate_noise.csv", index=False, float_format="%.6g")
+        (out / "replicate_noise.md").write_text(
+            f"# Optimiser noise: {replicates} GA-PSO replicates per (m, h)\n\n"
+            "Replicate sd: root mean of the per-point variance between replicates; across: sd of the per-point "
+            "means over the grid. A ratio near or above 1 means the coefficient 'map' over (m, h) is mostly "
+            "the optimiser's noise.\n\n| coefficient | replicate sd | sd of point means | ratio |\n|---|---:|---:|---:|\n"
+            + "\n".join(f"| {r['coefficient']} | {r['replicate sd (within a point)']:.4g} | "
+                        f"{r['sd of point means (across the grid)']:.4g} | {r['ratio']:.2f} |"
+                        for _, r in noise.iterrows()) + "\n")
+        print((out / "replicate_noise.md").read_text())
 
     X = samples[["m", "h"]].to_numpy()
     Y = samples[list(DESIGN_VARIABLES)].to_numpy()
@@ -171,9 +217,10 @@ def main(argv=None) -> int:
         train = dict(zip(DESIGN_VARIABLES, rmse(Y, est.predict(X))))
         cv = dict(zip(DESIGN_VARIABLES, cross_validated_rmse(
             lambda n=name: estimators(budget.estimator_effort, args.seed)[n], X, Y, folds, args.seed)))
-        table += [{"method": name, "measure": "training RMSE (ours)", **train},
-                  {"method": name, "measure": "training RMSE (paper)", **PAPER_TABLE4[name]},
-                  {"method": name, "measure": f"{folds}-fold cross-validated RMSE (ours)", **cv}]
+        table += [{"method": name, "measure": "training RMSE (ours)", **train}]
+        if name in PAPER_TABLE4:
+            table += [{"method": name, "measure": "training RMSE (paper)", **PAPER_TABLE4[name]}]
+        table += [{"method": name, "measure": f"{folds}-fold cross-validated RMSE (ours)", **cv}]
         print(f"fitted {name}")
     with open(out / "estimators.pkl", "wb") as f:
         pickle.dump({"names": list(DESIGN_VARIABLES), "estimators": fitted}, f)
@@ -189,11 +236,12 @@ def main(argv=None) -> int:
         "# Table 4: RMSE (Eq. 67) of the three estimators per coefficient\n\n"
         f"{len(X)} GA-PSO samples over m in {M_RANGE}, h in {H_RANGE}. An RMSE near the coefficient's own "
         "spread (last row) means the estimator explains little of it.\n\n" + "\n".join(lines) + "\n")
-    (out / "summary.json").write_text(json.dumps({"budget": args.budget, "samples": len(X),
-                                                  "runs": int(len(X) * budget.pop * (1 + budget.ga + budget.pso)),
+    (out / "summary.json").write_text(json.dumps({"budget": args.budget, "samples": len(X), "replicates": replicates,
+                                                  "runs": int(len(points) * budget.pop * (1 + budget.ga + budget.pso)),
                                                   "seconds": round(time.time() - t0, 1)}, indent=2) + "\n")
     write_manifest(out, "table4", t0, {"budget": args.budget, "seed": args.seed, "samples": len(X),
-                                       "grid": budget.grid, "gapso": {"pop": budget.pop, "ga": budget.ga,
+                                       "grid": budget.grid, "replicates": replicates,
+                                       "gapso": {"pop": budget.pop, "ga": budget.ga,
                                                                       "pso": budget.pso},
                                        "controller_model": "told the sample's m, h (measured)"})
     print(f"done in {time.time() - t0:.1f} s; results in {out}")

@@ -44,8 +44,36 @@ def test_a_sample_best_re_simulates_to_its_f3(table4):
 
 def test_table4_has_every_method_and_measure(table4):
     t = pd.read_csv(table4 / "table4.csv")
-    assert set(t["method"]) == {"ANFIS-PSO", "ANNF", "W.F."}
-    assert t.groupby("method").size().eq(3).all()  # ours (training), the paper's, cross-validated
+    assert set(t["method"]) == {"ANFIS-PSO", "ANNF", "W.F.", "ANFIS-PSO (m*h)", "ANNF (m*h)"}
+    sizes = t.groupby("method").size()
+    assert sizes[["ANFIS-PSO", "ANNF", "W.F."]].eq(3).all()  # ours (training), the paper's, cross-validated
+    assert sizes[["ANFIS-PSO (m*h)", "ANNF (m*h)"]].eq(2).all()  # no paper row for these
+
+
+def test_replicates_measure_the_optimisers_noise(table4):
+    """Two GA-PSO replicates per (m, h): samples.csv keeps each point's best; the noise table is the
+    replicates' spread, recomputed here."""
+    every = pd.read_csv(table4 / "replicates.csv")
+    best = pd.read_csv(table4 / "samples.csv")
+    assert len(every) == 2 * len(best) and set(every["replicate"]) == {0, 1}
+    for _, row in best.iterrows():
+        same = every[(every["m"] == row["m"]) & (every["h"] == row["h"])]
+        assert row["f3"] == same["f3"].min()
+    noise = pd.read_csv(table4 / "replicate_noise.csv").set_index("coefficient")
+    g = every.groupby(["m", "h"])["k1"]
+    assert noise.at["k1", "replicate sd (within a point)"] == pytest.approx(np.sqrt(np.mean(g.var(ddof=1))), rel=1e-5)
+
+
+def test_product_estimator_sees_only_m_times_h():
+    from pyco.dfjm.estimate import ANNF, OnProduct
+
+    rng = np.random.default_rng(0)
+    X = np.column_stack([rng.uniform(0.38, 0.42, 30), rng.uniform(0.057, 0.063, 30)])
+    Y = 1000 * (X[:, [0]] * X[:, [1]])
+    est = OnProduct(ANNF(hidden=3, seed=1, max_nfev=300)).fit(X, Y)
+    a, b = np.array([[0.403, 0.06]]), np.array([[0.4836, 0.05]])  # one product
+    assert est.predict(a)[0, 0] == pytest.approx(est.predict(b)[0, 0], rel=1e-12)
+    assert est.predict(a)[0, 0] == pytest.approx(1000 * 0.403 * 0.06, rel=1e-2)
 
 
 @pytest.fixture(scope="module")
@@ -60,15 +88,16 @@ def table3(table4, tmp_path_factory):
 
 def test_table3_runs_on_the_estimators(table3):
     t = pd.read_csv(table3 / "table3.csv")
-    assert list(t["method"]) == ["ANFIS-PSO", "ANNF", "W.F.", "ARSMC-FBL (point B)",
+    assert list(t["method"]) == ["ANFIS-PSO", "ANNF", "W.F.", "ANFIS-PSO (m*h)", "ANNF (m*h)", "ARSMC-FBL (point B)",
                                  "ARSMC-FBL (constant, sample at nominal m, h)", "u = 0"]
     for name in ["fig13_theta.png", "fig14_alpha.png", "fig15_control.png", "fig16_phi.png", "fig17_K.png"]:
         assert (table3 / name).stat().st_size > 0
         assert (table3 / "model_nominal" / name).stat().st_size > 0
     # the push at 8 s shows: the constant-coefficient controller settles after it
-    assert t.loc[3, "settling_time_theta (with push)"] > 8.0 > t.loc[3, "settling_time_theta (without push)"]
+    b = t.set_index("method").loc["ARSMC-FBL (point B)"]
+    assert b["settling_time_theta (with push)"] > 8.0 > b["settling_time_theta (without push)"]
     m = json.loads((table3 / "manifest.json").read_text())
-    assert m["settings"]["estimator_names"] == ["ANFIS-PSO", "ANNF", "W.F."]
+    assert m["settings"]["estimator_names"] == ["ANFIS-PSO", "ANNF", "W.F.", "ANFIS-PSO (m*h)", "ANNF (m*h)"]
     assert m["settings"]["estimators_budget"] == "smoke" and m["settings"]["models"] == ["measured", "nominal"]
 
 

@@ -3,6 +3,7 @@
 from .anfis import ANFISPSO
 from .annf import ANNF
 from .base import Estimator, rmse
+from .product import OnProduct
 from .weighting import WeightingFunction
 
-__all__ = ["Estimator", "rmse", "WeightingFunction", "ANNF", "ANFISPSO"]
+__all__ = ["Estimator", "rmse", "WeightingFunction", "ANNF", "ANFISPSO", "OnProduct"]
