@@ -23,7 +23,7 @@ SIGNAL_UNITS = {"theta": "rad", "alpha": "rad", "theta_dot": "rad/s", "alpha_dot
 
 def time_plot(results: Sequence, signals: Sequence[str], labels: Sequence[str], title: str, path: str | Path,
               zoom: tuple[float, float] | None = (0.0, 2.0), log_abs: Sequence[str] = ()) -> None:
-    """One panel per signal over the whole run, one line per result, a zoomed inset of ``zoom``.
+    """One row per signal: the whole run, and beside it a zoom on ``zoom`` (None: no zoom).
 
     A result that did not finish is drawn up to where it stopped and marked "(stopped at t s)" in
     the legend. Signals in ``log_abs`` are drawn as ``|signal|`` on a log axis (an effort that
@@ -34,15 +34,21 @@ def time_plot(results: Sequence, signals: Sequence[str], labels: Sequence[str], 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(len(signals), 1, figsize=(10.5, 3.0 * len(signals)), sharex=True, squeeze=False)
-    for ax, sig in zip(axes[:, 0], signals):
-        inset = ax.inset_axes([0.50, 0.42, 0.30, 0.50]) if zoom else None
+    # the zoom is a panel of its own beside the whole run, so it never hides a curve
+    ncols = 2 if zoom else 1
+    fig, axes = plt.subplots(len(signals), ncols, figsize=(12.5 if zoom else 10.5, 3.0 * len(signals)),
+                             squeeze=False, gridspec_kw={"width_ratios": [3, 1.2]} if zoom else None)
+    for row, sig in enumerate(signals):
+        ax = axes[row, 0]
+        inset = axes[row, 1] if zoom else None
+        peak = 0.0
         for res, lab in zip(results, labels):
             if sig not in res.data:
                 continue
             t, y = res.data["time"].to_numpy(), res.data[sig].to_numpy()
             if sig in log_abs:
                 y = abs(y)
+            peak = max(peak, float(abs(y).max())) if len(y) else peak
             if not res.ok:
                 lab = f"{lab} (stopped at {res.stop_time:.3g} s)"
             line, = ax.plot(t, y, label=lab, linewidth=1.1)
@@ -51,18 +57,24 @@ def time_plot(results: Sequence, signals: Sequence[str], labels: Sequence[str], 
                 inset.plot(t[keep], y[keep], linewidth=1.0, color=line.get_color())
         unit = SIGNAL_UNITS.get(sig)
         name = SIGNAL_NAMES.get(sig, sig)
-        ax.set_ylabel(f"{name} [{unit}]" if unit else name, fontsize=9)
         if sig in log_abs:
-            ax.set_yscale("log")
-            if inset is not None:
-                inset.set_yscale("log")
-        ax.grid(True, alpha=0.3)
+            name = f"|{name}|"
+        ax.set_ylabel(f"{name} [{unit}]" if unit else name, fontsize=9)
+        for a in (ax, inset):
+            if a is None:
+                continue
+            if sig in log_abs and peak > 0:
+                a.set_yscale("log")
+                a.set_ylim(peak * 1e-6, peak * 3)  # six decades: below that is numerical dust
+            a.grid(True, alpha=0.3)
         if inset is not None:
             inset.set_xlim(*zoom)
-            inset.grid(True, alpha=0.3)
-            inset.tick_params(labelsize=7)
-            inset.set_title(f"first {zoom[1] - zoom[0]:g} s", fontsize=7)
-    axes[0, 0].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
+            inset.tick_params(labelsize=8)
+            inset.set_title(f"zoom: {zoom[0]:g}-{zoom[1]:g} s", fontsize=8)
+    if zoom:
+        axes[-1, 1].set_xlabel("time [s]")
+    axes[0, -1].legend(*axes[0, 0].get_legend_handles_labels(), loc="upper left", bbox_to_anchor=(1.03, 1.0),
+                       fontsize=8, frameon=False)
     axes[-1, 0].set_xlabel("time [s]")
     fig.suptitle(title)
     fig.tight_layout()
