@@ -9,6 +9,7 @@ toolchain imports it.
 from .arsmc import DESIGN_VARIABLES, ONLINE_COEFFICIENTS, READINGS, ARSMCController
 from .fbl import STATE_ROLES, FBLController
 from .lie import PLANT_PARAMETERS, linearise
+from .model import NOMINAL, PlantModel
 
 __all__ = ["FBLController", "ARSMCController", "READINGS", "DESIGN_VARIABLES", "ONLINE_COEFFICIENTS", "STATE_ROLES",
-           "PLANT_PARAMETERS", "linearise"]
+           "PLANT_PARAMETERS", "linearise", "PlantModel", "NOMINAL"]

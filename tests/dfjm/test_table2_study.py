@@ -139,8 +139,8 @@ def test_an_interrupted_study_resumes_to_the_same_result(study, tmp_path):
 
 @pytest.mark.slow
 def test_gradient_reading_and_seeds_at_smoke_budget(study, tmp_path):
-    """--readings errata,gradient --seeds 1,2: the errata front is the single-seed one, byte for byte;
-    the gradient reading gets its own front and columns; statistics cover both seeds."""
+    """--readings errata,gradient --seeds 1,2: the gradient reading gets its own front and columns,
+    the second seed its own folder, and the statistics cover both seeds."""
     s = _run(tmp_path, "--workers", "2", "--generations", "2", "--readings", "errata,gradient", "--seeds", "1,2")
     assert set(s["evaluations"]) == {"arsmc-fbl", "arsmc-fbl-gradient", "fbl"}
     assert (tmp_path / "front_arsmc-fbl-gradient.csv").exists() and (tmp_path / "seed_2" / "front_fbl.csv").exists()
