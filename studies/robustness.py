@@ -106,7 +106,7 @@ def figure(runs: pd.DataFrame, summary: pd.DataFrame, path: Path, title: str) ->
         if col == "f2":  # u = 0 has no effort: nothing to show on a log axis
             data = [d[d > 0] for d in data]
         keep = [i for i, d in enumerate(data) if len(d)]
-        ax.boxplot([data[i] for i in keep], vert=False, whis=(5, 95), showfliers=True, flierprops={"ms": 2})
+        ax.boxplot([data[i] for i in keep], orientation="horizontal", whis=(5, 95), showfliers=True, flierprops={"ms": 2})
         ax.set_yticks(range(1, len(keep) + 1), [names[i] for i in keep], fontsize=8)
         ax.set_xlabel(label)
         if log:
