@@ -161,6 +161,8 @@ def test_nested_design_space_arsmc_with_lam_k0_gamma1_zero_is_fbl_bit_for_bit(df
         a = Master(plant, [ARSMCController(**k, lam=0.0, K0=0.0, phi0=1.0, gamma1=0.0, gamma2=42.0)]).run(
             RunSettings(stop_time=2.0))
         f = Master(plant, [FBLController(**k)]).run(RunSettings(stop_time=2.0))
-    for col in STATES + ["u", "v_cmd"]:
+    for col in STATES + ["u"]:  # the loop itself, bit for bit
         assert (a.data[col].to_numpy() == f.data[col].to_numpy()).all(), col
+    # the reported command is beta*u in ARSMC and v - alpha in FBL: equal up to rounding
+    np.testing.assert_allclose(a.data["v_cmd"], f.data["v_cmd"], rtol=1e-12, atol=1e-9)
     assert np.abs(f.data["u"]).max() > 0
