@@ -293,7 +293,9 @@ def main(argv=None) -> int:
         runner.close()
 
     columns = write_table(out, ours, results, readings)
-    write_figures(out, fronts, ours, results, readings)
+    write_figures(out, fronts, ours, results, readings,
+                  note="" if args.g is None else f"g = {args.g:+g} in plant and model (the published points are for "
+                                                 "Table 1's g = -9.81)")
     stats = front_statistics({s: fr for s, fr in per_seed.items()})
     write_statistics(out, stats)
     first = stats["per_seed"][str(seeds[0])]
@@ -442,7 +444,8 @@ def _place_labels(ax, fig, marks) -> None:
                     fontweight="bold" if bold else "normal", ha="left" if dx > 0 else "right")
 
 
-def write_figures(out: Path, fronts: dict, ours: dict, results: dict, readings: list[str]) -> None:
+def write_figures(out: Path, fronts: dict, ours: dict, results: dict, readings: list[str], note: str = "") -> None:
+    """Figs. 7-12; ``note`` is added to every title (e.g. the plant variant)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -487,7 +490,7 @@ def write_figures(out: Path, fronts: dict, ours: dict, results: dict, readings: 
     ax.set_ylabel("f2 = ∫|βu| dt + max|βu|  (βu in rad/s⁴)")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
-    ax.set_title("Fig. 7: Pareto fronts of ARSMC-FBL and FBL")
+    ax.set_title("Fig. 7: Pareto fronts of ARSMC-FBL and FBL" + (f"\n{note}" if note else ""))
     fig.tight_layout()
     fig.savefig(out / "fig7_pareto.png", dpi=130)
     plt.close(fig)
@@ -501,7 +504,8 @@ def write_figures(out: Path, fronts: dict, ours: dict, results: dict, readings: 
         ("fig11_theta_dot", ["theta_dot"], "Fig. 11: servo angular velocity θ'"),
         ("fig12_alpha_dot", ["alpha_dot"], "Fig. 12: link deflection rate α'"),
     ):
-        time_plot(runs, signals, labels, title + ", all 15 s (first 2 s magnified)", out / f"{name}.png",
+        time_plot(runs, signals, labels, title + ", all 15 s (first 2 s magnified)" + (f"; {note}" if note else ""),
+                  out / f"{name}.png",
                   log_abs=("v_cmd",) if name == "fig8_control" else ())
 
 
