@@ -444,6 +444,30 @@ def _place_labels(ax, fig, marks) -> None:
                     fontweight="bold" if bold else "normal", ha="left" if dx > 0 else "right")
 
 
+def _front_zoom(ax, fronts: dict, groups: dict) -> None:
+    """An inset on the fronts alone, so a far point (A' at f1 = 0.3) cannot squash them."""
+    F = [df[["f1", "f2"]].to_numpy() for df in fronts.values() if len(df)]
+    if not F:
+        return
+    F = np.vstack(F)
+    lo, hi = F.min(axis=0), F.max(axis=0)
+    inset = ax.inset_axes([0.47, 0.06, 0.5, 0.5])
+    for c, df in fronts.items():
+        if len(df):
+            inset.plot(df["f1"], df["f2"], "s" if c == "fbl" else "o", ms=2.5, alpha=0.7)
+    for (f1, f2), names in groups.items():
+        inset.plot(f1, f2, "k*", ms=9)
+        inset.annotate(" = ".join(names), (f1, f2), textcoords="offset points", xytext=(5, 4), fontsize=7,
+                       fontweight="bold")
+    inset.set_xscale("log")
+    inset.set_yscale("log")
+    inset.set_xlim(lo[0] / 1.08, hi[0] * 1.08)
+    inset.set_ylim(lo[1] / 1.15, hi[1] * 1.15)
+    inset.tick_params(labelsize=7, which="both")
+    inset.grid(True, which="both", alpha=0.3)
+    inset.set_title("the fronts, magnified", fontsize=8)
+
+
 def write_figures(out: Path, fronts: dict, ours: dict, results: dict, readings: list[str], note: str = "") -> None:
     """Figs. 7-12; ``note`` is added to every title (e.g. the plant variant)."""
     import matplotlib
@@ -480,6 +504,7 @@ def write_figures(out: Path, fronts: dict, ours: dict, results: dict, readings: 
             ax.plot(m.f1, m.f2, "x", color="tab:purple", ms=9)
             marks.append((m.f1, m.f2, f"{n}'", "tab:purple", False))
     _place_labels(ax, fig, marks)
+    _front_zoom(ax, fronts, groups)
     ax.plot([], [], "D", color="tab:red", mfc="none", label="paper's Table 2 as published")
     ax.plot([], [], "x", color="tab:purple", label="paper's designs re-simulated here (A'..D')")
     ax.plot([], [], "k*", label="our points A-D")
