@@ -216,7 +216,8 @@ def _strict(text: str) -> dict:
 
 
 def test_evaluate_a_controller_that_raises_is_a_failed_run(capsys):
-    code, out, err = run(capsys, "evaluate", "--controller", "arsmc-fbl", *design(), "--set", "K_s=0",
+    # the controller's model (not the plant: --set) believes K_s = 0 and divides by it
+    code, out, err = run(capsys, "evaluate", "--controller", "arsmc-fbl", *design(), "--model", "K_s=0",
                          "--stop-time", 0.1, "--json")
     assert code == 1 and "Traceback" not in err
     m = _strict(out)

@@ -183,7 +183,7 @@ def test_sigma_and_the_command_are_output(plant):
 def test_controller_arguments():
     with pytest.raises(ValueError, match=r"^phi0 must be positive, got 0.0$"):
         ARSMCController(**dict(POINT_B, phi0=0.0))
-    with pytest.raises(ValueError, match=r"^unknown ARSMC reading 'x'; choose one of errata, eq49\+65, eq50-double-alpha$"):
+    with pytest.raises(ValueError, match=r"^unknown ARSMC reading 'x'; choose one of errata, gradient, eq49\+65, eq50-double-alpha$"):
         ARSMCController(**POINT_B, reading="x")
     vec = [POINT_B[k] for k in ("k1", "k2", "k3", "k4", "gamma1", "gamma2", "lam", "K0", "phi0")]
     c = ARSMCController.from_vector(vec, reading="eq49+65", phi_min=0.5)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 
@@ -10,6 +11,7 @@ import pandas as pd
 import pytest
 
 from conftest import ROOT
+from reference import DFJM_PARAMS, DFJM_X0, dfjm_rhs
 
 
 @pytest.fixture(scope="module")
@@ -34,10 +36,13 @@ def test_samples_are_the_searches_bests(table4):
     # each row is its search's best: the lowest f3 it ever saw, and the design that gave it
     with open(table4 / "checkpoint_samples.pkl", "rb") as f:
         searches = pickle.load(f)["state"]  # a checkpoint holds its identity beside the state
-    assert len(searches) == len(s) and all(search.done for search in searches)
-    for (_, row), search in zip(s.iterrows(), searches):
-        x, f3 = search.best
-        assert row["f3"] == pytest.approx(f3, rel=1e-9) and f3 == min(search.history)
+    # the searches are the points repeated for the replicates (np.repeat order): a row is its point's best
+    replicates = json.loads((table4 / "summary.json").read_text())["replicates"]
+    assert len(searches) == replicates * len(s) and all(search.done for search in searches)
+    for k, (_, row) in enumerate(s.iterrows()):
+        best = min(searches[k * replicates:(k + 1) * replicates], key=lambda search: search.best[1])
+        x, f3 = best.best
+        assert row["f3"] == pytest.approx(f3, rel=1e-9) and f3 == min(best.history)
         np.testing.assert_allclose(row[list(DESIGN_VARIABLES)].to_numpy(float), x, rtol=1e-9)
     for name in ["fig4_k.png", "fig5_lam_K0_phi0.png", "fig6_gamma.png", "table4.md", "estimators.pkl"]:
         assert (table4 / name).stat().st_size > 0
@@ -49,30 +54,113 @@ def test_a_sample_best_re_simulates_to_its_f3(table4):
     from pyco.dfjm.scenario import Scenario
 
     row = pd.read_csv(table4 / "samples.csv").iloc[0]
-    sc = Scenario(parameters={"m": float(row["m"]), "h": float(row["h"])})
+    sc = Scenario(parameters={"m": float(row["m"]), "h": float(row["h"])}, measured=("m", "h"))
     res = run_many([sc.spec({v: float(row[v]) for v in DESIGN_VARIABLES})], progress=False)[0]
     assert res.summary.f3 == pytest.approx(row["f3"], rel=1e-9)
 
 
 def test_table4_has_every_method_and_measure(table4):
     t = pd.read_csv(table4 / "table4.csv")
-    assert set(t["method"]) == {"ANFIS-PSO", "ANNF", "W.F."}
-    assert t.groupby("method").size().eq(3).all()  # ours (training), the paper's, cross-validated
+    assert set(t["method"]) == {"ANFIS-PSO", "ANNF", "W.F.", "ANFIS-PSO (m*h)", "ANNF (m*h)"}
+    sizes = t.groupby("method").size()
+    assert sizes[["ANFIS-PSO", "ANNF", "W.F."]].eq(3).all()  # ours (training), the paper's, cross-validated
+    assert sizes[["ANFIS-PSO (m*h)", "ANNF (m*h)"]].eq(2).all()  # no paper row for these
 
 
-def test_table3_runs_on_the_estimators(table4, tmp_path):
+def test_replicates_measure_the_optimisers_noise(table4):
+    """Two GA-PSO replicates per (m, h): samples.csv keeps each point's best; the noise table is the
+    replicates' spread, recomputed here."""
+    every = pd.read_csv(table4 / "replicates.csv")
+    best = pd.read_csv(table4 / "samples.csv")
+    assert len(every) == 2 * len(best) and set(every["replicate"]) == {0, 1}
+    for _, row in best.iterrows():
+        same = every[(every["m"] == row["m"]) & (every["h"] == row["h"])]
+        assert row["f3"] == same["f3"].min()
+    noise = pd.read_csv(table4 / "replicate_noise.csv").set_index("coefficient")
+    g = every.groupby(["m", "h"])["k1"]
+    assert noise.at["k1", "replicate sd (within a point)"] == pytest.approx(np.sqrt(np.mean(g.var(ddof=1))), rel=1e-5)
+
+
+def test_product_estimator_sees_only_m_times_h():
+    from pyco.dfjm.estimate import ANNF, OnProduct
+
+    rng = np.random.default_rng(0)
+    X = np.column_stack([rng.uniform(0.38, 0.42, 30), rng.uniform(0.057, 0.063, 30)])
+    Y = 1000 * (X[:, [0]] * X[:, [1]])
+    est = OnProduct(ANNF(hidden=3, seed=1, max_nfev=300)).fit(X, Y)
+    a, b = np.array([[0.403, 0.06]]), np.array([[0.4836, 0.05]])  # one product
+    assert est.predict(a)[0, 0] == pytest.approx(est.predict(b)[0, 0], rel=1e-12)
+    assert est.predict(a)[0, 0] == pytest.approx(1000 * 0.403 * 0.06, rel=1e-2)
+
+
+@pytest.fixture(scope="module")
+def table3(table4, tmp_path_factory):
+    out = tmp_path_factory.mktemp("table3")
     proc = subprocess.run([sys.executable, str(ROOT / "studies" / "table3.py"), "--budget", "smoke",
-                           "--estimators", str(table4 / "estimators.pkl"), "--out", str(tmp_path)],
+                           "--estimators", str(table4 / "estimators.pkl"), "--out", str(out)],
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    t = pd.read_csv(tmp_path / "table3.csv")
-    assert list(t["method"]) == ["ANFIS-PSO", "ANNF", "W.F.", "ARSMC-FBL (point B)",
+    return out
+
+
+def test_table3_runs_on_the_estimators(table3):
+    t = pd.read_csv(table3 / "table3.csv")
+    assert list(t["method"]) == ["ANFIS-PSO", "ANNF", "W.F.", "ANFIS-PSO (m*h)", "ANNF (m*h)", "ARSMC-FBL (point B)",
                                  "ARSMC-FBL (constant, sample at nominal m, h)", "u = 0"]
-    assert t.loc[3, "f3 (without push, paper)"] == 1050.9
     for name in ["fig13_theta.png", "fig14_alpha.png", "fig15_control.png", "fig16_phi.png", "fig17_K.png"]:
-        assert (tmp_path / name).stat().st_size > 0
+        assert (table3 / name).stat().st_size > 0
+        assert (table3 / "model_nominal" / name).stat().st_size > 0
     # the push at 8 s shows: the constant-coefficient controller settles after it
-    assert t.loc[3, "settling_time_theta (with push)"] > 8.0 > t.loc[3, "settling_time_theta (without push)"]
+    b = t.set_index("method").loc["ARSMC-FBL (point B)"]
+    assert b["settling_time_theta (with push)"] > 8.0 > b["settling_time_theta (without push)"]
+    m = json.loads((table3 / "manifest.json").read_text())
+    assert m["settings"]["estimator_names"] == ["ANFIS-PSO", "ANNF", "W.F.", "ANFIS-PSO (m*h)", "ANNF (m*h)"]
+    assert m["settings"]["estimators_budget"] == "smoke" and m["settings"]["models"] == ["measured", "nominal"]
+
+
+def test_table3_uncontrolled_row_is_the_scheduled_plant_typed_in_again(table3):
+    """u = 0 under the schedule: f3 = f1 of Eq. 9 integrated piecewise with the same m, h steps."""
+    from scipy.integrate import solve_ivp
+
+    sys.path.insert(0, str(ROOT / "studies"))
+    from table3 import SCHEDULE
+
+    times = sorted({t for pts in SCHEDULE.values() for t, _ in pts} | {15.0})
+    x, ts, xs = DFJM_X0, [], []
+    for a, b in zip(times[:-1], times[1:]):
+        p = {**DFJM_PARAMS, **{k: [v for t, v in pts if t <= a][-1] for k, pts in SCHEDULE.items()}}
+        grid = np.arange(round(a * 1000), round(b * 1000) + 1) / 1000
+        sol = solve_ivp(lambda _t, y: dfjm_rhs(y, 0.0, 0.0, p), (a, b), x, method="DOP853", rtol=1e-11, atol=1e-13,
+                        t_eval=grid)
+        ts.append(sol.t[:-1]), xs.append(sol.y[:, :-1])
+        x = sol.y[:, -1]
+    t = np.concatenate([*ts, [15.0]])
+    y = np.concatenate([*xs, x[:, None]], axis=1)
+    f1 = np.trapezoid(np.abs(y[0]), t) + np.trapezoid(np.abs(y[1]), t)
+    row = pd.read_csv(table3 / "table3.csv").set_index("method").loc["u = 0"]
+    assert float(row["f3 (without push)"]) == pytest.approx(f1, rel=1e-5)
+
+
+def test_table3_model_condition_matters_when_m_h_change_in_motion(table3):
+    """With the steps during the transient and the push, telling the controller m, h changes point B's f3."""
+    measured = pd.read_csv(table3 / "table3.csv").set_index("method")
+    nominal = pd.read_csv(table3 / "model_nominal" / "table3.csv").set_index("method")
+    b = "ARSMC-FBL (point B)"
+    for cond in ("without push", "with push"):
+        rel = abs(measured.at[b, f"f3 ({cond})"] / nominal.at[b, f"f3 ({cond})"] - 1)
+        assert rel > 1e-5, cond  # a step at rest moved it by 2e-8 (ERRATA)
+    assert measured.at["u = 0", "f3 (with push)"] == nominal.at["u = 0", "f3 (with push)"]  # no controller, no model
+
+
+def test_table3_refuses_estimators_of_another_budget(table4, tmp_path):
+    import shutil
+
+    shutil.copy(table4 / "estimators.pkl", tmp_path / "estimators.pkl")
+    (tmp_path / "summary.json").write_text(json.dumps({"budget": "default"}))
+    proc = subprocess.run([sys.executable, str(ROOT / "studies" / "table3.py"), "--budget", "smoke", "--estimators",
+                           str(tmp_path / "estimators.pkl"), "--out", str(tmp_path / "t3")], capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 2 and "built at budget 'default'" in proc.stderr
 
 
 def test_table3_without_estimators_says_what_to_run(tmp_path):
