@@ -13,6 +13,7 @@ Install the pinned exporter packages with ``pip install .[fmu]``; running FMUs d
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import uuid
 from dataclasses import dataclass
@@ -21,9 +22,10 @@ from pathlib import Path
 
 from .description import model_description, source_files
 from .package import ExportError, compile_binary, write_fmu
+from .solver import DEFAULT_SOLVER, Solver, parse_solver
 from .unsupported import UnsupportedModelError
 
-__all__ = ["ExportError", "UnsupportedModelError", "ExportResult", "export_fmu", "guid_for"]
+__all__ = ["ExportError", "UnsupportedModelError", "ExportResult", "Solver", "parse_solver", "export_fmu", "guid_for"]
 
 EXPORTER_VERSION = "1"  # the pymoca route; its FMUs (fmus/*.fmu) are reproduced byte for byte
 EXPORTER_VERSION_RUMOCA = "2"
@@ -55,7 +57,8 @@ def guid_for(texts: list[str]) -> str:
     return "{" + str(uuid.UUID(bytes=digest[:16], version=5)) + "}"
 
 
-def export_fmu(modelica_file: str | Path, output: str | Path, model: str | None = None, cc: str = "gcc") -> ExportResult:
+def export_fmu(modelica_file: str | Path, output: str | Path, model: str | None = None, cc: str = "gcc",
+               solver: Solver = DEFAULT_SOLVER) -> ExportResult:
     """Build an FMI 2.0 FMU (ME + CS, ``binaries/linux64`` and ``sources/``) from a Modelica file.
 
     Parameters
@@ -70,11 +73,15 @@ def export_fmu(modelica_file: str | Path, output: str | Path, model: str | None 
         the file's stem.
     cc:
         The C compiler used for ``binaries/linux64``.
+    solver:
+        The integrator inside ``fmi2DoStep`` (:class:`Solver`; default DOPRI5 at the model's
+        tolerance). Any other choice is named in ``generationTool``; see ``docs/solver.md``.
 
     Raises
     ------
     UnsupportedModelError
-        The model uses a construct the exporter refuses; the message names it and its line.
+        The model uses a construct the exporter refuses (the message names it and its line), or
+        ``solver`` is RK4 and the model has events.
     ExportError
         Compiling failed.
     """
@@ -87,18 +94,34 @@ def export_fmu(modelica_file: str | Path, output: str | Path, model: str | None 
     front_end = choose(modelica_file.read_text())
     flat = translate_with(front_end, modelica_file, model)
     tool = _tool_versions(flat.front_end)
+    if not solver.is_default_for(flat.experiment.tolerance):
+        # only a non-default build says so: the default's generationTool (and bytes) stay as they were
+        tool += f" with solver {solver.label()}"
+    if solver.method == "dopri5" and solver.tolerance is not None:
+        # the compiled default and DefaultExperiment agree, so a master passing either gets it
+        flat = dataclasses.replace(flat, experiment=dataclasses.replace(flat.experiment, tolerance=solver.tolerance))
+    if solver.method == "rk4" and flat.event_indicators > 0:
+        raise UnsupportedModelError(
+            f"{flat.name}: --solver {solver.label()} refused: the model has {flat.event_indicators} event "
+            "relation(s), and fixed RK4 substeps would see a state event only at the end of the substep "
+            "it falls in and apply its reinit() up to a substep late; use --solver dopri5[:tol], which "
+            "locates events by bisection")
+    rk4_substeps = solver.substeps if solver.method == "rk4" else None
     c_dir = resources.files(__package__) / "c"
-    c_files = source_files(flat)
-    sources = {name: (c_dir / name).read_text() for name in (*_HEADERS, c_files[0])}
+    c_files = source_files(flat, solver.method)
+    # fmu_rk4.c includes the wrapper it modifies, so both go into sources/
+    wrapper = [("fmu_hybrid.c" if flat.front_end == "rumoca" else "fmu.c")] if solver.method == "rk4" else []
+    sources = {name: (c_dir / name).read_text() for name in (*_HEADERS, c_files[0], *wrapper)}
     sources.update(generate_functions(flat))
     placeholder = "{00000000-0000-0000-0000-000000000000}"
-    draft = [model_header(flat, placeholder), model_description(flat, placeholder, tool), *sorted(sources.values()), flat.source_text]
+    draft = [model_header(flat, placeholder, rk4_substeps), model_description(flat, placeholder, tool, solver.method),
+             *sorted(sources.values()), flat.source_text]
     guid = guid_for(draft)
-    sources["model.h"] = model_header(flat, guid)
+    sources["model.h"] = model_header(flat, guid, rk4_substeps)
     binary = compile_binary(sources, flat.name, c_files, cc=cc)
     entries = {f"sources/{name}": text.encode() for name, text in sources.items()}
     entries[f"sources/{modelica_file.name}"] = flat.source_text.encode()
-    entries["modelDescription.xml"] = model_description(flat, guid, tool).encode()
+    entries["modelDescription.xml"] = model_description(flat, guid, tool, solver.method).encode()
     entries[f"binaries/linux64/{flat.name}.so"] = binary
     output = Path(output)
     write_fmu(output, entries)

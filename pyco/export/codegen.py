@@ -34,8 +34,19 @@ def _c_string(text: str) -> str:
     return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
-def model_header(model: FlatModel, guid: str) -> str:
-    """The per-model constants fmu.c needs: sizes, value-reference offsets, defaults, names."""
+def model_header(model: FlatModel, guid: str, rk4_substeps: int | None = None) -> str:
+    """The per-model constants fmu.c needs: sizes, value-reference offsets, defaults, names.
+
+    Parameters
+    ----------
+    model:
+        The translated model.
+    guid:
+        The FMU's GUID, checked by ``fmi2Instantiate``.
+    rk4_substeps:
+        For ``--solver rk4:N``: N, written as ``RK4_SUBSTEPS`` for ``fmu_rk4.c``. ``None`` (DOPRI5)
+        writes no line, so the default build's model.h is unchanged.
+    """
     nx, nu, ny = len(model.states), len(model.inputs), len(model.algebraics)
     np_, nq = len(model.parameters), len(model.derived)
 
@@ -63,6 +74,7 @@ def model_header(model: FlatModel, guid: str) -> str:
         "#define VR_Q (VR_P + NP)",
         "#define VR_END (VR_Q + NQ)",
         f"#define DEFAULT_TOLERANCE {_c_double(model.experiment.tolerance)}",
+        *([f"#define RK4_SUBSTEPS {int(rk4_substeps)}"] if rk4_substeps is not None else []),
         array("double", "U_START", [_c_double(v.start or 0.0) for v in model.inputs]),
         array("double", "P_START", [_c_double(v.start) for v in model.parameters]),
         array("int", "P_TUNABLE", ["1" if v.variability == "tunable" else "0" for v in model.parameters]),

@@ -6,17 +6,30 @@ from xml.sax.saxutils import quoteattr
 
 from .translate import FlatModel
 
-__all__ = ["SOURCE_FILES", "HYBRID_SOURCE_FILES", "source_files", "model_description"]
+__all__ = ["SOURCE_FILES", "HYBRID_SOURCE_FILES", "RK4_SOURCE_FILES", "source_files", "model_description"]
 
 # compiled in this order by `make fmu` and by fmpy's compile_platform_binary
 SOURCE_FILES = ("fmu.c", "model_functions.c")
 # models read by rumoca: the wrapper with events and settable state start values (fmu.c, for
 # the pymoca route, is kept unchanged because its text is inside the committed FMUs)
 HYBRID_SOURCE_FILES = ("fmu_hybrid.c", "model_functions.c")
+# --solver rk4: fmu_rk4.c includes fmu.c or fmu_hybrid.c (shipped in sources/ too) and replaces
+# its fmi2DoStep
+RK4_SOURCE_FILES = ("fmu_rk4.c", "model_functions.c")
 
 
-def source_files(model: FlatModel) -> tuple[str, ...]:
-    """The C files of ``model``'s FMU, in compile order."""
+def source_files(model: FlatModel, method: str = "dopri5") -> tuple[str, ...]:
+    """The C files of ``model``'s FMU, in compile order.
+
+    Parameters
+    ----------
+    model:
+        The translated model; its front-end chooses the wrapper.
+    method:
+        The solver's method (:class:`pyco.export.solver.Solver`): ``"rk4"`` compiles ``fmu_rk4.c``.
+    """
+    if method == "rk4":
+        return RK4_SOURCE_FILES
     return HYBRID_SOURCE_FILES if model.front_end == "rumoca" else SOURCE_FILES
 
 
@@ -24,7 +37,7 @@ def _attrs(**kw) -> str:
     return " ".join(f"{k}={quoteattr(str(v))}" for k, v in kw.items() if v is not None)
 
 
-def model_description(model: FlatModel, guid: str, generation_tool: str) -> str:
+def model_description(model: FlatModel, guid: str, generation_tool: str, method: str = "dopri5") -> str:
     """Render the complete model description.
 
     Parameters
@@ -34,12 +47,15 @@ def model_description(model: FlatModel, guid: str, generation_tool: str) -> str:
     guid:
         The GUID, also compiled into the binary (fmi2Instantiate checks it).
     generation_tool:
-        Text for the ``generationTool`` attribute, naming the exporter and its pinned versions.
+        Text for the ``generationTool`` attribute, naming the exporter and its pinned versions
+        (and the solver, for a build other than the default).
+    method:
+        The solver's method; it chooses the C files listed in ``SourceFiles``.
     """
     variables = model.variables
     index = {v.name: i + 1 for i, v in enumerate(variables)}  # FMI indices are 1-based
     units = sorted({v.unit for v in variables if v.unit})
-    sources = "".join(f'\n      <File name="{name}"/>' for name in source_files(model))
+    sources = "".join(f'\n      <File name="{name}"/>' for name in source_files(model, method))
     exp = model.experiment
 
     lines = [
