@@ -23,8 +23,16 @@ test: $(STAMP)
 	$(BIN)/python -m pytest -q $(PYTEST_ARGS); rc=$$?; \
 	  if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests" >&2; fi; exit $$rc
 
+# SOLVER=rk4:4 (or dopri5:1e-8) builds with another integrator inside fmi2DoStep (docs/solver.md),
+# into build/fmus-rk4-4/ with the role files beside them, never over the committed DOPRI5 FMUs.
+SOLVER  ?= dopri5
+FMU_DIR ?= $(if $(filter dopri5,$(SOLVER)),fmus,build/fmus-$(subst :,-,$(SOLVER)))
+
 fmu: $(STAMP)
-	$(BIN)/python -m pyco.export $(MODELS) -o fmus
+	@if [ "$(SOLVER)" != dopri5 ] && [ "$(FMU_DIR)" = fmus ]; then \
+	  echo "make fmu: SOLVER=$(SOLVER) would overwrite the committed DOPRI5 FMUs in fmus/; set FMU_DIR" >&2; exit 2; fi
+	$(BIN)/python -m pyco.export $(MODELS) -o $(FMU_DIR) --solver $(SOLVER)
+	test "$(FMU_DIR)" = fmus || cp fmus/*.toml $(FMU_DIR)/
 
 # For users with OpenModelica (untested here: no omc on these machines).
 fmu-omc:
