@@ -1,6 +1,6 @@
 """What a closed-loop DFJM run costs, by way of driving it, measured side by side in one run.
 
-    python studies/bench.py [--budget smoke|default] [--out results/bench]
+    python studies/bench.py [--budget smoke|default] [--out results/bench] [--scaling] [--rk4-substeps N]
 
 Every method runs the ARSMC-FBL closed loop at the paper's point B (1 ms communication step), except
 ``fmu_c_loop`` (the FMU's own ``fmi2DoStep`` looped in C, open loop: what the FMU itself costs, the
@@ -15,6 +15,10 @@ drifts. Writes ``bench.json`` (``per_step_us`` and ``per_run_ms``, per instance)
 * ``numpy_lockstep``: the same closed loop for 100 instances in pure numpy, plant by classic RK4 with
   10 substeps per 1 ms (no FMU: the floor for Python);
 * ``scipy_lsoda``: one run as one continuous ODE (plant + K + phi) with ``solve_ivp(method="LSODA")``.
+
+The DOPRI5 and RK4 FMUs side by side: ``fmu_c_loop_rk4`` and ``batched_100_rk4`` are ``fmu_c_loop``
+and ``batched_100`` on the same model exported with ``--solver rk4:N`` (built at bench time into a
+temporary directory, N = ``--rk4-substeps``, docs/solver.md), interleaved with the others.
 
 With ``--scaling`` it also measures, in the same run, what a batch costs per instance-step against
 its size N = 1 .. 1000 (``BatchMaster`` directly) and what a fixed set of runs costs through
@@ -55,6 +59,9 @@ KEYS = ["fmu_c_loop", "raw_dostep", "fmpy_loop", "master_scalar", "batched_1", "
         "scipy_lsoda"]
 # measured too, to justify the choice of the compiled helper; reported apart from the fixed keys
 ALTERNATIVES = ["batched_100_python_loop"]
+# the same floor and batch on the RK4 build of the model (pyco.export --solver rk4:N)
+RK4_KEYS = ["fmu_c_loop_rk4", "batched_100_rk4"]
+RK4_SUBSTEPS = 1  # docs/solver.md: 1 ms steps of the DFJM plant need no more for f1, f2 to 1e-8
 
 
 # The floor: fmi2DoStep called from C, n times, no Python in between. Compiled at bench time into a
@@ -97,33 +104,54 @@ def _params(plant: Plant) -> list[float]:
     return inst.get_real([plant.variable(r).value_reference for r in PLANT_PARAMETERS])
 
 
+def build_rk4_fmu(substeps: int, out: Path) -> Path:
+    """``modelica/DFJM.mo`` exported with ``--solver rk4:substeps`` into ``out``, its role file beside it."""
+    from pyco.export import Solver, export_fmu
+
+    fmu = export_fmu(ROOT / "modelica" / "DFJM.mo", out / "DFJM.fmu", solver=Solver("rk4", substeps=substeps)).path
+    shutil.copy(FMU_PATH.with_suffix(".toml"), out / "DFJM.toml")
+    return fmu
+
+
+def _slave(plant: Plant, name: str) -> FMU2Slave:
+    md = plant.fmu.model_description
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=str(plant.fmu.unzip_dir),
+                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+    slave.instantiate()
+    return slave
+
+
 class Bench:
-    def __init__(self, n_steps: int):
+    def __init__(self, n_steps: int, rk4_fmu: Path | None = None):
         self.n = n_steps
         self.plant = Plant(FMU_PATH)
         self.params = _params(self.plant)
-        md = self.plant.fmu.model_description
-        self.slave = FMU2Slave(guid=md.guid, unzipDirectory=str(self.plant.fmu.unzip_dir),
-                               modelIdentifier=md.coSimulation.modelIdentifier, instanceName="bench")
-        self.slave.instantiate()
+        self.slave = _slave(self.plant, "bench")
         self._tmp = tempfile.TemporaryDirectory(prefix="pyco-bench-")
         self._c_loop = _c_loop_library(Path(self._tmp.name))
         self.masters = {n: BatchMaster(self.plant, [[controller()] for _ in range(n)]) for n in (1, 10, 100)}
         self.masters[100].run([RunSettings(stop_time=10 * H, step=H)] * 100)  # instantiate all 100 once
+        self.rk4_plant = self.rk4_slave = self.rk4_master = None
+        if rk4_fmu is not None:
+            self.rk4_plant = Plant(rk4_fmu)
+            self.rk4_slave = _slave(self.rk4_plant, "bench-rk4")
+            self.rk4_master = BatchMaster(self.rk4_plant, [[controller()] for _ in range(100)])
+            self.rk4_master.run([RunSettings(stop_time=10 * H, step=H)] * 100)
 
-    def _init_slave(self) -> None:
-        s = self.slave
+    def _init_slave(self, slave: FMU2Slave | None = None) -> None:
+        s = slave or self.slave
         s.reset()
         s.setupExperiment(startTime=0.0)
         s.enterInitializationMode()
         s.exitInitializationMode()
 
     # each returns seconds per instance-step
-    def fmu_c_loop(self) -> float:
-        self._init_slave()
-        do_step = ctypes.cast(self.slave.dll["fmi2DoStep"], ctypes.c_void_p)
+    def fmu_c_loop(self, slave: FMU2Slave | None = None) -> float:
+        slave = slave or self.slave
+        self._init_slave(slave)
+        do_step = ctypes.cast(slave.dll["fmi2DoStep"], ctypes.c_void_p)
         t0 = time.perf_counter()
-        status = self._c_loop.pyco_dostep_loop(do_step, ctypes.c_void_p(self.slave.component), 0.0, H, self.n)
+        status = self._c_loop.pyco_dostep_loop(do_step, ctypes.c_void_p(slave.component), 0.0, H, self.n)
         elapsed = time.perf_counter() - t0
         assert status == 0, f"fmi2DoStep failed with status {status}"
         return elapsed / self.n
@@ -164,9 +192,9 @@ class Bench:
         assert res.ok, res.message
         return res.wall_time / self.n
 
-    def batched(self, n: int, compiled: bool | None = None) -> float:
+    def batched(self, n: int, compiled: bool | None = None, master: BatchMaster | None = None) -> float:
         t0 = time.perf_counter()
-        results = self.masters[n].run([RunSettings(stop_time=self.n * H, step=H)] * n, compiled=compiled)
+        results = (master or self.masters[n]).run([RunSettings(stop_time=self.n * H, step=H)] * n, compiled=compiled)
         assert all(r.ok for r in results)
         return (time.perf_counter() - t0) / self.n / n
 
@@ -226,33 +254,45 @@ class Bench:
                 "batched_1": lambda: self.batched(1), "batched_10": lambda: self.batched(10),
                 "batched_100": lambda: self.batched(100), "numpy_lockstep": self.numpy_lockstep,
                 "batched_100_python_loop": lambda: self.batched(100, compiled=False),
-                "scipy_lsoda": self.scipy_lsoda}
+                "scipy_lsoda": self.scipy_lsoda,
+                "fmu_c_loop_rk4": lambda: self.fmu_c_loop(self.rk4_slave),
+                "batched_100_rk4": lambda: self.batched(100, master=self.rk4_master)}
 
     def close(self) -> None:
         self.slave.freeInstance()
         self.plant.close()
+        if self.rk4_plant is not None:
+            self.rk4_slave.freeInstance()
+            self.rk4_plant.close()
         self._tmp.cleanup()
 
 
-def measure(n_steps: int, repeats: int) -> dict[str, float]:
-    bench = Bench(n_steps)
-    times: dict[str, list[float]] = {k: [] for k in KEYS + ALTERNATIVES}
+def measure(n_steps: int, repeats: int, rk4_fmu: Path | None = None) -> dict[str, float]:
+    """Median us per instance-step of every method (and the RK4 rows when ``rk4_fmu`` is given)."""
+    bench = Bench(n_steps, rk4_fmu)
+    keys = KEYS + ALTERNATIVES + (RK4_KEYS if rk4_fmu is not None else [])
+    times: dict[str, list[float]] = {k: [] for k in keys}
     methods = bench.methods()
     for _ in range(repeats):
-        for key in KEYS + ALTERNATIVES:
+        for key in keys:
             times[key].append(methods[key]())
     bench.close()
     return {k: statistics.median(v) * 1e6 for k, v in times.items()}
 
 
-def write(per_step_us: dict[str, float], n_steps: int, repeats: int, out: Path) -> None:
+def write(per_step_us: dict[str, float], n_steps: int, repeats: int, out: Path, rk4_substeps: int | None = None) -> None:
     out.mkdir(parents=True, exist_ok=True)
     alternatives = {k: per_step_us.pop(k) for k in ALTERNATIVES}
+    rk4 = {k: per_step_us.pop(k) for k in RK4_KEYS if k in per_step_us}
     per_run_ms = {k: v * 15000 / 1000 for k, v in per_step_us.items()}  # a 15 s run at 1 ms
     meta = {"steps_per_measurement": n_steps, "repeats": repeats, "step_s": H, "python": platform.python_version(),
             "numpy": np.__version__, "machine": platform.machine(), "when": time.strftime("%Y-%m-%d %H:%M:%S")}
+    solvers = {"dopri5": {"fmu_c_loop": per_step_us["fmu_c_loop"], "batched_100": per_step_us["batched_100"]}}
+    if rk4:
+        solvers[f"rk4:{rk4_substeps}"] = {"fmu_c_loop": rk4["fmu_c_loop_rk4"], "batched_100": rk4["batched_100_rk4"]}
     (out / "bench.json").write_text(json.dumps({"per_step_us": per_step_us, "per_run_ms": per_run_ms,
-                                                "alternatives_per_step_us": alternatives, "meta": meta}, indent=2) + "\n")
+                                                "alternatives_per_step_us": alternatives, "rk4_per_step_us": rk4,
+                                                "solvers_per_step_us": solvers, "meta": meta}, indent=2) + "\n")
     floor, base = per_step_us["fmu_c_loop"], per_step_us["raw_dostep"]
     lines = ["| method | us per instance-step | ms per 15 s run | ratio to fmu_c_loop (the FMU's own cost) "
              "| ratio to raw_dostep |", "|---|---:|---:|---:|---:|"]
@@ -261,6 +301,11 @@ def write(per_step_us: dict[str, float], n_steps: int, repeats: int, out: Path) 
                      f"| {per_step_us[k] / base:.2f} |")
     for k, v in alternatives.items():
         lines.append(f"| ({k}) | {v:.3f} | {v * 15:.1f} | {v / floor:.2f} | {v / base:.2f} |")
+    lines += ["", "| FMU solver | fmu_c_loop (us) | batched_100 (us) | batched_100 / its fmu_c_loop "
+              "| fmu_c_loop / DOPRI5's |", "|---|---:|---:|---:|---:|"]
+    for name, row in solvers.items():
+        lines.append(f"| {name} | {row['fmu_c_loop']:.3f} | {row['batched_100']:.3f} | "
+                     f"{row['batched_100'] / row['fmu_c_loop']:.2f} | {row['fmu_c_loop'] / floor:.3f} |")
     table = "\n".join(lines) + "\n"
     (out / "bench.md").write_text(
         "# Cost of a closed-loop DFJM run (ARSMC-FBL at point B, 1 ms)\n\n" + table +
@@ -365,13 +410,20 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "bench")
     parser.add_argument("--scaling", action="store_true",
                         help="also measure batch sizes 1..1000 and workers 1..cores (ProcessRunner, Dask)")
+    parser.add_argument("--rk4-substeps", type=int, default=RK4_SUBSTEPS, metavar="N",
+                        help=f"RK4 substeps per 1 ms step of the RK4 FMU measured beside DOPRI5 (default {RK4_SUBSTEPS}; "
+                             "0: leave the RK4 rows out)")
     args = parser.parse_args(argv)
+    if args.rk4_substeps < 0:
+        parser.error(f"--rk4-substeps must be 0 (no RK4 rows) or a positive integer, got {args.rk4_substeps}")
     n_steps, repeats = (500, 1) if args.budget == "smoke" else (5000, 5)
     if args.budget == "smoke":
         print("bench: smoke budget (500 steps, 1 repeat): the figures are indicative only; "
               "the README's table comes from the default budget")
-    per_step = measure(n_steps, repeats)
-    write(dict(per_step), n_steps, repeats, args.out)
+    with tempfile.TemporaryDirectory(prefix="pyco-bench-rk4-") as rk4_dir:
+        rk4_fmu = build_rk4_fmu(args.rk4_substeps, Path(rk4_dir)) if args.rk4_substeps else None
+        per_step = measure(n_steps, repeats, rk4_fmu)
+    write(dict(per_step), n_steps, repeats, args.out, args.rk4_substeps or None)
     if args.scaling:
         scaling(n_steps if args.budget == "default" else 200, 3 if args.budget == "default" else 1, args.out,
                 per_step["fmu_c_loop"])
