@@ -2,6 +2,7 @@
 
     python studies/table2.py [--budget smoke|default|paper] [--workers N] [--scheduler ADDRESS]
                              [--resume] [--out results/table2] [--seed 1] [--stop-after N]
+                             [--plant fmus/DFJM.fmu]
 
 For each controller, NSGA-II minimises (f1, f2) over its design variables (Section 7 bounds; K0 and
 phi0 bounds chosen here, see BOUNDS), evaluating every population as one batch through the master's
@@ -43,7 +44,7 @@ from pyco.optim.checkpoint import CheckpointError, DirectoryLocked, identity, pl
 from pyco.optim.session import interrupt_on_sigterm, positive, resume_command, study_directory  # noqa: E402
 from pyco.result import plot_results  # noqa: E402
 from pyco.runners import make_runner, run_many  # noqa: E402
-from pyco.dfjm.scenario import Scenario, controller_variables  # noqa: E402
+from pyco.dfjm.scenario import DEFAULT_PLANT, Scenario, controller_variables  # noqa: E402
 
 # Section 7: k in [0, 1000], gamma in [0, 400], lambda in [0, 10]. The paper gives none for K0 and
 # phi0: K0 in [0, 10000] is about twice its largest published value (5214); phi0 in [0.01, 100]
@@ -105,13 +106,14 @@ def checkpoint_identity(study: str, controller: str, budget_name: str, budget: B
 
 
 def optimise(controller: str, budget: Budget, runner, out: Path, seed: int, resume: bool, budget_name: str = "",
-             progress: Progress | None = None, stop_after: int | None = None) -> ControllerProblem:
+             progress: Progress | None = None, stop_after: int | None = None,
+             plant: Path = DEFAULT_PLANT) -> ControllerProblem:
     from pymoo.algorithms.moo.nsga2 import NSGA2
     from tqdm.auto import tqdm
 
     names = controller_variables(controller)
     lo, hi = zip(*(BOUNDS[n] for n in names))
-    scenario = Scenario(controller=controller)
+    scenario = Scenario(controller=controller, plant=str(plant))
     problem = ControllerProblem(scenario, names, lo, hi, ("f1", "f2"), runner=runner)
     ident = checkpoint_identity("table2", controller, budget_name, budget, scenario)
     progress = progress or Progress()
@@ -185,7 +187,12 @@ def main(argv=None) -> int:
     parser.add_argument("--population", type=positive, help="override the budget's population size")
     parser.add_argument("--stop-after", type=positive, metavar="N",
                         help="stop after generation N of each search, as if interrupted (continue with --resume)")
+    parser.add_argument("--plant", type=Path, default=DEFAULT_PLANT,
+                        help="the DFJM plant FMU (roles from the .toml beside it), e.g. an RK4 build from "
+                             "`make fmu SOLVER=rk4:1` (docs/solver.md)")
     args = parser.parse_args(argv)
+    if not args.plant.is_file():
+        parser.error(f"--plant {args.plant}: no such FMU")
     if args.workers < 1:
         parser.error(f"--workers must be at least 1, got {args.workers}")
     budget = BUDGETS[args.budget]
@@ -220,7 +227,8 @@ def run_study(args, budget: Budget, out: Path, progress: Progress) -> int:
 
     runner = make_runner(args.workers, args.scheduler, isolate=True)
     try:
-        problems = {c: optimise(c, budget, runner, out, args.seed, args.resume, args.budget, progress, args.stop_after)
+        problems = {c: optimise(c, budget, runner, out, args.seed, args.resume, args.budget, progress, args.stop_after,
+                                args.plant)
                     for c in ("arsmc-fbl", "fbl")}
         fronts = {}
         for c, p in problems.items():
@@ -245,7 +253,7 @@ def run_study(args, budget: Budget, out: Path, progress: Progress) -> int:
         cases += [(f"{n} (paper, re-simulated)", POINT_CONTROLLER[n],
                    {k: v for k, v in PAPER[n].items() if k not in ("f1", "f2")}) for n in PAPER]
         cases.append(("u = 0", "none", {}))
-        specs = [Scenario(controller=c).spec(v, tag=label, keep_data=True) for label, c, v in cases]
+        specs = [Scenario(controller=c, plant=str(args.plant)).spec(v, tag=label, keep_data=True) for label, c, v in cases]
         results = {r.tag: r for r in run_many(specs, runner, progress=True)}
     finally:
         runner.close()
