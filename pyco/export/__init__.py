@@ -6,7 +6,8 @@ byte); everything else (types, connectors, ``extends``, arrays, functions, event
 rumoca (:mod:`.flatten`) and solved into an explicit ODE (:mod:`.solve`).  CasADi generates C for
 the right-hand side (:mod:`.codegen`), a generic C wrapper implements the FMI 2.0 API around it
 with DOPRI5 in ``fmi2DoStep`` (``c/fmu.c``; ``c/fmu_hybrid.c`` adds events and settable state
-starts for the rumoca route), and :mod:`.package` compiles and zips it deterministically.
+starts for the rumoca route; ``c/fmu_rk4.c`` swaps in fixed-step RK4, :mod:`.solver` and
+``docs/solver.md``), and :mod:`.package` compiles and zips it deterministically.
 
 Install the pinned exporter packages with ``pip install .[fmu]``; running FMUs does not need them.
 """

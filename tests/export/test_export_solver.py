@@ -66,6 +66,36 @@ def test_dopri5_tolerance_is_compiled_in_and_described(tmp_path):
         assert "#define DEFAULT_TOLERANCE 1e-06" in z.read("sources/model.h").decode()
 
 
+def _theta_steps(fmu: Path, h: float, n: int, tolerance: float | None = None) -> np.ndarray:
+    """theta after each of n fmi2DoStep calls of h, through fmpy (not pyco's master)."""
+    from fmpy.fmi2 import FMU2Slave
+
+    md = fmpy.read_model_description(str(fmu))
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=fmpy.extract(str(fmu)),
+                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName="solver")
+    slave.instantiate()
+    slave.setupExperiment(tolerance=tolerance, startTime=0.0)
+    slave.enterInitializationMode()
+    slave.exitInitializationMode()
+    vr = [v.valueReference for v in md.modelVariables if v.name == "theta"]
+    out = []
+    for k in range(n):
+        slave.doStep(k * h, h)
+        out.append(slave.getReal(vr)[0])
+    slave.terminate()
+    slave.freeInstance()
+    return np.array(out)
+
+
+def test_dopri5_compiled_tolerance_acts_like_the_one_set_at_setup(tmp_path):
+    """50 ms steps, where DOPRI5's tolerance binds (at 1 ms it never does for DFJM: docs/solver.md)."""
+    fmu = export_fmu(ROOT / "modelica" / "DFJM.mo", tmp_path / "DFJM.fmu", solver=parse_solver("dopri5:1e-5")).path
+    committed = ROOT / "fmus" / "DFJM.fmu"
+    loose = _theta_steps(fmu, 0.05, 40)
+    assert np.array_equal(loose, _theta_steps(committed, 0.05, 40, tolerance=1e-5))
+    assert 1e-9 < np.abs(loose - _theta_steps(committed, 0.05, 40)).max() < 1e-4
+
+
 def test_rk4_build_names_its_solver_and_ships_the_wrapper_it_includes(dfjm_rk4):
     fmu = dfjm_rk4(2)
     md = fmpy.read_model_description(str(fmu))
