@@ -55,9 +55,8 @@ from pyco.dfjm import DESIGN_VARIABLES, READINGS  # noqa: E402
 from pyco.dfjm.figures import time_plot  # noqa: E402
 from pyco.dfjm.fronts import bounds_of, coverage, normalised_hypervolume, strict_dominated_share  # noqa: E402
 from pyco.optim import ControllerProblem, run_checkpointed  # noqa: E402
-from pyco.outputs import OutputPathError  # noqa: E402
-from pyco.optim.checkpoint import CheckpointError, DirectoryLocked, identity, plant_identity  # noqa: E402
-from pyco.optim.session import interrupt_on_sigterm, positive, resume_command, study_directory  # noqa: E402
+from pyco.optim.checkpoint import identity, plant_identity  # noqa: E402
+from pyco.optim.session import StopStudy, positive, run_session  # noqa: E402
 from pyco.runners import make_runner, run_many  # noqa: E402
 from pyco.dfjm.scenario import DEFAULT_PLANT, Scenario, controller_variables  # noqa: E402
 from manifest import write_manifest  # noqa: E402
@@ -98,10 +97,6 @@ BUDGETS = {
     "default": Budget(pop=100, gens=100, note="the paper's scale: 100 generations of 100"),
     "paper": Budget(pop=100, gens=100, note="the paper's scale: 100 generations of 100"),
 }
-
-
-class StopStudy(Exception):
-    """``--stop-after N`` reached: the checkpoint is written, the study ends as if interrupted."""
 
 
 @dataclass
@@ -330,24 +325,10 @@ def main(argv=None) -> int:
         parser.error(str(exc))
     out = args.out
     progress = Progress()
-    interrupt_on_sigterm()
-    try:
-        with study_directory(out, "Table 2 study", args.resume, "checkpoint_*.pkl"):
-            return run_study(args, budget, out, progress, seeds, readings)
-    except StopStudy:
-        print(f"stopped after generation {progress.done} of {progress.total} ({progress.controller}) as asked; "
-              f"continue with: {resume_command('studies/table2.py', argv)}", file=sys.stderr)
-        return 0
-    except KeyboardInterrupt:
-        print(f"\ninterrupted at generation {progress.done} of {progress.total} ({progress.controller}); "
-              f"resume with: {resume_command('studies/table2.py', argv)}", file=sys.stderr)
-        return 130
-    except (CheckpointError, DirectoryLocked, OutputPathError) as exc:  # bad input: nothing ran
-        print(f"table2: error: {exc}", file=sys.stderr)
-        return 2
-    except OSError as exc:  # a full disk, say: the study failed
-        print(f"table2: error: {exc}", file=sys.stderr)
-        return 1
+    return run_session(lambda: run_study(args, budget, out, progress, seeds, readings), script="studies/table2.py",
+                       argv=argv, label="table2", what="Table 2 study", out=out, resume=args.resume,
+                       checkpoints="checkpoint_*.pkl",
+                       where=lambda: f"generation {progress.done} of {progress.total} ({progress.controller})")
 
 
 def run_study(args, budget: Budget, out: Path, progress: Progress, seeds: list[int], readings: list[str]) -> int:

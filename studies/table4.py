@@ -41,10 +41,8 @@ from pyco.dfjm.estimate import ANFISPSO, ANNF, OnProduct, WeightingFunction, rms
 from pyco.dfjm.samples import optimise_samples  # noqa: E402
 from pyco.runners import make_runner  # noqa: E402
 from pyco.dfjm.scenario import Scenario  # noqa: E402
-from pyco.outputs import OutputPathError  # noqa: E402
-from pyco.optim.checkpoint import CheckpointError, DirectoryLocked  # noqa: E402
-from pyco.optim.session import interrupt_on_sigterm, positive, resume_command, study_directory  # noqa: E402
-from table2 import BOUNDS, StopStudy  # noqa: E402
+from pyco.optim.session import StopStudy, positive, run_session  # noqa: E402
+from table2 import BOUNDS  # noqa: E402
 from manifest import write_manifest  # noqa: E402
 
 M_RANGE = (0.38285, 0.42315)
@@ -164,24 +162,9 @@ def main(argv=None) -> int:
     if args.workers < 1:
         parser.error(f"--workers must be at least 1, got {args.workers}")
     progress = {"step": 0, "total": 1 + BUDGETS[args.budget].ga + BUDGETS[args.budget].pso}
-    interrupt_on_sigterm()
-    try:
-        with study_directory(args.out, "Table 4 study", args.resume, "checkpoint_samples.pkl"):
-            return run_study(args, progress)
-    except StopStudy:
-        print(f"stopped after iteration {progress['step']} of {progress['total']} as asked; continue with: "
-              f"{resume_command('studies/table4.py', argv)}", file=sys.stderr)
-        return 0
-    except KeyboardInterrupt:
-        print(f"\ninterrupted at iteration {progress['step']} of {progress['total']}; resume with: "
-              f"{resume_command('studies/table4.py', argv)}", file=sys.stderr)
-        return 130
-    except (CheckpointError, DirectoryLocked, OutputPathError) as exc:  # bad input: nothing ran
-        print(f"table4: error: {exc}", file=sys.stderr)
-        return 2
-    except OSError as exc:  # a full disk, say: the study failed
-        print(f"table4: error: {exc}", file=sys.stderr)
-        return 1
+    return run_session(lambda: run_study(args, progress), script="studies/table4.py", argv=argv, label="table4",
+                       what="Table 4 study", out=args.out, resume=args.resume, checkpoints="checkpoint_samples.pkl",
+                       where=lambda: f"iteration {progress['step']} of {progress['total']}")
 
 
 def run_study(args, progress: dict) -> int:

@@ -14,12 +14,16 @@ import signal
 import sys
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Iterator, Sequence
+from typing import Callable, Iterator, Sequence
 
 from ..outputs import OutputPathError
-from .checkpoint import DirectoryLock
+from .checkpoint import CheckpointError, DirectoryLock, DirectoryLocked
 
-__all__ = ["study_directory", "positive", "resume_command", "interrupt_on_sigterm"]
+__all__ = ["study_directory", "positive", "resume_command", "interrupt_on_sigterm", "StopStudy", "run_session"]
+
+
+class StopStudy(Exception):
+    """``--stop-after N`` reached: the checkpoint is written, the study ends as if interrupted."""
 
 
 def _interrupt(signum, frame) -> None:
@@ -100,3 +104,44 @@ def resume_command(script: str, argv: Sequence[str] | None, drop: Sequence[str] 
     if "--resume" not in kept:
         kept.append("--resume")
     return shlex.join(["python", script, *kept])
+
+
+def run_session(body: Callable[[], int], *, script: str, argv: Sequence[str] | None, label: str, what: str,
+                out: Path, resume: bool, checkpoints: str, where: Callable[[], str]) -> int:
+    """Run a study's ``body`` in its :func:`study_directory` and end it in one line and an exit status.
+
+    ``--stop-after`` (:class:`StopStudy`, exit 0) and Ctrl-C or SIGTERM (exit 130) say where the
+    study stopped and the command that resumes it; bad input (a checkpoint of other settings, a
+    locked or unwritable directory) exits 2, a failed write (a full disk) 1; none is a traceback.
+
+    Parameters
+    ----------
+    body:
+        The study itself; its return value is the exit status.
+    script:
+        The study's script as the user runs it (``"studies/table2.py"``), for the resume command.
+    argv:
+        The arguments it was run with (``None``: ``sys.argv[1:]``).
+    label:
+        The prefix of error lines (``"table2"``).
+    what, out, resume, checkpoints:
+        As :func:`study_directory` takes them.
+    where:
+        Where the study is, for the stop and interrupt lines (``"generation 3 of 100 (fbl)"``).
+    """
+    interrupt_on_sigterm()
+    try:
+        with study_directory(out, what, resume, checkpoints):
+            return body()
+    except StopStudy:
+        print(f"stopped after {where()} as asked; continue with: {resume_command(script, argv)}", file=sys.stderr)
+        return 0
+    except KeyboardInterrupt:
+        print(f"\ninterrupted at {where()}; resume with: {resume_command(script, argv)}", file=sys.stderr)
+        return 130
+    except (CheckpointError, DirectoryLocked, OutputPathError) as exc:  # bad input: nothing ran
+        print(f"{label}: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a full disk, say: the study failed
+        print(f"{label}: error: {exc}", file=sys.stderr)
+        return 1
