@@ -51,6 +51,7 @@ __all__ = [
     "FMUError",
     "FMUTerminated",
     "FMUFormatError",
+    "MissingInterfaceError",
     "UnsupportedFMUError",
     "UnknownVariableError",
     "Variable",
@@ -69,6 +70,14 @@ class FMUFormatError(ValueError):
 
 class UnsupportedFMUError(FMUFormatError):
     """A well-formed FMU using what pyco cannot run yet (array or clock variables)."""
+
+
+class MissingInterfaceError(FMUFormatError):
+    """The FMU lacks the interface asked for (``interface`` is ``"cs"`` or ``"me"``)."""
+
+    def __init__(self, message: str, interface: str):
+        super().__init__(message)
+        self.interface = interface
 
 
 class UnknownVariableError(KeyError):
@@ -236,9 +245,9 @@ class FMU:
         elif not has[interface]:
             kind = {"cs": "Co-Simulation", "me": "Model Exchange"}
             other = "me" if interface == "cs" else "cs"
-            raise FMUFormatError(
+            raise MissingInterfaceError(
                 f"{self.path} has no {kind[interface]} interface (it has {kind[other]}: "
-                f"use interface={other!r} / --interface {other})"
+                f"use interface={other!r} / --interface {other})", interface
             )
         self.interface: str = interface
         self.model_description = md

@@ -14,17 +14,14 @@ initialises with the given parameters and inputs, optionally moved on by simulat
 time with the inputs held. It is an equilibrium when every ``|dx/dt|`` there is at most
 ``1e-8 * max(1, |x|)``.
 
-Co-simulation gives no access to ``f``: an FMU without Model Exchange is refused. The FMI calls
-(FMI 2.0 Model Exchange through fmpy's ``FMU2Model``) are kept here, isolated, until the FMI layer
-(:mod:`pyco.fmi`) has its own Model Exchange API; they should move onto it then.
+Co-simulation gives no access to ``f``: an FMU without Model Exchange is refused. FMI 2.0 and 3.0
+Model Exchange FMUs are evaluated through the FMI layer's Model Exchange API
+(:class:`pyco.modelexchange.MEInstance`: ``states``, ``set_states``, ``derivatives``,
+``set_inputs_now``, ``directional_derivative``); this module makes no FMI call of its own.
 """
 
 from __future__ import annotations
 
-import ctypes
-import shutil
-import tempfile
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Mapping
@@ -107,90 +104,29 @@ class LinearModel:
         }
 
 
-def _model_description(path: Path):
-    import fmpy
+def _open(path: Path):
+    """The plant through the FMI layer's Model Exchange API, its FMU checked (refusals as LinearizeError)."""
+    from .fmi import FMUFormatError, MissingInterfaceError
+    from .plant import Plant
 
-    if not path.exists():
-        raise LinearizeError(f"{path}: no such file")
-    if not zipfile.is_zipfile(path):
-        raise LinearizeError(f"{path} is not an FMU: it is not a zip archive")
     try:
-        md = fmpy.read_model_description(str(path), validate=False)
-    except Exception as exc:  # fmpy raises plain Exceptions for malformed XML
-        raise LinearizeError(f"{path}: cannot read modelDescription.xml: {exc}") from exc
-    if not md.fmiVersion.startswith("2."):
-        raise LinearizeError(f"{path} is an FMI {md.fmiVersion} FMU; linearize reads FMI 2.0 Model Exchange FMUs")
-    if md.modelExchange is None:
+        return Plant(path, fmu_names=True, interface="me")
+    except MissingInterfaceError:
         raise LinearizeError(
             f"{path.name} has no Model Exchange interface (Co-Simulation only), so its equations cannot be "
             "evaluated at a chosen state: re-export it with a Model Exchange interface (pyco.export writes both; "
-            "OpenModelica: fmuType=\"me_cs\")")
-    return md
-
-
-class _ModelExchange:
-    """One FMI 2.0 ME instance through fmpy (to move onto pyco.fmi's ME API once it has one)."""
-
-    def __init__(self, path: Path, md, unzip: str):
-        from fmpy.fmi2 import FMU2Model
-
-        self.md = md
-        self.fmu = FMU2Model(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.modelExchange.modelIdentifier,
-                             instanceName="pyco-linearize")
-        self.fmu.instantiate()
-        self.nx = len(md.derivatives)
-        self._x = (ctypes.c_double * max(self.nx, 1))()
-        self._dx = (ctypes.c_double * max(self.nx, 1))()
-
-    def initialise(self, t0: float, values: Mapping[int, float]) -> None:
-        self.fmu.setupExperiment(startTime=t0)
-        if values:
-            self.fmu.setReal(list(values), list(values.values()))
-        self.fmu.enterInitializationMode()
-        self.fmu.exitInitializationMode()
-        self._event_iteration()
-        self.fmu.enterContinuousTimeMode()
-        self.fmu.setTime(t0)
-
-    def _event_iteration(self) -> None:
-        for _ in range(1000):
-            needed, terminate, *_ = self.fmu.newDiscreteStates()
-            if terminate:
-                raise LinearizeError("the FMU asked to terminate during its event iteration")
-            if not needed:
-                return
-        raise LinearizeError("the FMU's event iteration did not converge in 1000 rounds")
-
-    def states(self) -> np.ndarray:
-        if not self.nx:
-            return np.zeros(0)
-        self.fmu.getContinuousStates(self._x, self.nx)
-        return np.array(self._x[: self.nx])
-
-    def set_states(self, x: np.ndarray) -> None:
-        if self.nx:
-            for i, v in enumerate(x):
-                self._x[i] = float(v)
-            self.fmu.setContinuousStates(self._x, self.nx)
-
-    def derivatives(self) -> np.ndarray:
-        if not self.nx:
-            return np.zeros(0)
-        self.fmu.getDerivatives(self._dx, self.nx)
-        return np.array(self._dx[: self.nx])
-
-    def free(self) -> None:
-        try:
-            self.fmu.terminate()
-        except Exception:  # an instance in error state may refuse; it is freed anyway
-            pass
-        self.fmu.freeInstance()
+            "OpenModelica: fmuType=\"me_cs\")") from None
+    except FMUFormatError as exc:
+        raise LinearizeError(str(exc)) from None
 
 
 def linearize(fmu: str | Path, parameters: Mapping[str, float] | None = None, inputs: Mapping[str, float] | None = None,
               at_time: float | None = None, states: Mapping[str, float] | None = None,
               method: str = "auto") -> LinearModel:
-    """Linearise an FMI 2.0 FMU with a Model Exchange interface at an operating point.
+    """Linearise an FMU (FMI 2.0 or 3.0) with a Model Exchange interface at an operating point.
+
+    The FMU is run through the FMI layer (:class:`pyco.modelexchange.MEInstance`); the columns
+    of B and D are its continuous Real (Float32/64) inputs, the rows of C and D its Real outputs.
 
     Parameters
     ----------
@@ -198,12 +134,14 @@ def linearize(fmu: str | Path, parameters: Mapping[str, float] | None = None, in
         The ``.fmu`` file.
     parameters:
         Start values set before initialisation, by FMU variable name (parameters, and the
-        parameters that set initial states).
+        parameters that set initial states), checked against their type and declared range.
     inputs:
-        Input values at the operating point, by FMU variable name (others: their start values).
+        Input values at the operating point, by FMU variable name (others: their start values);
+        set in initialization mode, so discrete inputs may be given too (they get no column).
     at_time:
-        Linearise at this time: the model is simulated there from its start (fmpy's Model
-        Exchange solver, inputs held) and linearised at the state reached. Default: the start.
+        Linearise at this time: the model is integrated there from its start (pyco's Model
+        Exchange integrator, CVode at relative tolerance 1e-10, events handled, inputs held) and
+        linearised at the state reached. Default: the start.
     states:
         State values to linearise at, by state name, replacing the ones reached.
     method:
@@ -211,93 +149,85 @@ def linearize(fmu: str | Path, parameters: Mapping[str, float] | None = None, in
         central differences, else the differences), ``"directional"`` (the FMU's directional
         derivatives, unchecked) or ``"differences"``.
     """
-    import fmpy
+    from .fmi import FMUError
+    from .master import RunSettings, SettingsError, start_instance
+    from .variables import VariableValueError
 
     path = Path(fmu)
-    md = _model_description(path)
+    if not path.exists():
+        raise LinearizeError(f"{path}: no such file")
     if method not in ("auto", "directional", "differences"):
         raise LinearizeError(f"method must be auto, directional or differences, got {method!r}")
-    provides = bool(md.modelExchange.providesDirectionalDerivative)
-    if method == "directional" and not provides:
-        raise LinearizeError(f"{path.name} does not provide directional derivatives; use central differences")
-    use_dd = provides and method != "differences"
-    by_name = {v.name: v for v in md.modelVariables}
     parameters, inputs, states = dict(parameters or {}), dict(inputs or {}), dict(states or {})
-    in_vars = [v for v in md.modelVariables if v.causality == "input" and v.type == "Real"]
-    out_vars = [v.variable for v in md.outputs if v.variable.type == "Real"]
-    state_vars = [d.variable.derivative for d in md.derivatives]
-    der_vars = [d.variable for d in md.derivatives]
-    settable = [v.name for v in md.modelVariables if v.causality in ("parameter", "input")
-                or (v.variability != "constant" and v.initial in ("exact", "approx") and v.causality != "independent")]
-    bad = [n for n in parameters if n not in by_name or n not in settable]
-    if bad:
-        raise LinearizeError(f"{path.name} has no settable variable named {', '.join(map(repr, bad))}. "
-                             f"It has: {', '.join(sorted(settable))}")
-    in_names = [v.name for v in in_vars]
-    bad = [n for n in inputs if n not in in_names]
-    if bad:
-        raise LinearizeError(f"{path.name} has no input named {', '.join(map(repr, bad))}. "
-                             f"Its inputs: {', '.join(in_names) or 'none'}")
-    st_names = [v.name for v in state_vars]
-    bad = [n for n in states if n not in st_names]
-    if bad:
-        raise LinearizeError(f"{path.name} has no state named {', '.join(map(repr, bad))}. "
-                             f"Its states: {', '.join(st_names) or 'none'}")
-    de = md.defaultExperiment
-    t0 = float(de.startTime) if de is not None and de.startTime is not None else 0.0
-    u0 = np.array([float(inputs.get(v.name, v.start if v.start is not None else 0.0)) for v in in_vars])
-
-    unzip = tempfile.mkdtemp(prefix="pyco-linearize-")
+    plant = _open(path)
     try:
-        fmpy.extract(str(path), unzipdir=unzip)
-        x_reached = None
-        t_op = t0
-        if at_time is not None and at_time > t0:
-            # let fmpy's ME solver (with event handling) carry the model to the operating time
-            res = fmpy.simulate_fmu(unzip, fmi_type="ModelExchange", start_time=t0, stop_time=float(at_time),
-                                    start_values={**parameters, **{v.name: float(u) for v, u in zip(in_vars, u0)}},
-                                    output=st_names, relative_tolerance=1e-10, output_interval=float(at_time) - t0,
-                                    model_description=md)
-            x_reached = np.array([float(res[n][-1]) for n in st_names])
-            t_op = float(at_time)
-        elif at_time is not None and at_time < t0:
+        fmu_ = plant.fmu
+        md = fmu_.model_description
+        me = plant.instance
+        provides = me.provides_directional_derivatives
+        if method == "directional" and not provides:
+            raise LinearizeError(f"{path.name} does not provide directional derivatives; use central differences")
+        use_dd = provides and method != "differences"
+        by_name = fmu_.variables
+        initial = {v.name: v.initial for v in md.modelVariables}
+        settable = [v.name for v in by_name.values() if v.causality in ("parameter", "input")
+                    or (v.variability != "constant" and initial[v.name] in ("exact", "approx")
+                        and v.causality != "independent")]
+        bad = [n for n in parameters if n not in settable]
+        if bad:
+            raise LinearizeError(f"{path.name} has no settable variable named {', '.join(map(repr, bad))}. "
+                                 f"It has: {', '.join(sorted(settable))}")
+        all_inputs = [v for v in by_name.values() if v.causality == "input"]
+        in_vars = [v for v in all_inputs if v.kind == "float" and v.variability == "continuous"]
+        out_vars = [by_name[o.variable.name] for o in md.outputs if by_name[o.variable.name].kind == "float"]
+        state_vars = [by_name[d.variable.derivative.name] for d in md.derivatives]
+        der_vars = [by_name[d.variable.name] for d in md.derivatives]
+        in_names = [v.name for v in all_inputs]
+        bad = [n for n in inputs if n not in in_names]
+        if bad:
+            raise LinearizeError(f"{path.name} has no input named {', '.join(map(repr, bad))}. "
+                                 f"Its inputs: {', '.join(in_names) or 'none'}")
+        st_names = [v.name for v in state_vars]
+        bad = [n for n in states if n not in st_names]
+        if bad:
+            raise LinearizeError(f"{path.name} has no state named {', '.join(map(repr, bad))}. "
+                                 f"Its states: {', '.join(st_names) or 'none'}")
+        t0 = fmu_.experiment().start or 0.0
+        if at_time is not None and at_time < t0:
             raise LinearizeError(f"--at-time {at_time} is before the model's start time {t0}")
-        me = _ModelExchange(path, md, unzip)
+        t_op = float(at_time) if at_time is not None else t0
+        given = [v for v in all_inputs if v.name in inputs]
         try:
-            start = {by_name[n].valueReference: float(v) for n, v in parameters.items()}
-            start.update({v.valueReference: float(u) for v, u in zip(in_vars, u0)})
-            me.initialise(t0, start)
-            if t_op != t0:
-                me.fmu.setTime(t_op)
-            x0 = me.states() if x_reached is None else x_reached
+            given_values = [v.coerce(inputs[v.name]) for v in given]
+            u0 = np.array([float(inputs.get(v.name, v.start if v.start is not None else 0.0)) for v in in_vars])
+            settings = RunSettings(start_time=t0, stop_time=t_op if t_op > t0 else t0 + 1.0, step=1.0,
+                                   tolerance=1e-10, parameters=parameters)
+            start_instance(plant, me, settings,
+                           (lambda: me.set_values(given, given_values)) if given else None)
+            if t_op > t0:
+                me.do_step(t0, t_op - t0)  # integrated there, inputs held, events handled
+            x0 = me.states()
             for n, v in states.items():
                 x0[st_names.index(n)] = float(v)
-            me.set_states(x0)
-            in_vr = [v.valueReference for v in in_vars]
-            out_vr = [v.valueReference for v in out_vars]
-            st_vr = [v.valueReference for v in state_vars]
-            der_vr = [v.valueReference for v in der_vars]
 
             def evaluate(x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
                 me.set_states(x)
-                if in_vr:
-                    me.fmu.setReal(in_vr, [float(v) for v in u])
+                if in_vars:
+                    me.set_inputs_now(in_vars, [float(v) for v in u])
                 dx = me.derivatives()
-                y = np.array(me.fmu.getReal(out_vr)) if out_vr else np.zeros(0)
+                y = np.array(me.get_values(out_vars), dtype=float) if out_vars else np.zeros(0)
                 return dx, y
 
             dx0, y0 = evaluate(x0, u0)
-            nx, nu, ny = len(st_vr), len(in_vr), len(out_vr)
+            nx, nu, ny = len(state_vars), len(in_vars), len(out_vars)
             # central differences always: the ground truth a directional derivative is checked against
             fd = _differences(evaluate, x0, u0, ny)
             how = "central differences"
             if use_dd:
-                dd = _directional(me, der_vr + out_vr, st_vr + in_vr, nx, nu, ny)
-                me.set_states(x0)
-                if in_vr:
-                    me.fmu.setReal(in_vr, [float(v) for v in u0])
-                scale = max(1.0, float(np.max(np.abs(np.concatenate([dx0, y0])))) if nx + ny else 1.0)
-                bad = _disagreement(dd, fd, scale, st_names, in_names, [v.name for v in out_vars])
+                dd = _directional(me, der_vars + out_vars, state_vars + in_vars, nx, nu, ny)
+                evaluate(x0, u0)
+                scale = max(1.0, float(np.max(np.abs(np.concatenate([dx0, y0]))))) if nx + ny else 1.0
+                bad = _disagreement(dd, fd, scale, st_names, [v.name for v in in_vars], [v.name for v in out_vars])
                 if method == "directional" or bad is None:
                     A, B, C, D = dd
                     how = "directional derivatives" + ("" if method == "directional" else
@@ -308,17 +238,15 @@ def linearize(fmu: str | Path, parameters: Mapping[str, float] | None = None, in
                     how = f"central differences (the FMU's directional derivatives disagree with them: {bad})"
             else:
                 A, B, C, D = fd
-        finally:
-            me.free()
-    except LinearizeError:
-        raise
-    except Exception as exc:  # fmpy raises plain Exceptions for failing FMI calls
-        raise LinearizeError(f"{path.name}: an FMI call failed while linearising: {exc}") from exc
+        except (VariableValueError, SettingsError) as exc:
+            raise LinearizeError(f"{path.name}: {exc}") from None
+        except FMUError as exc:
+            raise LinearizeError(f"{path.name}: an FMI call failed while linearising: {exc}") from exc
     finally:
-        shutil.rmtree(unzip, ignore_errors=True)
+        plant.close()
     if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B)) and np.all(np.isfinite(C)) and np.all(np.isfinite(D))):
         raise LinearizeError(f"{path.name}: the linearisation is not finite at this operating point")
-    return LinearModel(A=A, B=B, C=C, D=D, states=tuple(st_names), inputs=tuple(in_names),
+    return LinearModel(A=A, B=B, C=C, D=D, states=tuple(st_names), inputs=tuple(v.name for v in in_vars),
                        outputs=tuple(v.name for v in out_vars), x0=np.asarray(x0, float), u0=u0, y0=y0, dx0=dx0,
                        time=t_op, method=how)
 
@@ -344,11 +272,11 @@ def _differences(evaluate, x0: np.ndarray, u0: np.ndarray, ny: int):
     return A, B, C, D
 
 
-def _directional(me: _ModelExchange, unknown: list[int], known: list[int], nx: int, nu: int, ny: int):
-    """A, B, C, D column by column from ``fmi2GetDirectionalDerivative`` (seed 1 on one known)."""
+def _directional(me, unknown: list, known: list, nx: int, nu: int, ny: int):
+    """A, B, C, D column by column from the FMU's directional derivatives (seed 1 on one known)."""
     A, B, C, D = np.zeros((nx, nx)), np.zeros((nx, nu)), np.zeros((ny, nx)), np.zeros((ny, nu))
-    for j, vr in enumerate(known):
-        col = np.array(me.fmu.getDirectionalDerivative(unknown, [vr], [1.0]))
+    for j, var in enumerate(known):
+        col = me.directional_derivative(unknown, [var], [1.0])
         if j < nx:
             A[:, j], C[:, j] = col[:nx], col[nx:]
         else:

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from pathlib import Path
 from typing import Sequence
 
 import numpy as np
@@ -309,6 +310,25 @@ class MEInstance:
             get = self._model.getContinuousStateDerivatives if self._v3 else self._model.getDerivatives
             self._call(self._fn("GetDerivatives"), get, dx.ctypes.data_as(_double_p()), self.nx)
         return dx
+
+    @property
+    def provides_directional_derivatives(self) -> bool:
+        """Whether the FMU declares ``fmi2/3GetDirectionalDerivative`` for Model Exchange."""
+        if not self._v3:
+            return bool(self.fmu.model_description.modelExchange.providesDirectionalDerivative)
+        # fmpy does not read FMI 3.0's attribute (named providesDirectionalDerivatives there)
+        import xml.etree.ElementTree as ET
+
+        me = ET.parse(Path(self.fmu.unzip_dir) / "modelDescription.xml").getroot().find("ModelExchange")
+        return me is not None and me.get("providesDirectionalDerivatives") in ("true", "1")
+
+    def directional_derivative(self, unknowns: Sequence[Variable], knowns: Sequence[Variable],
+                               seed: Sequence[float]) -> np.ndarray:
+        """The FMU's own ``d unknowns / d knowns . seed`` at the current point (FMI 2.0 and 3.0)."""
+        unknown_vrs = [v.value_reference for v in unknowns]
+        known_vrs = [v.value_reference for v in knowns]
+        return np.array(self._call(self._fn("GetDirectionalDerivative"), self._model.getDirectionalDerivative,
+                                   unknown_vrs, known_vrs, [float(d) for d in seed]), dtype=float)
 
     def state_names(self) -> list[str]:
         """Names of the continuous states, in the FMU's order (each derivative's ``derivative`` state)."""

@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import math
 import re
-import shutil
 import subprocess
 import sys
 import zipfile
@@ -93,46 +92,32 @@ def test_unknown_names_are_refused(pendulum_fmu):
         linearize(pendulum_fmu, parameters={"mass": 1.0})
 
 
-REFERENCE = Path(__file__).parent / "data" / "reference_fmus"
-
-
-def build_van_der_pol(folder: Path, outputs: bool = True) -> Path:
-    """The Reference FMUs' Van der Pol (FMI 2.0, with directional derivatives), compiled here.
+def van_der_pol(reference_fmus, folder: Path, outputs: bool = True, fmi_version: int = 2) -> Path:
+    """The Reference FMUs' Van der Pol (with directional derivatives), built by tests/fmus/build_reference.py.
 
     ``outputs=False`` demotes its outputs to locals: its directional derivatives say outputs x0
     and x1 depend on nothing (``dependencies=""``), which central differences contradict.
     """
-    import fmpy
-
-    if shutil.which("gcc") is None:
-        pytest.skip("no C compiler to build the Reference FMU")
-    root = Path(__file__).resolve().parents[1]
-    binaries = folder / "fmu" / "binaries" / fmpy.platform
-    binaries.mkdir(parents=True)
-    subprocess.run(["gcc", "-shared", "-fPIC", "-O1", "-DFMI_VERSION=2", "-DDISABLE_PREFIX",
-                    f"-I{REFERENCE / 'include'}", f"-I{REFERENCE / 'VanDerPol'}", f"-I{root / 'pyco' / 'export' / 'c'}",
-                    str(REFERENCE / "src" / "fmi2Functions.c"), str(REFERENCE / "src" / "cosimulation.c"),
-                    str(REFERENCE / "VanDerPol" / "model.c"), "-o", str(binaries / "VanDerPol.so"), "-lm"],
-                   check=True, capture_output=True)
-    xml = (REFERENCE / "VanDerPol" / "FMI2.xml").read_text()
-    if not outputs:
-        xml = xml.replace('causality="output"', 'causality="local"')
-        xml = re.sub(r"<Outputs>.*?</Outputs>", "", xml, flags=re.S)
-    (folder / "fmu" / "modelDescription.xml").write_text(xml)
-    fmu = folder / ("VanDerPol.fmu" if outputs else "VanDerPolNoOutputs.fmu")
-    with zipfile.ZipFile(fmu, "w") as z:
-        for f in (folder / "fmu").rglob("*"):
-            if f.is_file():
-                z.write(f, f.relative_to(folder / "fmu"))
-    return fmu
+    fmu = reference_fmus("VanDerPol", fmi_version)
+    if outputs:
+        return fmu
+    demoted = folder / "VanDerPolNoOutputs.fmu"
+    with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(demoted, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item)
+            if item.filename == "modelDescription.xml":
+                xml = data.decode().replace('causality="output"', 'causality="local"')
+                data = re.sub(r"<Outputs>.*?</Outputs>", "", xml, flags=re.S).encode()
+            dst.writestr(item, data)
+    return demoted
 
 
 def van_der_pol_A(x0, x1, mu):
     return np.array([[0.0, 1.0], [-2 * mu * x0 * x1 - 1, mu * (1 - x0 * x0)]])
 
 
-def test_directional_derivatives_where_the_fmu_provides_them(tmp_path):
-    fmu = build_van_der_pol(tmp_path, outputs=False)
+def test_directional_derivatives_where_the_fmu_provides_them(reference_fmus, tmp_path):
+    fmu = van_der_pol(reference_fmus, tmp_path, outputs=False)
     m = linearize(fmu, parameters={"x0": 1.5, "x1": 0.5, "mu": 2.0})
     assert m.method == "directional derivatives (agreeing with central differences)"
     # the FMU's own partial derivatives: exact, where differences are good to about 1e-10
@@ -143,8 +128,8 @@ def test_directional_derivatives_where_the_fmu_provides_them(tmp_path):
     assert not np.array_equal(diff.A, m.A)  # two different computations
 
 
-def test_directional_derivatives_that_contradict_the_fmu_are_not_used(tmp_path):
-    fmu = build_van_der_pol(tmp_path)
+def test_directional_derivatives_that_contradict_the_fmu_are_not_used(reference_fmus, tmp_path):
+    fmu = van_der_pol(reference_fmus, tmp_path)
     m = linearize(fmu, parameters={"x0": 1.5, "x1": 0.5, "mu": 2.0})
     assert m.method.startswith("central differences (the FMU's directional derivatives disagree")
     assert "C[x0, x0] = 0 against 1" in m.method
@@ -153,3 +138,25 @@ def test_directional_derivatives_that_contradict_the_fmu_are_not_used(tmp_path):
     assert unchecked.method == "directional derivatives" and not unchecked.C.any()
     with pytest.raises(LinearizeError, match="does not provide directional derivatives"):
         linearize("fmus/Pendulum.fmu", method="directional")
+
+
+def test_fmi3_model_exchange(reference_fmus):
+    """FMI 3.0 ME (the Model-Exchange-only Van der Pol): its Jacobian by hand, its trajectory by scipy."""
+    fmu = reference_fmus("VanDerPol", 3, ("me",))
+    m = linearize(fmu, parameters={"x0": 1.5, "x1": 0.5, "mu": 2.0})
+    np.testing.assert_allclose(m.A, van_der_pol_A(1.5, 0.5, 2.0), rtol=1e-8, atol=1e-9)
+    np.testing.assert_allclose(m.C, np.eye(2), atol=1e-9)
+    assert m.states == ("x0", "x1") and m.outputs == ("x0", "x1")
+    exact = linearize(fmu, parameters={"x0": 1.5, "x1": 0.5, "mu": 2.0}, method="directional")
+    np.testing.assert_allclose(exact.A, van_der_pol_A(1.5, 0.5, 2.0), rtol=1e-15, atol=1e-15)
+    later = linearize(fmu, parameters={"mu": 2.0}, at_time=1.0)
+    rhs = lambda t, x: [x[1], 2.0 * (1 - x[0] ** 2) * x[1] - x[0]]  # noqa: E731
+    ref = solve_ivp(rhs, (0, 1.0), [2.0, 0.0], rtol=1e-11, atol=1e-12).y[:, -1]
+    np.testing.assert_allclose(later.x0, ref, rtol=1e-6, atol=1e-8)
+    np.testing.assert_allclose(later.A, van_der_pol_A(*ref, 2.0), rtol=1e-6, atol=1e-7)
+
+
+def test_linearize_makes_no_fmi_call_of_its_own():
+    """ARCHITECTURE: only the FMI layer talks to fmpy and ctypes."""
+    source = (Path(__file__).resolve().parents[1] / "pyco" / "linearize.py").read_text()
+    assert not re.search(r"^\s*(import|from)\s+(fmpy|ctypes)", source, flags=re.M)
