@@ -44,6 +44,9 @@ class RunSpec:
         ``keep_data``, so a study ships metrics back, not time series.
     keep_data:
         Keep ``Result.data`` even when ``reduce`` is given.
+    interface:
+        The plant FMU's interface: ``"cs"``, ``"me"`` (pyco integrates it) or ``None``
+        (Co-Simulation when the FMU has it), see :class:`pyco.fmi.FMU`.
     """
 
     plant: str | Path
@@ -52,19 +55,22 @@ class RunSpec:
     tag: Any = None
     reduce: Callable[[Result], Any] | None = None
     keep_data: bool = False
+    interface: str | None = None
 
 
 class PlantCache:
     """Plants opened once per worker: the FMU is extracted and instantiated on first use only."""
 
     def __init__(self) -> None:
-        self._plants: dict[str, Plant] = {}
+        self._plants: dict[tuple[str, str | None], Plant] = {}
 
-    def get(self, path: str | Path) -> Plant:
-        key = str(Path(path).resolve())
+    def get(self, path: str | Path, interface: str | None = None) -> Plant:
+        """The plant at ``path`` opened with ``interface`` (one per path and interface)."""
+        path = str(Path(path).resolve())
+        key = (path, interface)
         plant = self._plants.get(key)
         if plant is None:
-            plant = self._plants[key] = Plant(key)
+            plant = self._plants[key] = Plant(path, interface=interface)
         return plant
 
     def close(self) -> None:
@@ -75,7 +81,7 @@ class PlantCache:
 
 def execute(spec: RunSpec, cache: PlantCache) -> Result:
     """Run one specification on a cached plant (configuration errors raise; failing runs do not)."""
-    master = Master(cache.get(spec.plant), spec.blocks)
+    master = Master(cache.get(spec.plant, spec.interface), spec.blocks)
     return _finish(spec, master.run(spec.settings, tag=spec.tag))
 
 
@@ -91,7 +97,7 @@ def _batch_key(spec: RunSpec) -> tuple:
     from ..blocks.stack import batch_signature
 
     s = spec.settings
-    return (str(Path(spec.plant).resolve()), s.stop_time, s.step, s.start_time,
+    return (str(Path(spec.plant).resolve()), spec.interface, s.stop_time, s.step, s.start_time,
             tuple(s.record) if s.record is not None else None, s.decimation, s.bound, s.wall_clock_limit, s.tolerance,
             tuple(batch_signature(b) for b in spec.blocks))
 
@@ -126,7 +132,7 @@ def execute_many(specs: Sequence[RunSpec], cache: PlantCache, batch_size: int = 
             continue
         group = [specs[i] for i in idx]
         try:
-            master = BatchMaster(cache.get(group[0].plant), [s.blocks for s in group])
+            master = BatchMaster(cache.get(group[0].plant, group[0].interface), [s.blocks for s in group])
             batch = master.run([s.settings for s in group], [s.tag for s in group])
         except Exception:
             # an exception the batch cannot pin on one run (a block raising on arrays): each run

@@ -244,7 +244,7 @@ def check_study(study: Study) -> None:
         if p.fmu.suffix.lower() == ".toml":  # Plant() would follow a role file to its FMU; a study names the FMU
             raise FMUFormatError(f"{p.fmu} is not an FMU but a TOML file: name the .fmu (its roles are read from "
                                  "the TOML of the same name beside it)")
-        plant = Plant(p.fmu)
+        plant = Plant(p.fmu, interface=p.interface)
     except (FMUFormatError, PlantConfigError, UnknownVariableError) as exc:
         raise StudyError(f"[plant] {exc}") from None
     try:

@@ -76,6 +76,8 @@ class TuneScenario:
         Which of them are searched in log10.
     signals:
         The recorded columns the measures are computed from.
+    interface:
+        The plant FMU's interface (``"cs"``, ``"me"`` or ``None``, see :class:`pyco.fmi.FMU`).
     """
 
     plant: str
@@ -84,6 +86,7 @@ class TuneScenario:
     variables: tuple[str, ...]
     log: tuple[bool, ...]
     signals: _Signals
+    interface: str | None = None
 
     def decode(self, values: Mapping[str, float]) -> dict[str, float]:
         """Design values as the controller takes them (``10**x`` for log-scaled variables)."""
@@ -92,32 +95,34 @@ class TuneScenario:
     def spec(self, values: Mapping[str, float], tag=None, keep_data: bool = False) -> RunSpec:
         """The run of one design; ``values`` as in the decision vector (log10 where searched so)."""
         return RunSpec(self.plant, self.design.blocks(self.decode(values)), self.settings, tag=tag,
-                       reduce=partial(summarise, signals=self.signals), keep_data=keep_data)
+                       reduce=partial(summarise, signals=self.signals), keep_data=keep_data, interface=self.interface)
 
     def run_spec(self, values: Mapping[str, float], tag=None, keep_data: bool = True) -> RunSpec:
         """The run of one design given as the controller takes it (no log10)."""
         return RunSpec(self.plant, self.design.blocks(values), self.settings, tag=tag,
-                       reduce=partial(summarise, signals=self.signals), keep_data=keep_data)
+                       reduce=partial(summarise, signals=self.signals), keep_data=keep_data, interface=self.interface)
 
     def open_loop_spec(self, value: float = 0.0, tag="open loop") -> RunSpec:
         """The plant without controller: the actuated input held at ``value``, the reference recorded."""
         return RunSpec(self.plant, [self.design.source(), Constant(self.design.actuate, value)], self.settings, tag=tag,
-                       reduce=partial(summarise, signals=self.signals), keep_data=True)
+                       reduce=partial(summarise, signals=self.signals), keep_data=True, interface=self.interface)
 
 
 def make_scenario(study: Study) -> TuneScenario:
     """The :class:`TuneScenario` of a checked study (``lqr``: the plant is linearised here)."""
     from ..plant import Plant
 
-    with Plant(study.plant.fmu) as plant:
+    with Plant(study.plant.fmu, interface=study.plant.interface) as plant:
         design = make_design(study, plant)
     s, ref = study.scenario, study.scenario.reference
     settings = RunSettings(stop_time=s.stop_time, step=s.step, parameters=dict(study.plant.parameters),
-                           initial_state=dict(s.initial_state), bound=s.bound, wall_clock_limit=s.wall_clock_limit)
+                           initial_state=dict(s.initial_state), bound=s.bound, wall_clock_limit=s.wall_clock_limit,
+                           tolerance=s.tolerance)
     signals = _Signals(reference=design.reference, measured=ref.output, actuated=design.actuate, final=ref.value,
                        step=ref.step_size, at=ref.at if ref.kind == "step" else 0.0)
     return TuneScenario(plant=str(study.plant.fmu), design=design, settings=settings,
-                        variables=study.variable_names, log=tuple(v.log for v in study.variables), signals=signals)
+                        variables=study.variable_names, log=tuple(v.log for v in study.variables), signals=signals,
+                        interface=study.plant.interface)
 
 
 def make_problem(study: Study, runner: Runner | None = None,

@@ -42,7 +42,7 @@ def _units(outcome: TuneOutcome) -> dict[str, str]:
     from ..plant import Plant
 
     units = {}
-    with Plant(outcome.study.plant.fmu) as plant:
+    with Plant(outcome.study.plant.fmu, interface=outcome.study.plant.interface) as plant:
         for role in (*plant.roles.outputs, *plant.roles.inputs):
             u = plant.variable(role).unit
             if u:

@@ -5,6 +5,7 @@ A study file (``docs/tune.md`` has the full format)::
     [plant]
     fmu = "fmus/Pendulum.fmu"            # relative to the study file
     parameters = { b = 0.1 }             # optional, set before each run
+    interface = "me"                     # optional: "cs" | "me" (default: CS if the FMU has it)
     [scenario]
     stop_time = 5.0
     step = 0.01
@@ -62,10 +63,14 @@ class PlantSpec:
         the same stem beside it (:mod:`pyco.plant`), else its own names.
     parameters:
         Plant parameters set before each run (by role or FMU variable name).
+    interface:
+        ``"cs"`` (the FMU steps itself), ``"me"`` (Model Exchange: pyco integrates it) or
+        ``None``: Co-Simulation when the FMU has it, else Model Exchange.
     """
 
     fmu: Path
     parameters: Mapping[str, float] = field(default_factory=dict)
+    interface: str | None = None
 
 
 @dataclass(frozen=True)
@@ -111,6 +116,9 @@ class ScenarioSpec:
         A plant output beyond +/- this stops a run as diverged (a failed design).
     wall_clock_limit:
         Seconds after which a run stops as timed out (a failed design); ``None``: no limit.
+    tolerance:
+        The integrator's relative tolerance (:attr:`pyco.master.RunSettings.tolerance`: the
+        FMU's for Co-Simulation, pyco's CVode for Model Exchange); ``None``: the FMU's default.
     """
 
     stop_time: float
@@ -119,6 +127,7 @@ class ScenarioSpec:
     initial_state: Mapping[str, float] = field(default_factory=dict)
     bound: float = 1e6
     wall_clock_limit: float | None = 60.0
+    tolerance: float | None = None
 
 
 @dataclass(frozen=True)
@@ -242,8 +251,8 @@ class Study:
 # -- parsing -------------------------------------------------------------------------------------
 
 _TABLES = {
-    "plant": {"fmu", "parameters"},
-    "scenario": {"stop_time", "step", "reference", "initial_state", "bound", "wall_clock_limit"},
+    "plant": {"fmu", "parameters", "interface"},
+    "scenario": {"stop_time", "step", "reference", "initial_state", "bound", "wall_clock_limit", "tolerance"},
     "controller": None,  # kind-specific keys, checked in pyco.tune.controllers
     "variables": None,
     "objectives": {"minimise", "minimize"},
@@ -323,7 +332,11 @@ def parse_study(data: Mapping[str, Any], path: Path) -> Study:
     if "fmu" not in p or not isinstance(p["fmu"], str):
         raise StudyError("[plant] needs fmu = \"path/to/plant.fmu\" (relative to the study file)")
     fmu = (base / p["fmu"]).resolve()
-    plant = PlantSpec(fmu=fmu, parameters=_numbers_table("[plant] parameters", p.get("parameters", {})))
+    interface = p.get("interface")
+    if interface not in (None, "cs", "me"):
+        raise StudyError(f"[plant] interface must be \"cs\" (Co-Simulation) or \"me\" (Model Exchange), got {interface!r}")
+    plant = PlantSpec(fmu=fmu, parameters=_numbers_table("[plant] parameters", p.get("parameters", {})),
+                      interface=interface)
 
     s = _table(data, "scenario")
     for key in ("stop_time", "step", "reference"):
@@ -361,7 +374,8 @@ def parse_study(data: Mapping[str, Any], path: Path) -> Study:
         stop_time=stop, step=step, reference=ref,
         initial_state=_numbers_table("[scenario] initial_state", s.get("initial_state", {})),
         bound=_number("[scenario] bound", s.get("bound", 1e6), positive=True),
-        wall_clock_limit=None if limit is False else _number("[scenario] wall_clock_limit", limit, positive=True))
+        wall_clock_limit=None if limit is False else _number("[scenario] wall_clock_limit", limit, positive=True),
+        tolerance=_number("[scenario] tolerance", s["tolerance"], positive=True) if "tolerance" in s else None)
 
     c = _table(data, "controller")
     if not isinstance(c.get("kind"), str) or not c["kind"]:

@@ -196,6 +196,8 @@ BAD = [
 ]
 
 
+BAD.append(("unknown interface", ("parameters = { b = 0.1 }", 'parameters = { b = 0.1 }\ninterface = "fmi"'),
+            'interface must be "cs" (Co-Simulation) or "me"'))
 BAD.append(("garbage FMU", ('fmu = "fmus/Pendulum.fmu"', 'fmu = "fmus/Garbage.fmu"'), "not a zip archive"))
 
 
@@ -286,3 +288,48 @@ def test_resume_continues_a_search_to_the_same_result(pendulum_smoke, tmp_path, 
     for name in ("front.csv", "evaluations.csv"):
         pd.testing.assert_frame_equal(pd.read_csv(full / name), pd.read_csv(part / name))
     assert len(pd.read_csv(part / "evaluations.csv")) == 24
+
+
+def scipy_pid_run(params: dict, kp, ki, kd, r_value, stop, h, lo, hi):
+    """The Model Exchange loop by hand: modelica/Pendulum.mo's ODE typed here, scipy's solver, the
+    issue's PID held over each step (zero-order hold), numpy's trapezoid."""
+    from scipy.integrate import solve_ivp
+
+    m, l, g = 0.5, 0.3, 9.81
+    b, J = params["b"], m * l * l
+    x = np.array([params["phi0"], 0.0])
+    n = round(stop / h)
+    t = np.arange(n + 1) * h
+    e_hist, u_hist = np.zeros(n + 1), np.zeros(n + 1)
+    integral, e_prev = 0.0, None
+    for k in range(n + 1):
+        e = r_value - x[0]
+        de = 0.0 if e_prev is None else (e - e_prev) / h
+        raw = kp * e + ki * integral + kd * de
+        u = min(max(raw, lo), hi)
+        if not ((raw > hi and e > 0) or (raw < lo and e < 0)):
+            integral += h * e
+        e_prev = e
+        e_hist[k], u_hist[k] = e, u
+        if k < n:
+            rhs = lambda _t, z, u=u: [z[1], (u - b * z[1] - m * g * l * np.sin(z[0])) / J]  # noqa: E731
+            x = solve_ivp(rhs, (k * h, (k + 1) * h), x, rtol=1e-12, atol=1e-13, method="DOP853").y[:, -1]
+    return {"iae": float(np.trapezoid(np.abs(e_hist), t)), "effort": float(np.trapezoid(np.abs(u_hist), t))}
+
+
+@pytest.mark.slow
+def test_a_model_exchange_study_agrees_with_scipy(tmp_path):
+    """Issue 10's third example (studies/tune_pendulum_me.toml): the plant as Model Exchange, which
+    pyco integrates itself; every front point against the ODE solved by scipy."""
+    study = ROOT / "studies" / "tune_pendulum_me.toml"
+    res = pyco("tune", study, "--budget", "smoke", "--out", tmp_path)
+    assert res.returncode == 0, res.stderr
+    info = json.loads((tmp_path / "study.json").read_text())
+    assert info["study"]["plant"]["interface"] == "me"
+    front = pd.read_csv(tmp_path / "front.csv")
+    assert list(front.columns) == ["kp", "ki", "kd", "iae", "effort"] and len(front) >= 3
+    for row in front.itertuples():
+        ref = scipy_pid_run({"b": 0.1, "phi0": 0.0}, row.kp, row.ki, row.kd, r_value=0.5, stop=5.0, h=0.01,
+                            lo=-2.0, hi=2.0)
+        assert row.iae == pytest.approx(ref["iae"], rel=1e-7)
+        assert row.effort == pytest.approx(ref["effort"], rel=1e-7)
