@@ -8,7 +8,23 @@ stacked into one block computing on arrays of shape ``(N,)`` (:mod:`pyco.blocks.
 calls for all instances are made by one compiled call per step (:class:`pyco.fmi.BatchStepper`).
 
 The order of checks within a step is the scalar master's, so both paths stop at the same row and
-agree on every recorded value (a test holds them to 1e-12).
+agree on every recorded value, bit for bit, with two exceptions a lockstep batch cannot avoid.
+:func:`pyco.runners.base.execute_many` (every runner) re-runs those runs alone, so through a
+runner a run's result is the scalar master's whatever its batch:
+
+* **Non-finite block values.** On arrays a division by zero gives inf (or NaN) where the scalar
+  master's float arithmetic raises ``ZeroDivisionError`` (status ``error``). The batch stops a run
+  whose block state, plant input or any other float block output (a diagnostic the plant never
+  sees included) becomes non-finite, as ``diverged`` with a message saying which kind
+  ("a block state became non-finite", "non-finite plant input", "a block output became
+  non-finite"); the runners re-run it alone.
+* **The FMU ending the run between grid points** (``terminated`` at a time that is not exactly
+  ``t0 + k h``). The scalar master adds one last row at that time, with the blocks evaluated there;
+  in lockstep every instance shares one ``t``, so the batch stops the run at its last grid row (the
+  block states as the scalar master leaves them: advanced by that row's Euler step) with
+  ``stop_time`` the FMU's end time, one row short of the scalar result; the runners re-run it
+  alone. Ending exactly on a grid point is recorded there, as in the scalar path, and the block
+  states take no Euler step after that last row.
 """
 
 from __future__ import annotations
@@ -131,6 +147,9 @@ class BatchMaster:
             plan.append((blk._outputs, blk._derivatives if blk.states else None, _getter(w.block_in[b]),
                          w.block_out[b], xb, constrain))
         in_slots = [s for s, _ in w.plant_inputs]
+        # float block outputs the plant-input check does not see (diagnostics, parameter writes, signals
+        # between blocks): on arrays a division by zero there gives inf where the scalar path raises
+        watch = [j for b in w.order for j in w.block_out[b] if j not in in_slots and w.kinds[j] == "float"]
         if in_slots:
             # in initialization mode, as the scalar master: the blocks once at t0, their plant inputs written
             with np.errstate(all="ignore"):
@@ -190,21 +209,32 @@ class BatchMaster:
                 if not ok_rows[alive].all():
                     bad = alive & ~ok_rows
                     stop(bad, Status.DIVERGED, t, lambda i: diverged_message(self.plant, t, Y[i, :n_out], bound), r)
+                hold = ending.any()  # the runs' last row: as the scalar master, no Euler step after it
                 for outputs, derivatives, get_in, out_slots, xb, constrain in plan:
                     u = get_in(sig)
                     out = outputs(t, xb, u)
                     for j, v in zip(out_slots, out):
                         sig[j] = v if type(v) is np.ndarray and v.shape == shape else np.full(N, v, dtype=object if isinstance(v, (str, bytes)) else float)
                     if derivatives is not None:
+                        before = list(xb) if hold else None
                         dx = derivatives(t, xb, u)
                         for i, d in enumerate(dx):
                             xb[i] = xb[i] + h * d
                         if constrain is not None:
                             xb[:] = constrain(xb)
+                        if hold:
+                            xb[:] = [np.where(ending, x_old, x_new) for x_old, x_new in zip(before, xb)]
                         finite = np.isfinite(sum(xb))  # NaN or inf in any state shows in the sum
                         if not finite[alive].all():
                             bad = alive & ~finite
                             stop(bad, Status.DIVERGED, t, f"a block state became non-finite at t = {t:.6g}", r)
+                if watch:
+                    total = sig[watch[0]]
+                    for j in watch[1:]:
+                        total = total + sig[j]  # NaN or inf in any of them shows in the sum
+                    finite = np.isfinite(total.astype(float, copy=False))
+                    if not finite[alive].all():
+                        stop(alive & ~finite, Status.DIVERGED, t, f"a block output became non-finite at t = {t:.6g}", r)
                 if k % dec == 0 or k == n_steps:
                     times[r] = t
                     for c, slot in enumerate(rec_slots):
@@ -248,10 +278,14 @@ class BatchMaster:
                     failed = alive & (stepper.status > 1)
                     ended = failed & ~np.isnan(stepper.terminated)
                     if ended.any():
-                        on_grid = ended & np.isclose(stepper.terminated, t + h, rtol=0, atol=1e-9 * max(1.0, abs(t + h)))
+                        # exactly at the next grid point: recorded there (at the time the scalar master uses), then stopped
+                        on_grid = ended & (stepper.terminated == t0 + (k + 1) * h)
                         ending |= on_grid
-                        # ended between grid points: stopped at this row (the scalar master adds one at its time)
-                        stop(ended & ~on_grid, Status.TERMINATED, t, lambda i: str(stepper.error(i)), r)
+                        # anywhere else: stopped at this row, with the FMU's end time when it got past this row
+                        # (the scalar master adds a row there; see the class docstring)
+                        between = ended & ~on_grid
+                        stop(between, Status.TERMINATED, t, lambda i: str(stepper.error(i)), r)
+                        stop_t[between] = np.where(stepper.terminated[between] > t, stepper.terminated[between], t)
                     stop(failed & ~ended, Status.FMU_ERROR, t, lambda i: f"at t = {t:.6g}: {stepper.error(i)}", r)
                 if limit is not None and (k & 7) == 0:  # every 8 lockstep steps: a few us, late by at most 7 steps
                     last_clock = _charge(charged, alive, last_clock)

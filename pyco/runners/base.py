@@ -139,7 +139,8 @@ def execute_many(specs: Sequence[RunSpec], cache: PlantCache, batch_size: int = 
             # alone gets the status the scalar path gives it (configuration errors raise there)
             batch = [None] * len(group)
         for i, spec, res in zip(idx, group, batch):
-            if res is None or (res.status is Status.DIVERGED and res.message.startswith(_BLOCK_NONFINITE)):
+            if res is None or (res.status is Status.DIVERGED and res.message.startswith(_BLOCK_NONFINITE)) \
+                    or _ended_between_grid_points(res):
                 results[i] = execute(spec, cache)
             else:
                 results[i] = _finish(spec, res)
@@ -149,7 +150,13 @@ def execute_many(specs: Sequence[RunSpec], cache: PlantCache, batch_size: int = 
 # On arrays a division by zero gives inf where the scalar path raises ZeroDivisionError: a run the
 # batch stopped for a non-finite block value is re-run alone, so it gets the scalar path's status
 # (``error`` naming the exception, or the same ``diverged`` bit for bit). Messages of pyco.batch.
-_BLOCK_NONFINITE = ("a block state became non-finite", "non-finite plant input")
+_BLOCK_NONFINITE = ("a block state became non-finite", "non-finite plant input", "a block output became non-finite")
+
+
+def _ended_between_grid_points(res: Result) -> bool:
+    """A run the FMU ended between two grid points: the batch lacks the row the scalar master adds
+    at that time (see :class:`pyco.batch.BatchMaster`), so it is re-run alone."""
+    return res.status is Status.TERMINATED and len(res.data) > 0 and float(res.data["time"].iloc[-1]) < res.stop_time
 
 
 def failed(spec: RunSpec, message: str, status: Status = Status.FMU_ERROR) -> Result:

@@ -398,3 +398,54 @@ def test_crosscheck_the_dfjm_both_ways(dfjm_fmu, capsys, interface):
     # pyco's own exported plant (default experiment with a tolerance, which fmpy applies)
     assert main(["crosscheck", str(dfjm_fmu), "--interface", interface, "--stop-time", "0.3", "--step", "0.001"]) == 0, \
         capsys.readouterr().out
+
+
+class _Total(Block):
+    """A block with a state (``x' = gain * counter``) and a time-dependent output, recorded only."""
+
+    inputs = ("counter",)
+    outputs = ("total",)
+    states = ("x",)
+    recorded = ("total",)
+
+    def __init__(self, gain: float = 1.0):
+        self.gain = float(gain)
+
+    def initial_state(self):
+        return [0.0]
+
+    def _outputs(self, t, x, u):
+        return (x[0] * self.gain + t,)
+
+    def _derivatives(self, t, x, u):
+        return (u[0] * self.gain,)
+
+
+@pytest.mark.parametrize("step", [0.2, 0.4, 0.35])  # Stair ends at t = 9: on the grid, between grid points (twice)
+def test_a_run_the_fmu_ends_is_the_same_batched(reference_fmus, step):
+    """Block states take no Euler step after the last row, and the row at the FMU's end time is there."""
+    from pyco.runners import RunSpec, SerialRunner
+
+    path = reference_fmus("Stair")
+    settings = RunSettings(stop_time=14.0, step=step)
+    with Plant(path) as plant:
+        scalar = [Master(plant, [_Total(g)]).run(settings) for g in (1.0, 2.0)]
+        batch = BatchMaster(plant, [[_Total(1.0)], [_Total(2.0)]]).run([settings] * 2)
+    for s in scalar:
+        assert s.status is Status.TERMINATED and s.stop_time == 9.0 and s.data["time"].iloc[-1] == 9.0
+        # x integrates the counter (1 + floor(t)) by Euler up to the last grid row before t = 9
+        t = s.data["time"].to_numpy()[:-1]
+        x = sum(step * (1 + np.floor(tk + 1e-9)) for tk in t if tk < 9.0 - 1e-9)
+        assert s.block_states[0][0] / (1.0 if s is scalar[0] else 2.0) == pytest.approx(x, rel=1e-12)
+    for s, b in zip(scalar, batch):
+        assert b.status is Status.TERMINATED and b.stop_time == s.stop_time
+        assert b.block_states == s.block_states  # no extra Euler step after the last row
+        if step == 0.2:
+            pd.testing.assert_frame_equal(b.data, s.data)
+        else:  # the documented gap: one row short in BatchMaster itself
+            pd.testing.assert_frame_equal(b.data, s.data.iloc[:-1])
+    specs = [RunSpec(str(path), [_Total(g)], settings) for g in (1.0, 2.0)]
+    with SerialRunner() as runner:
+        for s, r in zip(scalar, runner.run(specs, progress=False)):
+            assert (r.status, r.stop_time, r.block_states) == (s.status, s.stop_time, s.block_states)
+            pd.testing.assert_frame_equal(r.data, s.data)

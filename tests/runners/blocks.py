@@ -57,3 +57,25 @@ class Hang(Block):
     def _outputs(self, t, x, u):
         time.sleep(3600)
         return (0.0,)
+
+
+class Diagnosed(Block):
+    """``u = -(k . x)``, plus a recorded-only diagnostic ``ratio = (k . x) / divisor`` the plant never sees.
+
+    With ``divisor = 0`` the scalar master raises ZeroDivisionError in the diagnostic alone; on
+    arrays it is inf in a signal no plant input carries.
+    """
+
+    inputs = STATES
+    outputs = ("u", "ratio")
+    recorded = ("ratio",)
+
+    def __init__(self, gains, divisor: float = 1.0):
+        self.gains = [float(g) for g in gains]
+        self.divisor = float(divisor)
+
+    def _outputs(self, t, x, u):
+        acc = 0.0
+        for k, v in zip(self.gains, u):
+            acc = acc + k * v
+        return (-acc, acc / self.divisor)

@@ -8,7 +8,7 @@ import pytest
 from pyco import RunSettings, Status
 from pyco.runners import ProcessRunner, RunSpec, SerialRunner
 
-from .blocks import Feedback
+from .blocks import Diagnosed, Feedback
 
 GOOD = [0.5, 2.0, 0.1, 0.05]
 SETTINGS = RunSettings(stop_time=0.5, bound=100.0)
@@ -72,6 +72,17 @@ def test_dask_path_agrees(dfjm_fmu, scalar):
                                   silence_logs=50) as cluster, distributed.Client(cluster) as client:
         specs, _ = mixed(dfjm_fmu)
         _same(scalar, DaskRunner(client=client).run(specs, progress=False))
+
+
+def test_a_diagnostic_dividing_by_zero_is_an_error_in_the_batch_too(dfjm_fmu):
+    """A block output that feeds nothing into the plant: inf on arrays, ZeroDivisionError in the scalar master."""
+    specs = [RunSpec(str(dfjm_fmu), [Diagnosed(GOOD, divisor=d)], SETTINGS, tag=i) for i, d in enumerate([1.0, 0.0, 2.0])]
+    with SerialRunner(batch_size=1) as runner:
+        scalar = runner.run(specs, progress=False)
+    assert [r.status for r in scalar] == [Status.OK, Status.ERROR, Status.OK]
+    assert "ZeroDivisionError" in scalar[1].message
+    with SerialRunner() as runner:
+        _same(scalar, runner.run(specs, progress=False))
 
 
 def test_dask_workers_replace_planted_files_before_loading(tmp_path, monkeypatch, dfjm_fmu):
