@@ -30,7 +30,7 @@ runner a run's result is the scalar master's whatever its batch:
 from __future__ import annotations
 
 import time
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 import pandas as pd
@@ -80,8 +80,12 @@ class BatchMaster:
         self.wiring = wire(plant, self.blocks, recorded)
 
     def run(self, settings: Sequence[RunSettings], tags: Sequence[object] | None = None,
-            compiled: bool | None = None) -> list[Result]:
-        """Run all instances; ``settings[i]`` may differ in parameters and initial state only."""
+            compiled: bool | None = None, progress: Callable[[], None] | None = None) -> list[Result]:
+        """Run all instances; ``settings[i]`` may differ in parameters and initial state only.
+
+        ``progress`` (optional) is called after every lockstep step: a worker's sign of life
+        (:class:`~pyco.runners.ProcessRunner` kills a batch that gives none for a run's limit).
+        """
         if len(settings) != self.n:
             raise ValueError(f"{len(settings)} settings for a batch of {self.n}")
         s0 = settings[0]
@@ -287,6 +291,8 @@ class BatchMaster:
                         stop(between, Status.TERMINATED, t, lambda i: str(stepper.error(i)), r)
                         stop_t[between] = np.where(stepper.terminated[between] > t, stepper.terminated[between], t)
                     stop(failed & ~ended, Status.FMU_ERROR, t, lambda i: f"at t = {t:.6g}: {stepper.error(i)}", r)
+                if progress is not None:
+                    progress()
                 if limit is not None and (k & 7) == 0:  # every 8 lockstep steps: a few us, late by at most 7 steps
                     last_clock = _charge(charged, alive, last_clock)
                     over = alive & (charged > limit)

@@ -118,22 +118,27 @@ def worker_chunks(specs: Sequence[RunSpec], batch_size: int, workers: int) -> li
     return chunks(specs, max(1, min(batch_size, -(-len(specs) // max(workers, 1)))))
 
 
-def execute_many(specs: Sequence[RunSpec], cache: PlantCache, batch_size: int = DEFAULT_BATCH) -> list[Result]:
+def execute_many(specs: Sequence[RunSpec], cache: PlantCache, batch_size: int = DEFAULT_BATCH,
+                 progress: Callable[[], None] | None = None) -> list[Result]:
     """Run specifications, in lockstep batches where they fit together (scalar where alone).
 
     Results are identical to :func:`execute` one by one (``pyco.batch`` is held to that).
+    ``progress`` is called before and after every run and after every lockstep step of a batch
+    (:class:`~pyco.runners.ProcessRunner` measures its hang deadline from it).
     """
+    beat = progress or (lambda: None)
     from ..batch import BatchMaster
 
     results: list[Result | None] = [None] * len(specs)
     for idx in chunks(specs, batch_size):
+        beat()
         if len(idx) == 1:
             results[idx[0]] = execute(specs[idx[0]], cache)
             continue
         group = [specs[i] for i in idx]
         try:
             master = BatchMaster(cache.get(group[0].plant, group[0].interface), [s.blocks for s in group])
-            batch = master.run([s.settings for s in group], [s.tag for s in group])
+            batch = master.run([s.settings for s in group], [s.tag for s in group], progress=progress)
         except Exception:
             # an exception the batch cannot pin on one run (a block raising on arrays): each run
             # alone gets the status the scalar path gives it (configuration errors raise there)
@@ -141,6 +146,7 @@ def execute_many(specs: Sequence[RunSpec], cache: PlantCache, batch_size: int = 
         for i, spec, res in zip(idx, group, batch):
             if res is None or (res.status is Status.DIVERGED and res.message.startswith(_BLOCK_NONFINITE)) \
                     or _ended_between_grid_points(res):
+                beat()
                 results[i] = execute(spec, cache)
             else:
                 results[i] = _finish(spec, res)

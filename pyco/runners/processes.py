@@ -3,8 +3,10 @@
 Workers are managed here rather than by ``concurrent.futures``: a worker that dies (an FMU that
 segfaults) breaks a ``ProcessPoolExecutor`` and every run in flight with it, whereas here only the
 run it was executing fails (``fmu_error``, naming the signal) and a fresh worker takes its place.
-The same goes for a worker that outlives its runs' wall-clock limits (stuck in native code): it
-is killed and its run reported ``timeout``. Workers ignore Ctrl-C (the parent stops them) and exit
+The same goes for a worker that makes no progress for longer than its runs' wall-clock limit
+plus a grace period (stuck in native code): it is killed and its run reported ``timeout``. A
+worker reports progress through a shared clock reading, after every run and every lockstep step
+of a batch, so a hung batch is caught within about one run's limit however many runs it holds. Workers ignore Ctrl-C (the parent stops them) and exit
 on their own when the parent is gone. FMU objects never cross process boundaries: specifications
 go in, results come out.
 """
@@ -45,13 +47,18 @@ def _watch_parent(parent: int, poll: float = 0.5) -> None:
             os._exit(1)
 
 
-def _worker(conn, parent: int) -> None:
+def _worker(conn, parent: int, beat=None) -> None:
     # Ctrl-C reaches the whole process group; the parent decides what to do with its workers
     # (only a process's main thread may set handlers: a worker process runs this there)
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGINT, signal.SIG_IGN)
     threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
     cache = PlantCache()
+
+    def progress() -> None:
+        if beat is not None:
+            beat.value = time.monotonic()  # CLOCK_MONOTONIC: the parent reads the same clock
+
     try:
         while True:
             job = conn.recv()
@@ -59,7 +66,7 @@ def _worker(conn, parent: int) -> None:
                 break
             index, specs = job
             try:
-                conn.send((index, True, execute_many(specs, cache)))
+                conn.send((index, True, execute_many(specs, cache, progress=progress)))
             except Exception as exc:  # configuration errors travel back and are raised there
                 conn.send((index, False, (exc, traceback.format_exc())))
     except (EOFError, OSError, KeyboardInterrupt):
@@ -71,11 +78,19 @@ def _worker(conn, parent: int) -> None:
 class _Worker:
     def __init__(self, ctx):
         self.conn, child = ctx.Pipe()
-        self.process = ctx.Process(target=_worker, args=(child, os.getpid()), daemon=True)
+        self.beat = ctx.Value("d", 0.0, lock=False)  # time.monotonic() of the worker's last progress
+        self.process = ctx.Process(target=_worker, args=(child, os.getpid(), self.beat), daemon=True)
         self.process.start()
         child.close()
         self.job: tuple[int, ...] | None = None
-        self.deadline: float | None = None  # time.monotonic() past which the job counts as hung
+        self.started = 0.0  # time.monotonic() when the job was sent
+        self.limit: float | None = None  # the job's wall-clock limit per run (None: never counts as hung)
+
+    def deadline(self, grace: float) -> float | None:
+        """When the job counts as hung: its limit plus ``grace`` after its last progress (or its start)."""
+        if self.limit is None:
+            return None
+        return max(self.started, self.beat.value) + self.limit + grace
 
     def kill(self) -> None:
         self.process.kill()
@@ -83,16 +98,17 @@ class _Worker:
         self.conn.close()
 
 
-def _job_deadline(specs: Sequence[RunSpec], grace: float) -> float | None:
-    """When a job's worker is killed: the sum of its runs' wall-clock limits plus ``grace``.
+def _job_limit(specs: Sequence[RunSpec]) -> float | None:
+    """The longest a job may go without progress: its runs' largest wall-clock limit (``None``: no limit).
 
-    A batch charges each run its share of the wall time (see :mod:`pyco.batch`), so a batch of n
-    runs ends within n limits unless a run is stuck in native code, where no check can run.
+    The worker reports progress after each run and each lockstep step of a batch (one step of every
+    instance), so a healthy job reports within one run's limit however many runs it holds; past it
+    (plus the grace) something is stuck where no check can run (native code).
     """
     limits = [s.settings.wall_clock_limit for s in specs]
     if not limits or any(lim is None for lim in limits):
         return None
-    return time.monotonic() + sum(limits) + grace
+    return max(limits)
 
 
 def _death(exitcode: int | None) -> str:
@@ -109,8 +125,9 @@ class ProcessRunner(Runner):
     crashing or hanging FMU must not take the study down).
 
     A run whose worker dies fails alone (``fmu_error``); a run with a ``wall_clock_limit`` whose
-    worker does not answer within the limit plus ``grace`` (an FMU stuck in native code, where the
-    master's own check cannot run) is killed with its worker and reported ``timeout``; a fresh
+    worker makes no progress (no run finished, no lockstep step of its batch) for the limit plus
+    ``grace`` (an FMU stuck in native code, where the master's own check cannot run) is killed with
+    its worker and reported ``timeout`` (a batch is first split into runs one by one, to find it); a fresh
     worker takes the place of either. Workers exit when this process exits, however it exits.
 
     Parameters
@@ -151,7 +168,8 @@ class ProcessRunner(Runner):
                 if pending and error is None:
                     w.job = pending.pop()
                     job_specs = [specs[i] for i in w.job]
-                    w.deadline = _job_deadline(job_specs, self.grace)
+                    w.limit = _job_limit(job_specs)
+                    w.started = time.monotonic()
                     w.conn.send((w.job, job_specs))
 
             def replace_worker(w: _Worker) -> None:
@@ -164,13 +182,14 @@ class ProcessRunner(Runner):
                 dispatch(w)
             while any(w.job is not None for w in self._workers):
                 busy = [w for w in self._workers if w.job is not None]
-                deadlines = [w.deadline for w in busy if w.deadline is not None]
+                deadlines = [d for d in (w.deadline(self.grace) for w in busy) if d is not None]
                 timeout = max(0.0, min(deadlines) - time.monotonic()) if deadlines else None
                 ready = wait([w.conn for w in busy] + [w.process.sentinel for w in busy], timeout)
                 now = time.monotonic()
                 for w in busy:
-                    if w.conn not in ready and w.process.sentinel not in ready and w.deadline is not None \
-                            and now >= w.deadline:
+                    deadline = w.deadline(self.grace)
+                    if w.conn not in ready and w.process.sentinel not in ready and deadline is not None \
+                            and now >= deadline:
                         w.kill()  # stuck where no check runs (native code): the limit holds anyway
                         job = w.job
                         if len(job) > 1:  # which run hung? run them one by one
@@ -178,7 +197,7 @@ class ProcessRunner(Runner):
                         else:
                             lim = specs[job[0]].settings.wall_clock_limit
                             results[job[0]] = failed(
-                                specs[job[0]], f"wall-clock limit of {lim} s reached: the worker did not answer within "
+                                specs[job[0]], f"wall-clock limit of {lim} s reached: the worker made no progress for "
                                                f"{lim + self.grace:g} s and was killed", Status.TIMEOUT)
                             bar.update()
                         replace_worker(w)

@@ -79,3 +79,17 @@ class Diagnosed(Block):
         for k, v in zip(self.gains, u):
             acc = acc + k * v
         return (-acc, acc / self.divisor)
+
+
+class HangAt(Block):
+    """``u = 0`` until ``at`` (s), then never returns (stacked: the whole batch hangs once one run does)."""
+
+    outputs = ("u",)
+
+    def __init__(self, at: float = math.inf):
+        self.at = float(at)
+
+    def _outputs(self, t, x, u):
+        if np.any(t >= self.at):
+            time.sleep(3600)
+        return (0.0,)

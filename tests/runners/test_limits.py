@@ -9,6 +9,8 @@ import sys
 import textwrap
 import time
 
+import pytest
+
 from pyco import Constant, RunSettings, Status
 from pyco.batch import BatchMaster
 from pyco.master import Master
@@ -17,7 +19,7 @@ from pyco.runners import ProcessRunner, RunSpec
 
 from conftest import ROOT
 
-from .blocks import Hang, Sleepy
+from .blocks import Hang, HangAt, Sleepy
 
 
 def test_scalar_limit_is_checked_by_time_not_every_1024_steps(dfjm_fmu):
@@ -62,6 +64,23 @@ def test_process_runner_kills_a_hung_worker_and_goes_on(dfjm_fmu):
         assert [r.status for r in results] == [Status.OK, Status.TIMEOUT, Status.OK]
         assert "killed" in results[1].message
         assert all(w.process.is_alive() for w in runner._workers)  # a fresh worker took its place
+
+
+@pytest.mark.slow
+def test_a_hung_batch_is_killed_within_one_runs_limit(dfjm_fmu):
+    """16 runs in one lockstep chunk, limit 1 s each; the batch hangs after 50 steps. The kill comes
+    about 1 s + grace after its last progress, not after the 16 runs' limits summed (17 s)."""
+    n, limit, grace = 16, 1.0, 0.5
+    settings = RunSettings(stop_time=0.1, wall_clock_limit=limit)
+    specs = [RunSpec(str(dfjm_fmu), [HangAt(0.05 if i == 5 else float("inf"))], settings, tag=i) for i in range(n)]
+    with ProcessRunner(workers=1, grace=grace, batch_size=n) as runner:
+        t0 = time.perf_counter()
+        results = runner.run(specs, progress=False)
+        wall = time.perf_counter() - t0
+    assert [r.status for r in results] == [Status.TIMEOUT if i == 5 else Status.OK for i in range(n)]
+    assert "no progress" in results[5].message
+    # the hung batch (~1.5 s), the 16 runs again one by one (the hung one ~1.5 s more), new workers
+    assert wall < n * limit, f"{wall:.1f} s: the hung batch was only killed after the runs' limits summed"
 
 
 PARENT = textwrap.dedent("""
