@@ -38,9 +38,9 @@ import pandas as pd
 from .blocks.base import Block
 from .blocks.stack import stack_blocks
 from .fmi import BatchStepper, FMUError
-from .master import (RunSettings, _getter, _plain, _ranged, begin_instance, diverged_message, record_buffer,
-                     record_slots, typed_frame, typed_input_error, wire)
-from .variables import VariableValueError
+from .master import (RunSettings, WiringError, _getter, _plain, _ranged, begin_instance, block_value_message, diverged_message,
+                     record_buffer, record_slots, typed_frame, wire)
+from .variables import InexactIntegerError, VariableValueError
 from .plant import Plant
 from .result import Result, Status
 
@@ -133,6 +133,20 @@ class BatchMaster:
             frozen[i] = {}
             alive[i] = False
 
+        def _batch_limit(exc: VariableValueError, t: float) -> None:
+            if isinstance(exc, InexactIntegerError):  # the stacking's rounding, not the run's value: no status
+                raise WiringError(block_value_message(self.blocks, w, exc, t)) from None
+
+        left_initializing = False  # an instance stopped in initialization mode: the next batch needs new ones
+
+        def init_refused(i: int, exc: VariableValueError) -> None:
+            nonlocal left_initializing
+            _batch_limit(exc, t0)
+            status[i], message[i], stop_t[i], rows[i] = Status.ERROR, block_value_message(self.blocks, w, exc, t0), t0, 0
+            frozen[i] = {}
+            alive[i] = False
+            left_initializing = True
+
         for i, (inst, s) in enumerate(zip(insts, settings)):
             try:
                 begin_instance(self.plant, inst, s)
@@ -151,6 +165,9 @@ class BatchMaster:
             plan.append((blk._outputs, blk._derivatives if blk.states else None, _getter(w.block_in[b]),
                          w.block_out[b], xb, constrain))
         in_slots = [s for s, _ in w.plant_inputs]
+        # inputs whose values are checked per run (a failing one fails that run, as in the scalar master):
+        # declared min/max (with the type), then the type alone of Integer/Boolean/String/... inputs
+        typed_in = [(c, v) for c, (_, v) in enumerate(w.plant_inputs) if v.kind != "float"]
         # float block outputs the plant-input check does not see (diagnostics, parameter writes, signals
         # between blocks): on arrays a division by zero there gives inf where the scalar path raises
         watch = [j for b in w.order for j in w.block_out[b] if j not in in_slots and w.kinds[j] == "float"]
@@ -168,10 +185,15 @@ class BatchMaster:
                     stepper.u[:, c] = sig[slot]
                 stepper.active[:] = alive & np.array([all(np.isfinite(x) for x in row if not isinstance(x, (str, bytes)))
                                                       for row in stepper.u[:, : len(in_slots)]])
+                for c, var in typed_in:  # as the scalar master's write in initialization mode: the type only
+                    for i in np.nonzero(stepper.active)[0]:
+                        try:
+                            var.coerce(_plain(stepper.u[i, c]), check_range=False)
+                        except VariableValueError as exc:
+                            init_refused(i, exc)
+                stepper.active[:] &= alive
                 try:
                     stepper.write()
-                except VariableValueError as exc:
-                    raise typed_input_error(self.blocks, w, exc, t0) from None
                 except FMUError:
                     pass  # the first step reports it, with the instance's log
         for i, inst in enumerate(insts):
@@ -199,6 +221,12 @@ class BatchMaster:
                 message[i] = text(i) if callable(text) else text
                 frozen[i] = {b: [float(x[i]) for x in xb] for b, xb in states.items()}
             alive[mask] = False
+
+        def refuse(i: int, exc: VariableValueError, t: float) -> None:
+            _batch_limit(exc, t)
+            only = np.zeros(N, bool)
+            only[i] = True
+            stop(only, Status.ERROR, t, block_value_message(self.blocks, w, exc, t), r)
 
         with np.errstate(all="ignore"):
             Y = stepper.read()
@@ -256,8 +284,13 @@ class BatchMaster:
                         for i in np.nonzero(changed)[0]:
                             if var.kind == "float" and not _ranged(var):
                                 insts[i].set_real([var.value_reference], [float(v[i])])
-                            else:
-                                insts[i].set_values([var], [var.coerce(_plain(v[i]), check_range=not s0.allow_out_of_range)])
+                                continue
+                            try:
+                                value = var.coerce(_plain(v[i]), check_range=not s0.allow_out_of_range)
+                            except VariableValueError as exc:  # this run's value: this run's failure
+                                refuse(i, exc, t)
+                                continue
+                            insts[i].set_values([var], [value])
                         last_param[p] = np.where(changed, v, last_param[p])
                         refresh_params(changed)
                 for c, slot in enumerate(in_slots):
@@ -270,14 +303,15 @@ class BatchMaster:
                 if not finite[alive].all():
                     bad = alive & ~finite
                     stop(bad, Status.DIVERGED, t, lambda i: f"non-finite plant input at t = {t:.6g}", r)
-                stepper.active[:] = alive
-                try:
-                    for c, var in ranged:  # declared min/max of the inputs: refused, as for start values
+                for checks, check_range in ((ranged, True), (typed_in, False)):  # the scalar master's order
+                    for c, var in checks:
                         for i in np.nonzero(alive)[0]:
-                            var.coerce(_plain(stepper.u[i, c]))
-                    Y = stepper.step(t, h)
-                except VariableValueError as exc:
-                    raise typed_input_error(self.blocks, w, exc, t) from None
+                            try:
+                                var.coerce(_plain(stepper.u[i, c]), check_range=check_range)
+                            except VariableValueError as exc:  # this run's value: this run's failure
+                                refuse(i, exc, t)
+                stepper.active[:] = alive
+                Y = stepper.step(t, h)
                 if stepper.failures:
                     failed = alive & (stepper.status > 1)
                     ended = failed & ~np.isnan(stepper.terminated)
@@ -300,7 +334,7 @@ class BatchMaster:
                         stop(over, Status.TIMEOUT, t + h, f"wall-clock limit of {limit} s reached at t = {t + h:.6g}", r)
                         if not alive.any():
                             break
-        if any(st in (Status.TERMINATED, Status.FMU_ERROR) for st in status):
+        if left_initializing or any(st in (Status.TERMINATED, Status.FMU_ERROR) for st in status):
             self.plant.discard_instances()  # a reset may not revive them: the next batch starts from new ones
         end_t = t0 + n_steps * h
         wall = time.perf_counter() - wall0

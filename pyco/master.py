@@ -14,8 +14,10 @@ they write are set, so a direct-feedthrough plant's first row sees its inputs (a
 
 Signals keep the plant variables' types (float, int, bool, str); a block output written to an
 Integer/Boolean/String input is checked against that type each step (a Real value for an Integer
-input is refused, never truncated), parameters and initial states also against their declared
-min/max unless ``RunSettings.allow_out_of_range``.
+input is refused, never truncated), and against the declared min/max of the input or tunable
+parameter unless ``RunSettings.allow_out_of_range``. A block value that fails these checks depends
+on the run (its gains, its signals), so it fails that run alone (``error``, naming the block and
+the variable); parameters and initial states from the settings are checked before anything runs.
 
 The run stops early, with a status instead of an exception, when a signal becomes non-finite or a
 plant output leaves ``bound`` (``diverged``), an FMI call fails (``fmu_error``, with the FMU's
@@ -396,15 +398,19 @@ def begin_instance(plant: Plant, inst: Instance, settings: RunSettings) -> None:
     inst.enter_initialization_mode()
 
 
-def typed_input_error(blocks: Sequence[Block], w: _Wiring, exc: VariableValueError, t: float) -> ValueError:
-    """A block output that does not fit the plant input it is wired to: the error names the block."""
+def block_value_message(blocks: Sequence[Block], w: _Wiring, exc: VariableValueError, t: float) -> str:
+    """How a run is reported (status ``error``) whose block gave a plant input or tunable parameter a
+    value it cannot take (wrong type, outside the declared min/max), the same in every path.
+
+    Such a value depends on the run (a controller's gains, its signals), so it fails that run alone,
+    as an exception in a block does; start values from the settings are refused before any run.
+    """
     for slot, var in (*w.plant_inputs, *w.param_writes):
         if str(exc).startswith(f"{var.name} ("):
             for b, blk in enumerate(blocks):
                 if slot in w.block_out[b]:
-                    return WiringError(f"block {blk.name} gives plant variable {var.name} a value it cannot take "
-                                       f"at t = {t:.6g}: {exc}")
-    return exc  # a start value (parameter, initial state): its own message says it all
+                    return f"at t = {t:.6g}: block {blk.name} gives plant variable {var.name} a value it cannot take: {exc}"
+    return error_message(t, exc)
 
 
 def checked_outputs(block: Block, out) -> list:
@@ -532,7 +538,10 @@ class Master:
                 raise _BlockFailure(exc) from exc
             u0 = in_get(sig)
             if all(isinstance(v, (int, float)) and math.isfinite(v) for v in u0 if not isinstance(v, (str, bytes))):
-                stepper.write(u0)
+                try:
+                    stepper.write(u0)
+                except VariableValueError as exc:  # a block's value the input cannot take: this run's failure
+                    raise _BlockFailure(exc) from exc
 
         try:
             start_instance(self.plant, inst, settings, inputs_at_start)
@@ -540,12 +549,13 @@ class Master:
             self.plant.discard_instances()
             return self._result(Status.FMU_ERROR, t0, np.empty((0, len(rec_slots))), [], rec_slots, h,
                                 f"initialization failed: {exc}", {}, wall0, tag)
-        except VariableValueError as exc:
-            raise typed_input_error(blocks, w, exc, t0) from None
         except _BlockFailure as failure:  # a block raising at t0 (in initialization mode) fails this run alone
             self.plant.discard_instances()  # left in initialization mode: the next run starts from a new one
-            return self._result(Status.ERROR, t0, np.empty((0, len(rec_slots))), [], rec_slots, h,
-                                error_message(t0, failure.__cause__), {}, wall0, tag)
+            cause = failure.__cause__
+            message = (block_value_message(blocks, w, cause, t0) if isinstance(cause, VariableValueError)
+                       else error_message(t0, cause))
+            return self._result(Status.ERROR, t0, np.empty((0, len(rec_slots))), [], rec_slots, h, message, {}, wall0,
+                                tag)
 
         refresh_params()
         last_param = [math.nan] * len(w.param_writes)
@@ -639,8 +649,8 @@ class Master:
                     break
         except FMUError as exc:
             status, message = Status.FMU_ERROR, f"at t = {t:.6g}: {exc}"
-        except VariableValueError as exc:
-            raise typed_input_error(blocks, w, exc, t) from None
+        except VariableValueError as exc:  # a block's value a plant input or parameter cannot take
+            status, message = Status.ERROR, block_value_message(blocks, w, exc, t)
         except BlockContractError:
             raise  # a block that breaks its declaration is a configuration error, not a failing run
         except Exception as exc:  # one run's failure (ZeroDivisionError in a controller, ...) is its status

@@ -23,6 +23,11 @@ class VariableValueError(ValueError):
     """A value that does not fit a variable (wrong kind, outside min/max, not an enumeration item)."""
 
 
+class InexactIntegerError(VariableValueError):
+    """A float beyond 2**53 for an integer variable: which integer it stands for is lost (a lockstep
+    batch carries block numbers as float64, so there it is the batch's limit, not the run's value)."""
+
+
 # value kind of every FMI 2.0 / 3.0 scalar type
 KIND = {
     "Real": "float", "Float64": "float", "Float32": "float",
@@ -131,7 +136,7 @@ class Variable:
                 v = int(value)
             elif math.isfinite(value) and float(value).is_integer():
                 if abs(value) > 2 ** 53:  # a float this large stands for many integers: which one is lost
-                    raise VariableValueError(f"{where} got the float {value!r}, beyond 2**53 where floats skip "
+                    raise InexactIntegerError(f"{where} got the float {value!r}, beyond 2**53 where floats skip "
                                              "integers: pass a Python int (the batch master carries floats)")
                 v = int(value)
             else:

@@ -8,6 +8,8 @@ Model Exchange simulation to 1e-6 relative.
 
 from __future__ import annotations
 
+import re
+
 import fmpy
 import numpy as np
 import pandas as pd
@@ -132,8 +134,9 @@ def test_block_returning_a_bare_number_is_named(reference_fmus):
 
 def test_real_value_for_an_integer_input_is_refused_naming_the_block(reference_fmus):
     with Plant(reference_fmus("Feedthrough"), fmu_names=True) as plant:
-        with pytest.raises(WiringError, match="block Constant gives plant variable Int32_input.*takes an integer"):
-            Master(plant, [Constant("Int32_input", 2.5)]).run(RunSettings(stop_time=0.1, step=0.05))
+        bad = Master(plant, [Constant("Int32_input", 2.5)]).run(RunSettings(stop_time=0.1, step=0.05))
+        assert bad.status is Status.ERROR and len(bad.data) == 0  # refused in initialization mode, at t = 0
+        assert re.match(r"at t = 0: block Constant gives plant variable Int32_input .*takes an integer", bad.message)
         res = Master(plant, [Constant("Int32_input", 4.0)]).run(RunSettings(stop_time=0.1, step=0.05))
         assert (res.data["Int32_output"] == 4).all()  # an integral float is an integer
 
@@ -285,24 +288,12 @@ def test_me_instance_gives_states_and_derivatives_for_linearization(reference_fm
     fmu.close()
 
 
-def test_schedules_and_inputs_outside_their_range_are_refused(reference_fmus, tmp_path):
+def _feedthrough_with_input_max(reference_fmus, folder):
+    """Feedthrough with ``max="10"`` declared on Float64_continuous_input."""
     import zipfile
 
-    from pyco import Schedule
-
-    # BouncingBall: e (coefficient of restitution) is tunable with min 0.5, max 1
-    with Plant(reference_fmus("BouncingBall", 2, ("cs",)), fmu_names=True) as plant:
-        ok = Master(plant, [Schedule({"e": [(0.0, 0.7), (0.5, 0.9)]})]).run(RunSettings(stop_time=1.0, step=0.01))
-        assert ok.ok
-        with pytest.raises(WiringError, match=r"block Schedule gives plant variable e .*1.2 is outside its declared "
-                                              r"range \[0.5, 1\]"):
-            Master(plant, [Schedule({"e": [(0.0, 0.7), (0.5, 1.2)]})]).run(RunSettings(stop_time=1.0, step=0.01))
-        over = Master(plant, [Schedule({"e": [(0.0, 0.7), (0.5, 1.2)]})]).run(
-            RunSettings(stop_time=1.0, step=0.01, allow_out_of_range=True))
-        assert over.status is not None  # the override lets it through: what the FMU makes of it is its own
-    # an input with a declared max, written by a block beyond it
     src = reference_fmus("Feedthrough")
-    dst = tmp_path / "Feedthrough.fmu"
+    dst = folder / "Feedthrough.fmu"
     with zipfile.ZipFile(src) as a, zipfile.ZipFile(dst, "w") as b:
         for item in a.infolist():
             data = a.read(item.filename)
@@ -312,11 +303,34 @@ def test_schedules_and_inputs_outside_their_range_are_refused(reference_fmus, tm
                 j = text.index("<Real start=\"0\"/>", i)
                 data = (text[:j] + '<Real start="0" max="10"/>' + text[j + len('<Real start="0"/>'):]).encode()
             b.writestr(item, data)
+    return dst
+
+
+def test_schedules_and_inputs_outside_their_range_are_refused(reference_fmus, tmp_path):
+    import zipfile
+
+    from pyco import Schedule
+
+    # BouncingBall: e (coefficient of restitution) is tunable with min 0.5, max 1
+    with Plant(reference_fmus("BouncingBall", 2, ("cs",)), fmu_names=True) as plant:
+        ok = Master(plant, [Schedule({"e": [(0.0, 0.7), (0.5, 0.9)]})]).run(RunSettings(stop_time=1.0, step=0.01))
+        assert ok.ok
+        bad = Master(plant, [Schedule({"e": [(0.0, 0.7), (0.5, 1.2)]})]).run(RunSettings(stop_time=1.0, step=0.01))
+        assert bad.status is Status.ERROR and bad.stop_time == pytest.approx(0.5)
+        assert re.match(r"at t = 0.5: block Schedule gives plant variable e .*1.2 is outside its declared "
+                        r"range \[0.5, 1\]", bad.message)
+        assert bad.data["time"].iloc[-1] == pytest.approx(0.5)  # the rows up to the refused value are kept
+        over = Master(plant, [Schedule({"e": [(0.0, 0.7), (0.5, 1.2)]})]).run(
+            RunSettings(stop_time=1.0, step=0.01, allow_out_of_range=True))
+        assert over.status is not None  # the override lets it through: what the FMU makes of it is its own
+    # an input with a declared max, written by a block beyond it
+    dst = _feedthrough_with_input_max(reference_fmus, tmp_path)
     with Plant(dst, fmu_names=True) as plant:
         assert Master(plant, [Constant("Float64_continuous_input", 10.0)]).run(RunSettings(stop_time=0.1, step=0.05)).ok
-        with pytest.raises(WiringError, match="block Constant gives plant variable Float64_continuous_input.*"
-                                              r"outside its declared range \[, 10\]"):
-            Master(plant, [Constant("Float64_continuous_input", 11.0)]).run(RunSettings(stop_time=0.1, step=0.05))
+        bad = Master(plant, [Constant("Float64_continuous_input", 11.0)]).run(RunSettings(stop_time=0.1, step=0.05))
+        assert bad.status is Status.ERROR
+        assert re.match(r"at t = 0: block Constant gives plant variable Float64_continuous_input.*"
+                        r"outside its declared range \[, 10\]", bad.message)
 
 
 @pytest.mark.parametrize("version, interface", [(3, "cs"), (2, "me"), (3, "me")])
@@ -449,3 +463,36 @@ def test_a_run_the_fmu_ends_is_the_same_batched(reference_fmus, step):
         for s, r in zip(scalar, runner.run(specs, progress=False)):
             assert (r.status, r.stop_time, r.block_states) == (s.status, s.stop_time, s.block_states)
             pd.testing.assert_frame_equal(r.data, s.data)
+
+
+def test_a_value_an_input_cannot_take_fails_its_run_alike_on_every_path(reference_fmus, tmp_path):
+    """A block's value outside an input's type or range depends on the run: status error for that run
+    alone, the same in the scalar master, a lockstep batch and worker processes."""
+    from pyco import Step
+    from pyco.runners import ProcessRunner, RunSpec, SerialRunner
+
+    path = _feedthrough_with_input_max(reference_fmus, tmp_path)
+    settings = RunSettings(stop_time=0.1, step=0.05)
+    cases = [(4.0, 1.0, 1.0, Status.OK, None),
+             (2.5, 1.0, 1.0, Status.ERROR, r"at t = 0: block Constant gives plant variable Int32_input .*integer"),
+             (3.0, 11.0, 11.0, Status.ERROR, r"at t = 0: block Step gives plant variable Float64_continuous_input .*\[, 10\]"),
+             (1.0, 5.0, 12.0, Status.ERROR, r"at t = 0.05: block Step gives plant variable Float64_continuous_input .*12"),
+             (2.0, 10.0, 10.0, Status.OK, None)]
+    specs = [RunSpec(str(path), [Constant("Int32_input", n), Step("Float64_continuous_input", time=0.05, before=a,
+                                                                   after=b)], settings, tag=i)
+             for i, (n, a, b, _, _) in enumerate(cases)]
+    with SerialRunner(batch_size=1) as runner:
+        scalar = runner.run(specs, progress=False)
+    assert [r.status for r in scalar] == [c[3] for c in cases]
+    for r, c in zip(scalar, cases):
+        if c[4]:
+            assert re.match(c[4], r.message), r.message
+    assert len(scalar[3].data) == 2 and scalar[3].stop_time == 0.05  # rows before the refused value kept
+    with Plant(path) as plant:
+        batched = BatchMaster(plant, [s.blocks for s in specs]).run([settings] * len(specs))
+    with ProcessRunner(workers=1) as runner:
+        processes = runner.run(specs, progress=False)
+    for other in (batched, processes):
+        for a, b in zip(scalar, other):
+            assert (a.status, a.stop_time, a.message) == (b.status, b.stop_time, b.message), a.tag
+            pd.testing.assert_frame_equal(a.data, b.data)
