@@ -366,7 +366,28 @@ class FMU:
         return f"FMU({str(self.path)!r}, model={self.model_description.modelName!r})"
 
 
-class Instance:
+class FMICalls:
+    """What every kind of instance shares (FMI 2.0/3.0, CS/ME): the FMU's log and FMI calls through
+    fmpy that raise :class:`FMUError` with that log."""
+
+    log: deque
+
+    def _log(self, status, category, message) -> None:
+        """Keep one message the FMU logged (fmpy's logger callbacks of every version end here)."""
+        text = message.decode(errors="replace") if isinstance(message, bytes) else str(message)
+        cat = category.decode(errors="replace") if isinstance(category, bytes) else str(category)
+        self.log.append(f"[{_STATUS.get(status, status)}] {cat}: {text}")
+
+    def _call(self, name: str, fn, *args):
+        try:
+            return fn(*args)
+        except Exception as exc:  # fmpy raises FMICallException (with a status) on a failing call
+            if not hasattr(exc, "status"):
+                raise  # a bug on this side of the call, not the FMU's: never report it as an FMI error
+            raise FMUError(name, exc.status, self.log) from exc
+
+
+class Instance(FMICalls):
     """One instantiated co-simulation slave; the FMI calls, each raising :class:`FMUError` on failure."""
 
     def __init__(self, fmu: FMU, name: str = "pyco"):
@@ -394,21 +415,11 @@ class Instance:
         self._do_step = None  # fmi2DoStep without fmpy's wrapper (which raises on Discard, losing the status)
 
     def _on_log(self, env, instance, status, category, message):
-        text = message.decode(errors="replace") if isinstance(message, bytes) else str(message)
-        cat = category.decode(errors="replace") if isinstance(category, bytes) else str(category)
-        self.log.append(f"[{_STATUS.get(status, status)}] {cat}: {text}")
+        self._log(status, category, message)
 
     def _check(self, call: str, status: int) -> None:
         if status > 1:
             raise FMUError(call, status, self.log)
-
-    def _call(self, name: str, fn, *args):
-        try:
-            return fn(*args)
-        except Exception as exc:  # fmpy raises FMICallException (with a status) on a failing call
-            if not hasattr(exc, "status"):
-                raise  # a bug on this side of the call, not the FMU's: never report it as an FMI error
-            raise FMUError(name, exc.status, self.log) from exc
 
     def setup_experiment(self, start_time: float = 0.0, tolerance: float | None = None,
                          stop_time: float | None = None) -> None:

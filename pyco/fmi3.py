@@ -21,7 +21,7 @@ from typing import Sequence
 
 from fmpy.fmi3 import FMU3Slave
 
-from .fmi import FMU, FMUError, FMUTerminated, TypedStepper, _STATUS
+from .fmi import FMU, FMICalls, FMUError, FMUTerminated, TypedStepper
 from .variables import Variable, VariableValueError
 
 __all__ = ["Instance3", "fmi3_get_values", "fmi3_set_values"]
@@ -64,7 +64,7 @@ def fmi3_get_values(owner, fmu3, variables: Sequence[Variable]) -> list:
     return out
 
 
-class Instance3:
+class Instance3(FMICalls):
     """One instantiated FMI 3.0 co-simulation FMU; the methods of :class:`pyco.fmi.Instance`."""
 
     def __init__(self, fmu: FMU, name: str = "pyco"):
@@ -85,17 +85,7 @@ class Instance3:
         self._last = ctypes.c_double()
 
     def _on_log(self, env, status, category, message):
-        text = message.decode(errors="replace") if isinstance(message, bytes) else str(message)
-        cat = category.decode(errors="replace") if isinstance(category, bytes) else str(category)
-        self.log.append(f"[{_STATUS.get(status, status)}] {cat}: {text}")
-
-    def _call(self, name: str, fn, *args):
-        try:
-            return fn(*args)
-        except Exception as exc:  # fmpy raises FMICallException (with a status) on a failing call
-            if not hasattr(exc, "status"):
-                raise  # a bug on this side of the call, not the FMU's: never report it as an FMI error
-            raise FMUError(name, exc.status, self.log) from exc
+        self._log(status, category, message)
 
     def setup_experiment(self, start_time: float = 0.0, tolerance: float | None = None,
                          stop_time: float | None = None) -> None:

@@ -32,7 +32,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .fmi import FMU, FMUError, FMUTerminated, TypedStepper, _STATUS, fmi2_get_values, fmi2_set_values
+from .fmi import FMU, FMICalls, FMUError, FMUTerminated, TypedStepper, fmi2_get_values, fmi2_set_values
 from .variables import Variable
 
 __all__ = ["MEInstance"]
@@ -53,7 +53,7 @@ def _close(a: float, b: float) -> bool:
     return abs(a - b) <= 1e-9 * max(abs(a), abs(b), 1.0) or a == b
 
 
-class MEInstance:
+class MEInstance(FMICalls):
     """One instantiated Model Exchange FMU (FMI 2.0 or 3.0), stepped by integration.
 
     Parameters
@@ -102,19 +102,6 @@ class MEInstance:
 
     def _on_log3(self, env, status, category, message):
         self._log(status, category, message)
-
-    def _log(self, status, category, message):
-        text = message.decode(errors="replace") if isinstance(message, bytes) else str(message)
-        cat = category.decode(errors="replace") if isinstance(category, bytes) else str(category)
-        self.log.append(f"[{_STATUS.get(status, status)}] {cat}: {text}")
-
-    def _call(self, name: str, fn, *args):
-        try:
-            return fn(*args)
-        except Exception as exc:  # fmpy raises FMICallException (with a status) on a failing call
-            if not hasattr(exc, "status"):
-                raise  # a bug on this side of the call, not the FMU's: never report it as an FMI error
-            raise FMUError(name, exc.status, self.log) from exc
 
     def _fn(self, name: str) -> str:
         return ("fmi3" if self._v3 else "fmi2") + name

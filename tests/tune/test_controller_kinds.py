@@ -3,10 +3,8 @@
 from __future__ import annotations
 
 import math
-import shutil
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 import pytest
 
@@ -14,40 +12,15 @@ from pyco.tune.report import write_report
 from pyco.tune.run import tune
 from pyco.tune.study import StudyError, load_study
 
+from .independent import fmpy_run
+
 ROOT = Path(__file__).resolve().parents[2]
 FMU = ROOT / "fmus" / "Pendulum.fmu"
 
 
 def independent_run(params: dict, law, r_value: float, stop: float, h: float) -> dict:
-    """fmpy's FMU2Slave driven by ``law(r, phi, omega) -> tau``; iae and effort by numpy's trapezoid."""
-    import fmpy
-    from fmpy.fmi2 import FMU2Slave
-
-    md = fmpy.read_model_description(str(FMU))
-    vr = {v.name: v.valueReference for v in md.modelVariables}
-    unzip = fmpy.extract(str(FMU))
-    slave = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
-                      instanceName="independent")
-    slave.instantiate()
-    try:
-        slave.setupExperiment(startTime=0.0)
-        slave.setReal([vr[k] for k in params], list(params.values()))
-        slave.enterInitializationMode()
-        slave.exitInitializationMode()
-        n = round(stop / h)
-        e, u = np.zeros(n + 1), np.zeros(n + 1)
-        for k in range(n + 1):
-            phi, omega = slave.getReal([vr["phi"], vr["omega"]])
-            e[k], u[k] = r_value - phi, law(r_value, phi, omega)
-            if k < n:
-                slave.setReal([vr["tau"]], [u[k]])
-                slave.doStep(currentCommunicationPoint=k * h, communicationStepSize=h)
-    finally:
-        slave.terminate()
-        slave.freeInstance()
-        shutil.rmtree(unzip, ignore_errors=True)
-    t = np.arange(n + 1) * h
-    return {"iae": float(np.trapezoid(np.abs(e), t)), "effort": float(np.trapezoid(np.abs(u), t))}
+    """fmpy's FMU2Slave driven by ``law(r, phi, omega) -> tau`` (tests/tune/independent.py)."""
+    return fmpy_run(params, law, r_value, stop, h, fmu=FMU)
 
 
 COMMON = f"""\

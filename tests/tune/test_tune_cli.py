@@ -13,9 +13,10 @@ import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 import pytest
+
+from .independent import fmpy_run, pid_law, scipy_run
 
 ROOT = Path(__file__).resolve().parents[2]
 ISSUE_STUDY = """\
@@ -59,43 +60,7 @@ def pyco_here(*args) -> int:
 
 def independent_pid_run(fmu: Path, params: dict, kp, ki, kd, r_value, stop, h, lo, hi):
     """The closed loop by hand: fmpy's FMU2Slave, the issue's PID formula, numpy's trapezoid."""
-    import fmpy
-    from fmpy.fmi2 import FMU2Slave
-
-    md = fmpy.read_model_description(str(fmu))
-    vr = {v.name: v.valueReference for v in md.modelVariables}
-    unzip = fmpy.extract(str(fmu))
-    slave = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
-                      instanceName="independent")
-    slave.instantiate()
-    try:
-        slave.setupExperiment(startTime=0.0)
-        slave.setReal([vr[k] for k in params], list(params.values()))
-        slave.enterInitializationMode()
-        slave.exitInitializationMode()
-        n = round(stop / h)
-        t = np.arange(n + 1) * h
-        e_hist, u_hist = np.zeros(n + 1), np.zeros(n + 1)
-        integral, e_prev = 0.0, None
-        for k in range(n + 1):
-            y = slave.getReal([vr["phi"]])[0]
-            e = r_value - y
-            de = 0.0 if e_prev is None else (e - e_prev) / h
-            raw = kp * e + ki * integral + kd * de
-            u = min(max(raw, lo), hi)
-            if not ((raw > hi and e > 0) or (raw < lo and e < 0)):
-                integral += h * e
-            e_prev = e
-            e_hist[k], u_hist[k] = e, u
-            if k < n:
-                slave.setReal([vr["tau"]], [u])
-                slave.doStep(currentCommunicationPoint=k * h, communicationStepSize=h)
-    finally:
-        slave.terminate()
-        slave.freeInstance()
-        shutil.rmtree(unzip, ignore_errors=True)
-    return {"iae": float(np.trapezoid(np.abs(e_hist), t)), "effort": float(np.trapezoid(np.abs(u_hist), t)),
-            "ise": float(np.trapezoid(e_hist ** 2, t))}
+    return fmpy_run(params, pid_law(kp, ki, kd, h, lo, hi), r_value, stop, h, fmu=fmu)
 
 
 @pytest.fixture(scope="module")
@@ -290,33 +255,6 @@ def test_resume_continues_a_search_to_the_same_result(pendulum_smoke, tmp_path, 
     assert len(pd.read_csv(part / "evaluations.csv")) == 24
 
 
-def scipy_pid_run(params: dict, kp, ki, kd, r_value, stop, h, lo, hi):
-    """The Model Exchange loop by hand: modelica/Pendulum.mo's ODE typed here, scipy's solver, the
-    issue's PID held over each step (zero-order hold), numpy's trapezoid."""
-    from scipy.integrate import solve_ivp
-
-    m, l, g = 0.5, 0.3, 9.81
-    b, J = params["b"], m * l * l
-    x = np.array([params["phi0"], 0.0])
-    n = round(stop / h)
-    t = np.arange(n + 1) * h
-    e_hist, u_hist = np.zeros(n + 1), np.zeros(n + 1)
-    integral, e_prev = 0.0, None
-    for k in range(n + 1):
-        e = r_value - x[0]
-        de = 0.0 if e_prev is None else (e - e_prev) / h
-        raw = kp * e + ki * integral + kd * de
-        u = min(max(raw, lo), hi)
-        if not ((raw > hi and e > 0) or (raw < lo and e < 0)):
-            integral += h * e
-        e_prev = e
-        e_hist[k], u_hist[k] = e, u
-        if k < n:
-            rhs = lambda _t, z, u=u: [z[1], (u - b * z[1] - m * g * l * np.sin(z[0])) / J]  # noqa: E731
-            x = solve_ivp(rhs, (k * h, (k + 1) * h), x, rtol=1e-12, atol=1e-13, method="DOP853").y[:, -1]
-    return {"iae": float(np.trapezoid(np.abs(e_hist), t)), "effort": float(np.trapezoid(np.abs(u_hist), t))}
-
-
 @pytest.mark.slow
 def test_a_model_exchange_study_agrees_with_scipy(tmp_path):
     """Issue 10's third example (studies/tune_pendulum_me.toml): the plant as Model Exchange, which
@@ -329,7 +267,7 @@ def test_a_model_exchange_study_agrees_with_scipy(tmp_path):
     front = pd.read_csv(tmp_path / "front.csv")
     assert list(front.columns) == ["kp", "ki", "kd", "iae", "effort"] and len(front) >= 3
     for row in front.itertuples():
-        ref = scipy_pid_run({"b": 0.1, "phi0": 0.0}, row.kp, row.ki, row.kd, r_value=0.5, stop=5.0, h=0.01,
-                            lo=-2.0, hi=2.0)
+        ref = scipy_run({"b": 0.1, "phi0": 0.0}, pid_law(row.kp, row.ki, row.kd, h=0.01, lo=-2.0, hi=2.0),
+                        r_value=0.5, stop=5.0, h=0.01)
         assert row.iae == pytest.approx(ref["iae"], rel=1e-7)
         assert row.effort == pytest.approx(ref["effort"], rel=1e-7)
