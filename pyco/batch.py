@@ -38,8 +38,8 @@ import pandas as pd
 from .blocks.base import Block
 from .blocks.stack import stack_blocks
 from .fmi import BatchStepper, FMUError
-from .master import (RunSettings, WiringError, _getter, _plain, _ranged, begin_instance, block_value_message, diverged_message,
-                     record_buffer, record_slots, typed_frame, wire)
+from .master import (RunSettings, WiringError, _getter, _plain, _ranged, begin_instance, block_value_message,
+                     diverged_message, record_buffer, record_slots, typed_frame, wire)
 from .variables import InexactIntegerError, VariableValueError
 from .plant import Plant
 from .result import Result, Status
@@ -142,7 +142,8 @@ class BatchMaster:
         def init_refused(i: int, exc: VariableValueError) -> None:
             nonlocal left_initializing
             _batch_limit(exc, t0)
-            status[i], message[i], stop_t[i], rows[i] = Status.ERROR, block_value_message(self.blocks, w, exc, t0), t0, 0
+            status[i], stop_t[i], rows[i] = Status.ERROR, t0, 0
+            message[i] = block_value_message(self.blocks, w, exc, t0)
             frozen[i] = {}
             alive[i] = False
             left_initializing = True
@@ -316,7 +317,7 @@ class BatchMaster:
                     failed = alive & (stepper.status > 1)
                     ended = failed & ~np.isnan(stepper.terminated)
                     if ended.any():
-                        # exactly at the next grid point: recorded there (at the time the scalar master uses), then stopped
+                        # exactly at the next grid point: recorded there (the scalar master's time), then stopped
                         on_grid = ended & (stepper.terminated == t0 + (k + 1) * h)
                         ending |= on_grid
                         # anywhere else: stopped at this row, with the FMU's end time when it got past this row

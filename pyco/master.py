@@ -409,7 +409,8 @@ def block_value_message(blocks: Sequence[Block], w: _Wiring, exc: VariableValueE
         if str(exc).startswith(f"{var.name} ("):
             for b, blk in enumerate(blocks):
                 if slot in w.block_out[b]:
-                    return f"at t = {t:.6g}: block {blk.name} gives plant variable {var.name} a value it cannot take: {exc}"
+                    return (f"at t = {t:.6g}: block {blk.name} gives plant variable {var.name} a value it cannot "
+                            f"take: {exc}")
     return error_message(t, exc)
 
 
