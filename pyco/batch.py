@@ -110,6 +110,8 @@ class BatchMaster:
         rows = np.full(N, -1)  # recorded rows of each stopped instance
 
         insts = self.plant.instances(N)
+        if progress is not None:
+            progress()  # N instances loaded (the first lockstep step reports next)
         alive = np.ones(N, bool)
         states: dict[int, list] = {}
         frozen: dict[int, dict[int, list[float]]] = {}  # block states of each stopped instance, as it stopped

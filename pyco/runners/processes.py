@@ -65,6 +65,7 @@ def _worker(conn, parent: int, beat=None) -> None:
             if job is None:
                 break
             index, specs = job
+            progress()  # received: the deadline counts from here, not from a worker still starting up
             try:
                 conn.send((index, True, execute_many(specs, cache, progress=progress)))
             except Exception as exc:  # configuration errors travel back and are raised there

@@ -85,12 +85,12 @@ def test_a_hung_batch_is_killed_within_one_runs_limit(dfjm_fmu):
 
 @pytest.mark.slow
 def test_a_slow_batch_that_makes_progress_is_not_killed(dfjm_fmu):
-    """16 runs of 0.1 s each (charged to each) in one chunk take ~1.6 s, past one run's limit plus
-    grace (0.8 s): the worker's progress keeps it alive, so its worker is the one it started with."""
-    n = 16
-    settings = RunSettings(stop_time=0.2, wall_clock_limit=0.5)
+    """16 runs of 0.2 s each (charged to each) in one chunk take ~3.2 s, past one run's limit plus
+    grace (2 s): the worker's progress keeps it alive, so its worker is the one it started with."""
+    n, limit, grace = 16, 0.5, 1.5
+    settings = RunSettings(stop_time=0.4, wall_clock_limit=limit)
     specs = [RunSpec(str(dfjm_fmu), [Sleepy(0.5e-3)], settings, tag=i) for i in range(n)]
-    with ProcessRunner(workers=1, grace=0.3, batch_size=n) as runner:
+    with ProcessRunner(workers=1, grace=grace, batch_size=n) as runner:
         runner._ensure()
         pid = runner._workers[0].process.pid
         t0 = time.perf_counter()
@@ -98,7 +98,7 @@ def test_a_slow_batch_that_makes_progress_is_not_killed(dfjm_fmu):
         wall = time.perf_counter() - t0
         assert [w.process.pid for w in runner._workers] == [pid]  # not killed and replaced
     assert all(r.status is Status.OK for r in results)
-    assert wall > 0.5 + 0.3  # the batch did outlast one run's limit plus grace
+    assert wall > limit + grace  # the batch did outlast one run's limit plus grace
 
 
 PARENT = textwrap.dedent("""
