@@ -8,13 +8,29 @@ stacked into one block computing on arrays of shape ``(N,)`` (:mod:`pyco.blocks.
 calls for all instances are made by one compiled call per step (:class:`pyco.fmi.BatchStepper`).
 
 The order of checks within a step is the scalar master's, so both paths stop at the same row and
-agree on every recorded value (a test holds them to 1e-12).
+agree on every recorded value, bit for bit, with two exceptions a lockstep batch cannot avoid.
+:func:`pyco.runners.base.execute_many` (every runner) re-runs those runs alone, so through a
+runner a run's result is the scalar master's whatever its batch:
+
+* **Non-finite block values.** On arrays a division by zero gives inf (or NaN) where the scalar
+  master's float arithmetic raises ``ZeroDivisionError`` (status ``error``). The batch stops a run
+  whose block state, plant input or any other float block output (a diagnostic the plant never
+  sees included) becomes non-finite, as ``diverged`` with a message saying which kind
+  ("a block state became non-finite", "non-finite plant input", "a block output became
+  non-finite"); the runners re-run it alone.
+* **The FMU ending the run between grid points** (``terminated`` at a time that is not exactly
+  ``t0 + k h``). The scalar master adds one last row at that time, with the blocks evaluated there;
+  in lockstep every instance shares one ``t``, so the batch stops the run at its last grid row (the
+  block states as the scalar master leaves them: advanced by that row's Euler step) with
+  ``stop_time`` the FMU's end time, one row short of the scalar result; the runners re-run it
+  alone. Ending exactly on a grid point is recorded there, as in the scalar path, and the block
+  states take no Euler step after that last row.
 """
 
 from __future__ import annotations
 
 import time
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 import pandas as pd
@@ -22,9 +38,9 @@ import pandas as pd
 from .blocks.base import Block
 from .blocks.stack import stack_blocks
 from .fmi import BatchStepper, FMUError
-from .master import (RunSettings, _getter, _plain, _ranged, begin_instance, diverged_message, record_buffer,
-                     record_slots, typed_frame, typed_input_error, wire)
-from .variables import VariableValueError
+from .master import (RunSettings, WiringError, _getter, _plain, _ranged, begin_instance, block_value_message,
+                     diverged_message, record_buffer, record_slots, typed_frame, wire)
+from .variables import InexactIntegerError, VariableValueError
 from .plant import Plant
 from .result import Result, Status
 
@@ -64,8 +80,12 @@ class BatchMaster:
         self.wiring = wire(plant, self.blocks, recorded)
 
     def run(self, settings: Sequence[RunSettings], tags: Sequence[object] | None = None,
-            compiled: bool | None = None) -> list[Result]:
-        """Run all instances; ``settings[i]`` may differ in parameters and initial state only."""
+            compiled: bool | None = None, progress: Callable[[], None] | None = None) -> list[Result]:
+        """Run all instances; ``settings[i]`` may differ in parameters and initial state only.
+
+        ``progress`` (optional) is called after every lockstep step: a worker's sign of life
+        (:class:`~pyco.runners.ProcessRunner` kills a batch that gives none for a run's limit).
+        """
         if len(settings) != self.n:
             raise ValueError(f"{len(settings)} settings for a batch of {self.n}")
         s0 = settings[0]
@@ -90,6 +110,8 @@ class BatchMaster:
         rows = np.full(N, -1)  # recorded rows of each stopped instance
 
         insts = self.plant.instances(N)
+        if progress is not None:
+            progress()  # N instances loaded (the first lockstep step reports next)
         alive = np.ones(N, bool)
         states: dict[int, list] = {}
         frozen: dict[int, dict[int, list[float]]] = {}  # block states of each stopped instance, as it stopped
@@ -113,6 +135,21 @@ class BatchMaster:
             frozen[i] = {}
             alive[i] = False
 
+        def _batch_limit(exc: VariableValueError, t: float) -> None:
+            if isinstance(exc, InexactIntegerError):  # the stacking's rounding, not the run's value: no status
+                raise WiringError(block_value_message(self.blocks, w, exc, t)) from None
+
+        left_initializing = False  # an instance stopped in initialization mode: the next batch needs new ones
+
+        def init_refused(i: int, exc: VariableValueError) -> None:
+            nonlocal left_initializing
+            _batch_limit(exc, t0)
+            status[i], stop_t[i], rows[i] = Status.ERROR, t0, 0
+            message[i] = block_value_message(self.blocks, w, exc, t0)
+            frozen[i] = {}
+            alive[i] = False
+            left_initializing = True
+
         for i, (inst, s) in enumerate(zip(insts, settings)):
             try:
                 begin_instance(self.plant, inst, s)
@@ -131,6 +168,12 @@ class BatchMaster:
             plan.append((blk._outputs, blk._derivatives if blk.states else None, _getter(w.block_in[b]),
                          w.block_out[b], xb, constrain))
         in_slots = [s for s, _ in w.plant_inputs]
+        # inputs whose values are checked per run (a failing one fails that run, as in the scalar master):
+        # declared min/max (with the type), then the type alone of Integer/Boolean/String/... inputs
+        typed_in = [(c, v) for c, (_, v) in enumerate(w.plant_inputs) if v.kind != "float"]
+        # float block outputs the plant-input check does not see (diagnostics, parameter writes, signals
+        # between blocks): on arrays a division by zero there gives inf where the scalar path raises
+        watch = [j for b in w.order for j in w.block_out[b] if j not in in_slots and w.kinds[j] == "float"]
         if in_slots:
             # in initialization mode, as the scalar master: the blocks once at t0, their plant inputs written
             with np.errstate(all="ignore"):
@@ -145,10 +188,15 @@ class BatchMaster:
                     stepper.u[:, c] = sig[slot]
                 stepper.active[:] = alive & np.array([all(np.isfinite(x) for x in row if not isinstance(x, (str, bytes)))
                                                       for row in stepper.u[:, : len(in_slots)]])
+                for c, var in typed_in:  # as the scalar master's write in initialization mode: the type only
+                    for i in np.nonzero(stepper.active)[0]:
+                        try:
+                            var.coerce(_plain(stepper.u[i, c]), check_range=False)
+                        except VariableValueError as exc:
+                            init_refused(i, exc)
+                stepper.active[:] &= alive
                 try:
                     stepper.write()
-                except VariableValueError as exc:
-                    raise typed_input_error(self.blocks, w, exc, t0) from None
                 except FMUError:
                     pass  # the first step reports it, with the instance's log
         for i, inst in enumerate(insts):
@@ -177,6 +225,12 @@ class BatchMaster:
                 frozen[i] = {b: [float(x[i]) for x in xb] for b, xb in states.items()}
             alive[mask] = False
 
+        def refuse(i: int, exc: VariableValueError, t: float) -> None:
+            _batch_limit(exc, t)
+            only = np.zeros(N, bool)
+            only[i] = True
+            stop(only, Status.ERROR, t, block_value_message(self.blocks, w, exc, t), r)
+
         with np.errstate(all="ignore"):
             Y = stepper.read()
             failed = alive & (stepper.status > 1)
@@ -190,21 +244,32 @@ class BatchMaster:
                 if not ok_rows[alive].all():
                     bad = alive & ~ok_rows
                     stop(bad, Status.DIVERGED, t, lambda i: diverged_message(self.plant, t, Y[i, :n_out], bound), r)
+                hold = ending.any()  # the runs' last row: as the scalar master, no Euler step after it
                 for outputs, derivatives, get_in, out_slots, xb, constrain in plan:
                     u = get_in(sig)
                     out = outputs(t, xb, u)
                     for j, v in zip(out_slots, out):
                         sig[j] = v if type(v) is np.ndarray and v.shape == shape else np.full(N, v, dtype=object if isinstance(v, (str, bytes)) else float)
                     if derivatives is not None:
+                        before = list(xb) if hold else None
                         dx = derivatives(t, xb, u)
                         for i, d in enumerate(dx):
                             xb[i] = xb[i] + h * d
                         if constrain is not None:
                             xb[:] = constrain(xb)
+                        if hold:
+                            xb[:] = [np.where(ending, x_old, x_new) for x_old, x_new in zip(before, xb)]
                         finite = np.isfinite(sum(xb))  # NaN or inf in any state shows in the sum
                         if not finite[alive].all():
                             bad = alive & ~finite
                             stop(bad, Status.DIVERGED, t, f"a block state became non-finite at t = {t:.6g}", r)
+                if watch:
+                    total = sig[watch[0]]
+                    for j in watch[1:]:
+                        total = total + sig[j]  # NaN or inf in any of them shows in the sum
+                    finite = np.isfinite(total.astype(float, copy=False))
+                    if not finite[alive].all():
+                        stop(alive & ~finite, Status.DIVERGED, t, f"a block output became non-finite at t = {t:.6g}", r)
                 if k % dec == 0 or k == n_steps:
                     times[r] = t
                     for c, slot in enumerate(rec_slots):
@@ -222,8 +287,13 @@ class BatchMaster:
                         for i in np.nonzero(changed)[0]:
                             if var.kind == "float" and not _ranged(var):
                                 insts[i].set_real([var.value_reference], [float(v[i])])
-                            else:
-                                insts[i].set_values([var], [var.coerce(_plain(v[i]), check_range=not s0.allow_out_of_range)])
+                                continue
+                            try:
+                                value = var.coerce(_plain(v[i]), check_range=not s0.allow_out_of_range)
+                            except VariableValueError as exc:  # this run's value: this run's failure
+                                refuse(i, exc, t)
+                                continue
+                            insts[i].set_values([var], [value])
                         last_param[p] = np.where(changed, v, last_param[p])
                         refresh_params(changed)
                 for c, slot in enumerate(in_slots):
@@ -236,23 +306,30 @@ class BatchMaster:
                 if not finite[alive].all():
                     bad = alive & ~finite
                     stop(bad, Status.DIVERGED, t, lambda i: f"non-finite plant input at t = {t:.6g}", r)
-                stepper.active[:] = alive
-                try:
-                    for c, var in ranged:  # declared min/max of the inputs: refused, as for start values
+                for checks, check_range in ((ranged, True), (typed_in, False)):  # the scalar master's order
+                    for c, var in checks:
                         for i in np.nonzero(alive)[0]:
-                            var.coerce(_plain(stepper.u[i, c]))
-                    Y = stepper.step(t, h)
-                except VariableValueError as exc:
-                    raise typed_input_error(self.blocks, w, exc, t) from None
+                            try:
+                                var.coerce(_plain(stepper.u[i, c]), check_range=check_range)
+                            except VariableValueError as exc:  # this run's value: this run's failure
+                                refuse(i, exc, t)
+                stepper.active[:] = alive
+                Y = stepper.step(t, h)
                 if stepper.failures:
                     failed = alive & (stepper.status > 1)
                     ended = failed & ~np.isnan(stepper.terminated)
                     if ended.any():
-                        on_grid = ended & np.isclose(stepper.terminated, t + h, rtol=0, atol=1e-9 * max(1.0, abs(t + h)))
+                        # exactly at the next grid point: recorded there (the scalar master's time), then stopped
+                        on_grid = ended & (stepper.terminated == t0 + (k + 1) * h)
                         ending |= on_grid
-                        # ended between grid points: stopped at this row (the scalar master adds one at its time)
-                        stop(ended & ~on_grid, Status.TERMINATED, t, lambda i: str(stepper.error(i)), r)
+                        # anywhere else: stopped at this row, with the FMU's end time when it got past this row
+                        # (the scalar master adds a row there; see the class docstring)
+                        between = ended & ~on_grid
+                        stop(between, Status.TERMINATED, t, lambda i: str(stepper.error(i)), r)
+                        stop_t[between] = np.where(stepper.terminated[between] > t, stepper.terminated[between], t)
                     stop(failed & ~ended, Status.FMU_ERROR, t, lambda i: f"at t = {t:.6g}: {stepper.error(i)}", r)
+                if progress is not None:
+                    progress()
                 if limit is not None and (k & 7) == 0:  # every 8 lockstep steps: a few us, late by at most 7 steps
                     last_clock = _charge(charged, alive, last_clock)
                     over = alive & (charged > limit)
@@ -260,7 +337,7 @@ class BatchMaster:
                         stop(over, Status.TIMEOUT, t + h, f"wall-clock limit of {limit} s reached at t = {t + h:.6g}", r)
                         if not alive.any():
                             break
-        if any(st in (Status.TERMINATED, Status.FMU_ERROR) for st in status):
+        if left_initializing or any(st in (Status.TERMINATED, Status.FMU_ERROR) for st in status):
             self.plant.discard_instances()  # a reset may not revive them: the next batch starts from new ones
         end_t = t0 + n_steps * h
         wall = time.perf_counter() - wall0

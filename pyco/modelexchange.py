@@ -27,11 +27,12 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 
-from .fmi import FMU, FMUError, FMUTerminated, TypedStepper, _STATUS, fmi2_get_values, fmi2_set_values
+from .fmi import FMU, FMICalls, FMUError, FMUTerminated, TypedStepper, fmi2_get_values, fmi2_set_values
 from .variables import Variable
 
 __all__ = ["MEInstance"]
@@ -52,7 +53,7 @@ def _close(a: float, b: float) -> bool:
     return abs(a - b) <= 1e-9 * max(abs(a), abs(b), 1.0) or a == b
 
 
-class MEInstance:
+class MEInstance(FMICalls):
     """One instantiated Model Exchange FMU (FMI 2.0 or 3.0), stepped by integration.
 
     Parameters
@@ -101,19 +102,6 @@ class MEInstance:
 
     def _on_log3(self, env, status, category, message):
         self._log(status, category, message)
-
-    def _log(self, status, category, message):
-        text = message.decode(errors="replace") if isinstance(message, bytes) else str(message)
-        cat = category.decode(errors="replace") if isinstance(category, bytes) else str(category)
-        self.log.append(f"[{_STATUS.get(status, status)}] {cat}: {text}")
-
-    def _call(self, name: str, fn, *args):
-        try:
-            return fn(*args)
-        except Exception as exc:  # fmpy raises FMICallException (with a status) on a failing call
-            if not hasattr(exc, "status"):
-                raise  # a bug on this side of the call, not the FMU's: never report it as an FMI error
-            raise FMUError(name, exc.status, self.log) from exc
 
     def _fn(self, name: str) -> str:
         return ("fmi3" if self._v3 else "fmi2") + name
@@ -309,6 +297,25 @@ class MEInstance:
             get = self._model.getContinuousStateDerivatives if self._v3 else self._model.getDerivatives
             self._call(self._fn("GetDerivatives"), get, dx.ctypes.data_as(_double_p()), self.nx)
         return dx
+
+    @property
+    def provides_directional_derivatives(self) -> bool:
+        """Whether the FMU declares ``fmi2/3GetDirectionalDerivative`` for Model Exchange."""
+        if not self._v3:
+            return bool(self.fmu.model_description.modelExchange.providesDirectionalDerivative)
+        # fmpy does not read FMI 3.0's attribute (named providesDirectionalDerivatives there)
+        import xml.etree.ElementTree as ET
+
+        me = ET.parse(Path(self.fmu.unzip_dir) / "modelDescription.xml").getroot().find("ModelExchange")
+        return me is not None and me.get("providesDirectionalDerivatives") in ("true", "1")
+
+    def directional_derivative(self, unknowns: Sequence[Variable], knowns: Sequence[Variable],
+                               seed: Sequence[float]) -> np.ndarray:
+        """The FMU's own ``d unknowns / d knowns . seed`` at the current point (FMI 2.0 and 3.0)."""
+        unknown_vrs = [v.value_reference for v in unknowns]
+        known_vrs = [v.value_reference for v in knowns]
+        return np.array(self._call(self._fn("GetDirectionalDerivative"), self._model.getDirectionalDerivative,
+                                   unknown_vrs, known_vrs, [float(d) for d in seed]), dtype=float)
 
     def state_names(self) -> list[str]:
         """Names of the continuous states, in the FMU's order (each derivative's ``derivative`` state)."""

@@ -44,6 +44,9 @@ class RunSpec:
         ``keep_data``, so a study ships metrics back, not time series.
     keep_data:
         Keep ``Result.data`` even when ``reduce`` is given.
+    interface:
+        The plant FMU's interface: ``"cs"``, ``"me"`` (pyco integrates it) or ``None``
+        (Co-Simulation when the FMU has it), see :class:`pyco.fmi.FMU`.
     """
 
     plant: str | Path
@@ -52,19 +55,22 @@ class RunSpec:
     tag: Any = None
     reduce: Callable[[Result], Any] | None = None
     keep_data: bool = False
+    interface: str | None = None
 
 
 class PlantCache:
     """Plants opened once per worker: the FMU is extracted and instantiated on first use only."""
 
     def __init__(self) -> None:
-        self._plants: dict[str, Plant] = {}
+        self._plants: dict[tuple[str, str | None], Plant] = {}
 
-    def get(self, path: str | Path) -> Plant:
-        key = str(Path(path).resolve())
+    def get(self, path: str | Path, interface: str | None = None) -> Plant:
+        """The plant at ``path`` opened with ``interface`` (one per path and interface)."""
+        path = str(Path(path).resolve())
+        key = (path, interface)
         plant = self._plants.get(key)
         if plant is None:
-            plant = self._plants[key] = Plant(key)
+            plant = self._plants[key] = Plant(path, interface=interface)
         return plant
 
     def close(self) -> None:
@@ -75,7 +81,7 @@ class PlantCache:
 
 def execute(spec: RunSpec, cache: PlantCache) -> Result:
     """Run one specification on a cached plant (configuration errors raise; failing runs do not)."""
-    master = Master(cache.get(spec.plant), spec.blocks)
+    master = Master(cache.get(spec.plant, spec.interface), spec.blocks)
     return _finish(spec, master.run(spec.settings, tag=spec.tag))
 
 
@@ -91,7 +97,7 @@ def _batch_key(spec: RunSpec) -> tuple:
     from ..blocks.stack import batch_signature
 
     s = spec.settings
-    return (str(Path(spec.plant).resolve()), s.stop_time, s.step, s.start_time,
+    return (str(Path(spec.plant).resolve()), spec.interface, s.stop_time, s.step, s.start_time,
             tuple(s.record) if s.record is not None else None, s.decimation, s.bound, s.wall_clock_limit, s.tolerance,
             tuple(batch_signature(b) for b in spec.blocks))
 
@@ -112,28 +118,35 @@ def worker_chunks(specs: Sequence[RunSpec], batch_size: int, workers: int) -> li
     return chunks(specs, max(1, min(batch_size, -(-len(specs) // max(workers, 1)))))
 
 
-def execute_many(specs: Sequence[RunSpec], cache: PlantCache, batch_size: int = DEFAULT_BATCH) -> list[Result]:
+def execute_many(specs: Sequence[RunSpec], cache: PlantCache, batch_size: int = DEFAULT_BATCH,
+                 progress: Callable[[], None] | None = None) -> list[Result]:
     """Run specifications, in lockstep batches where they fit together (scalar where alone).
 
     Results are identical to :func:`execute` one by one (``pyco.batch`` is held to that).
+    ``progress`` is called before and after every run and after every lockstep step of a batch
+    (:class:`~pyco.runners.ProcessRunner` measures its hang deadline from it).
     """
+    beat = progress or (lambda: None)
     from ..batch import BatchMaster
 
     results: list[Result | None] = [None] * len(specs)
     for idx in chunks(specs, batch_size):
+        beat()
         if len(idx) == 1:
             results[idx[0]] = execute(specs[idx[0]], cache)
             continue
         group = [specs[i] for i in idx]
         try:
-            master = BatchMaster(cache.get(group[0].plant), [s.blocks for s in group])
-            batch = master.run([s.settings for s in group], [s.tag for s in group])
+            master = BatchMaster(cache.get(group[0].plant, group[0].interface), [s.blocks for s in group])
+            batch = master.run([s.settings for s in group], [s.tag for s in group], progress=progress)
         except Exception:
             # an exception the batch cannot pin on one run (a block raising on arrays): each run
             # alone gets the status the scalar path gives it (configuration errors raise there)
             batch = [None] * len(group)
         for i, spec, res in zip(idx, group, batch):
-            if res is None or (res.status is Status.DIVERGED and res.message.startswith(_BLOCK_NONFINITE)):
+            if res is None or (res.status is Status.DIVERGED and res.message.startswith(_BLOCK_NONFINITE)) \
+                    or _ended_between_grid_points(res):
+                beat()
                 results[i] = execute(spec, cache)
             else:
                 results[i] = _finish(spec, res)
@@ -143,7 +156,13 @@ def execute_many(specs: Sequence[RunSpec], cache: PlantCache, batch_size: int = 
 # On arrays a division by zero gives inf where the scalar path raises ZeroDivisionError: a run the
 # batch stopped for a non-finite block value is re-run alone, so it gets the scalar path's status
 # (``error`` naming the exception, or the same ``diverged`` bit for bit). Messages of pyco.batch.
-_BLOCK_NONFINITE = ("a block state became non-finite", "non-finite plant input")
+_BLOCK_NONFINITE = ("a block state became non-finite", "non-finite plant input", "a block output became non-finite")
+
+
+def _ended_between_grid_points(res: Result) -> bool:
+    """A run the FMU ended between two grid points: the batch lacks the row the scalar master adds
+    at that time (see :class:`pyco.batch.BatchMaster`), so it is re-run alone."""
+    return res.status is Status.TERMINATED and len(res.data) > 0 and float(res.data["time"].iloc[-1]) < res.stop_time
 
 
 def failed(spec: RunSpec, message: str, status: Status = Status.FMU_ERROR) -> Result:
