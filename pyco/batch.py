@@ -22,6 +22,8 @@ import pandas as pd
 from .blocks.base import Block
 from .blocks.stack import stack_blocks
 from .fmi import BatchStepper, FMUError
+from .lockstep import AFTER, DONE
+from .lockstep import plan as lockstep_plan
 from .master import (RunSettings, _getter, _plain, _ranged, begin_instance, diverged_message, record_buffer,
                      record_slots, typed_frame, typed_input_error, wire)
 from .variables import VariableValueError
@@ -64,8 +66,13 @@ class BatchMaster:
         self.wiring = wire(plant, self.blocks, recorded)
 
     def run(self, settings: Sequence[RunSettings], tags: Sequence[object] | None = None,
-            compiled: bool | None = None) -> list[Result]:
-        """Run all instances; ``settings[i]`` may differ in parameters and initial state only."""
+            compiled: bool | None = None, kernels: bool | None = None) -> list[Result]:
+        """Run all instances; ``settings[i]`` may differ in parameters and initial state only.
+
+        ``compiled`` chooses the C helper for the FMI calls (:class:`pyco.fmi.BatchStepper`);
+        ``kernels`` the compiled lockstep loop (:mod:`pyco.lockstep`): None uses it when every block
+        has a kernel (else ``self.lockstep_reason`` says why not), False never, True or refuse.
+        """
         if len(settings) != self.n:
             raise ValueError(f"{len(settings)} settings for a batch of {self.n}")
         s0 = settings[0]
@@ -169,6 +176,10 @@ class BatchMaster:
         last_clock = wall0
         times = np.empty(n_rec)
         r = 0
+        fast, self.lockstep_reason = (None, "not asked for") if kernels is False else lockstep_plan(self.blocks, w, s0, stepper)
+        if kernels and fast is None:
+            raise RuntimeError(f"the compiled lockstep loop is not available: {self.lockstep_reason}")
+        resume, blocked = 0, -1  # the compiled loop has taken the steps before resume; step blocked is interpreted
 
         def stop(mask: np.ndarray, st: Status, t: float, text, row: int) -> None:
             for i in np.nonzero(mask & alive)[0]:
@@ -181,8 +192,42 @@ class BatchMaster:
             Y = stepper.read()
             failed = alive & (stepper.status > 1)
             stop(failed, Status.FMU_ERROR, t0, lambda i: f"at t = {t0:.6g}: {stepper.error(i)}", 0)
+            def after_step(k: int, t: float) -> bool:
+                """The checks after step k's doStep (FMU failures, wall clock); True: nothing left to run."""
+                nonlocal last_clock
+                if stepper.failures:
+                    failed = alive & (stepper.status > 1)
+                    ended = failed & ~np.isnan(stepper.terminated)
+                    if ended.any():
+                        on_grid = ended & np.isclose(stepper.terminated, t + h, rtol=0, atol=1e-9 * max(1.0, abs(t + h)))
+                        ending[on_grid] = True
+                        # ended between grid points: stopped at this row (the scalar master adds one at its time)
+                        stop(ended & ~on_grid, Status.TERMINATED, t, lambda i: str(stepper.error(i)), r)
+                    stop(failed & ~ended, Status.FMU_ERROR, t, lambda i: f"at t = {t:.6g}: {stepper.error(i)}", r)
+                if limit is not None and (k & 7) == 0:  # every 8 lockstep steps: a few us, late by at most 7 steps
+                    last_clock = _charge(charged, alive, last_clock)
+                    over = alive & (charged > limit)
+                    if over.any():
+                        stop(over, Status.TIMEOUT, t + h, f"wall-clock limit of {limit} s reached at t = {t + h:.6g}", r)
+                        if not alive.any():
+                            return True
+                return False
+
             for k in range(n_steps + 1):
+                if k < resume:
+                    continue
                 t = t0 + k * h
+                if fast is not None and k != blocked and alive.any() and not ending.any():
+                    k, r, phase = fast.advance(k, r, sig, states, alive, rec, times, rec_slots, n_steps)
+                    if phase == DONE:
+                        break
+                    if phase == AFTER:
+                        resume = k + 1
+                        if after_step(k, t0 + k * h):
+                            break
+                        continue
+                    resume = blocked = k  # BEFORE: step k stops an instance; the interpreted loop runs it
+                    continue
                 for j in range(n_out):
                     sig[j] = Y[:, j]  # views: read within this step only (recording copies)
                 Yf = Y[:, :n_out] if all_float else Y[:, float_out].astype(float)
@@ -244,22 +289,8 @@ class BatchMaster:
                     Y = stepper.step(t, h)
                 except VariableValueError as exc:
                     raise typed_input_error(self.blocks, w, exc, t) from None
-                if stepper.failures:
-                    failed = alive & (stepper.status > 1)
-                    ended = failed & ~np.isnan(stepper.terminated)
-                    if ended.any():
-                        on_grid = ended & np.isclose(stepper.terminated, t + h, rtol=0, atol=1e-9 * max(1.0, abs(t + h)))
-                        ending |= on_grid
-                        # ended between grid points: stopped at this row (the scalar master adds one at its time)
-                        stop(ended & ~on_grid, Status.TERMINATED, t, lambda i: str(stepper.error(i)), r)
-                    stop(failed & ~ended, Status.FMU_ERROR, t, lambda i: f"at t = {t:.6g}: {stepper.error(i)}", r)
-                if limit is not None and (k & 7) == 0:  # every 8 lockstep steps: a few us, late by at most 7 steps
-                    last_clock = _charge(charged, alive, last_clock)
-                    over = alive & (charged > limit)
-                    if over.any():
-                        stop(over, Status.TIMEOUT, t + h, f"wall-clock limit of {limit} s reached at t = {t + h:.6g}", r)
-                        if not alive.any():
-                            break
+                if after_step(k, t):
+                    break
         if any(st in (Status.TERMINATED, Status.FMU_ERROR) for st in status):
             self.plant.discard_instances()  # a reset may not revive them: the next batch starts from new ones
         end_t = t0 + n_steps * h

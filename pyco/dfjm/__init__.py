@@ -9,6 +9,7 @@ toolchain imports it.
 from .arsmc import DESIGN_VARIABLES, ONLINE_COEFFICIENTS, READINGS, ARSMCController
 from .fbl import STATE_ROLES, FBLController
 from .lie import PLANT_PARAMETERS, linearise
+from . import kernels as _kernels  # noqa: F401  (the controllers' lockstep kernels, pyco.lockstep)
 
 __all__ = ["FBLController", "ARSMCController", "READINGS", "DESIGN_VARIABLES", "ONLINE_COEFFICIENTS", "STATE_ROLES",
            "PLANT_PARAMETERS", "linearise"]

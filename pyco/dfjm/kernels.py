@@ -1,0 +1,114 @@
+"""Lockstep kernels of the DFJM's controllers (:mod:`pyco.lockstep`): FBL and ARSMC-FBL, per instance.
+
+They repeat :func:`pyco.dfjm.lie.linearise`, :class:`~pyco.dfjm.fbl.FBLController` and
+:class:`~pyco.dfjm.arsmc.ARSMCController` operation for operation (same order, so the same
+rounding); ``tests/lockstep`` compares them with the interpreted blocks to 1e-12, which catches a
+change in those modules that is not repeated here. Supported: all three readings, with or without
+``expose_states``; ``online=True`` (coefficients read as signals each step) runs interpreted.
+numba is imported on first use, so importing the case does not need it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..lockstep import Kernel, register_kernel
+from .arsmc import READINGS, ARSMCController
+from .fbl import FBLController
+
+__all__: list[str] = []
+
+_FNS: dict[str, object] = {}
+
+
+def _compiled() -> dict:
+    if _FNS:
+        return _FNS
+    import numba
+
+    @numba.njit
+    def linearise(u):
+        x1, x2, x3, x4, m, g, hh, J_l, K_s, N1, N2, N3 = u[0], u[1], u[2], u[3], u[4], u[5], u[6], u[7], u[8], u[9], u[10], u[11]
+        c = m * g * hh / J_l
+        q = x1 + x2
+        a = c * np.cos(q)
+        b = c * np.sin(q)
+        ks = K_s / J_l
+        z2 = x3 + x4
+        z3 = b - ks * x2
+        z4 = a * z2 - ks * x4
+        alpha = a * b - b * z2 * z2 - ks * (a + N1) * x2 - ks * N2 * x3 - ks * b
+        return q, z2, z3, z4, alpha, ks * N3
+
+    @numba.njit
+    def fbl(t, h, x, u, p, y, dx):  # p: k1..k4
+        z1, z2, z3, z4, alpha, beta = linearise(u)
+        v = -(p[0] * z1 + p[1] * z2 + p[2] * z3 + p[3] * z4)
+        cmd = v - alpha
+        y[0] = cmd / beta
+        y[1] = cmd
+
+    @numba.njit
+    def arsmc(t, h, x, u, p, y, dx):
+        # p: k1..k4, c1, c2, c3, gamma1, gamma2, phi_min, reading (0 errata, 1 eq49+65, 2 eq50), expose
+        z1, z2, z3, z4, alpha, beta = linearise(u)
+        K, phi = x[0], x[1]
+        c1, c2, c3 = p[4], p[5], p[6]
+        big_lam = c1 * z4 + c2 * z3 + c3 * z2
+        sigma = z4 + c1 * z3 + c2 * z2 + c3 * z1
+        ratio = sigma / phi
+        sat = -1.0 if ratio < -1.0 else (1.0 if ratio > 1.0 else ratio)
+        v = -(p[0] * z1 + p[1] * z2 + p[2] * z3 + p[3] * z4)
+        u_fbl = (v - alpha) / beta
+        reading = p[10]
+        if reading == 0.0:
+            volts = u_fbl - (big_lam + K * sat) / beta
+        elif reading == 1.0:
+            volts = u_fbl - (alpha + big_lam) / beta + K * sat
+        else:
+            volts = u_fbl - (alpha + big_lam + K * sat) / beta
+        y[0] = volts
+        y[1] = beta * volts
+        y[2] = sigma
+        if p[11] > 0.5:
+            y[3] = K
+            y[4] = phi
+        dsat = 1.0 if (ratio > -1.0 and ratio < 1.0) else 0.0
+        g1, g2 = p[7], p[8]
+        if reading == 0.0:
+            dx[0] = g1 * sigma * sat
+            dx[1] = g2 * K * dsat * ratio * ratio
+        else:
+            dx[0] = -g1 * sigma * beta * sat
+            dx[1] = g2 * K * beta * dsat * ratio * ratio
+
+    @numba.njit
+    def arsmc_constrain(x, p):
+        if x[1] < p[9]:
+            x[1] = p[9]
+
+    _FNS.update(fbl=fbl, arsmc=arsmc, arsmc_constrain=arsmc_constrain)
+    return _FNS
+
+
+def _col(n: int, *values) -> np.ndarray:
+    return np.column_stack([np.broadcast_to(np.asarray(v, float), (n,)) for v in values])
+
+
+def _fbl_kernel(b: FBLController, n: int):
+    return Kernel(_compiled()["fbl"], _col(n, *b.k))
+
+
+def _arsmc_kernel(b: ARSMCController, n: int):
+    if b.online:
+        return "ARSMCController(online=True) reads its coefficients as signals: interpreted only"
+    if b.reading not in READINGS:
+        return f"ARSMCController reading {b.reading!r} has no kernel"
+    f = _compiled()
+    return Kernel(f["arsmc"], _col(n, *b.k, b._c1, b._c2, b._c3, b.gamma1, b.gamma2, b.phi_min,
+                                   float(READINGS.index(b.reading)), 1.0 if b.expose_states else 0.0),
+                  constrain=f["arsmc_constrain"])
+
+
+register_kernel(FBLController, _fbl_kernel)
+register_kernel(ARSMCController, _arsmc_kernel)

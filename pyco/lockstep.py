@@ -1,0 +1,318 @@
+"""The compiled lockstep path: a batch's blocks and FMI calls stepped by numba-compiled code.
+
+:class:`pyco.batch.BatchMaster` steps N instances side by side, but in Python: each step costs a
+fixed overhead plus the blocks' numpy work, several times what the FMU itself costs. Here the
+whole step (plant outputs into the signals, every block's outputs and Euler state update for each
+instance, the bound and finiteness checks, recording, and set/doStep/get through the FMU's own
+function pointers) runs as one compiled loop over steps, leaving Python only when something
+happens.
+
+A block opts in by having a **kernel** (:class:`Kernel`): an ``@numba.njit`` function computing
+one instance's outputs and state derivatives, ``step(t, h, x, u, p, y, dx)``, with ``p`` that
+instance's numbers (taken from the stacked block), and optionally ``constrain(x, p)`` applied after
+the Euler step. A block class provides one with a method ``lockstep_kernel(self) -> Kernel`` (on the
+stacked block) or through :func:`register_kernel`; a block without one keeps the whole batch on the
+interpreted path, and :func:`plan` says why.
+
+The same results as the interpreted path, step by step: the compiled loop checks every condition
+that would stop an instance (outputs beyond the bound or non-finite, a block state or plant input
+non-finite) *before* it commits a step, and returns to the interpreted loop at that step, which
+then runs it and stops the instances exactly as it always does. An FMU failure (status above
+Warning) and the wall-clock checks every 8 steps return right after the step, and the interpreted
+loop's own code handles them. So the compiled path adds no rule of its own for statuses.
+
+The loop is generated per block layout and compiled on first use in each process (about a second,
+:mod:`docs/lockstep.md`); compiled loops are kept for the process, keyed by layout, kernels and the
+FMU's function addresses (which are baked into the machine code).
+"""
+
+from __future__ import annotations
+
+import ctypes
+from dataclasses import dataclass, field
+from typing import Callable, Sequence
+
+import numpy as np
+
+__all__ = ["Kernel", "register_kernel", "kernel_for", "plan", "CompiledLoop", "available", "BEFORE", "AFTER", "DONE"]
+
+# what the compiled loop returns with the step k it stopped at
+BEFORE = 0  # step k not taken: something at k stops an instance; the interpreted loop runs step k
+AFTER = 1  # step k taken through doStep; the interpreted loop runs its post-step checks for k
+DONE = 2  # the last step (k = n_steps) taken and recorded
+
+
+@dataclass
+class Kernel:
+    """One stacked block's compiled step.
+
+    Parameters
+    ----------
+    step:
+        ``@njit`` function ``step(t, h, x, u, p, y, dx)`` for one instance: reads time ``t``, the
+        communication step ``h``, states ``x``, inputs ``u`` and numbers ``p`` (1-D float arrays),
+        writes outputs ``y`` and state derivatives ``dx`` in place. It must compute what the block's
+        ``_outputs`` and ``_derivatives`` do, operation for operation (a test compares them).
+    params:
+        ``(N, P)`` float array: row ``i`` is ``p`` for instance ``i``.
+    constrain:
+        Optional ``@njit`` ``constrain(x, p)``, in place, after each Euler step (the block's ``_constrain``).
+    """
+
+    step: Callable
+    params: np.ndarray
+    constrain: Callable | None = None
+
+
+_REGISTRY: dict[type, Callable] = {}
+_LOOPS: dict[tuple, Callable] = {}  # compiled loops of this process (a compile cache, not state of any run)
+
+
+def register_kernel(cls: type, factory: Callable) -> None:
+    """Give blocks of class ``cls`` (exactly) a kernel: ``factory(stacked_block, n) -> Kernel | str``.
+
+    A string is the reason the block has no kernel in this configuration (it then runs interpreted).
+    """
+    _REGISTRY[cls] = factory
+
+
+def available() -> str | None:
+    """None when numba can be imported, else the reason."""
+    try:
+        import numba  # noqa: F401
+    except ImportError as exc:  # pragma: no cover - numba is a dependency; this is for stripped installs
+        return f"numba is not installed ({exc})"
+    return None
+
+
+def kernel_for(block, n: int) -> Kernel | str:
+    """The kernel of a stacked block of ``n`` instances, or the reason it has none."""
+    from .blocks import kernels as _generic  # noqa: F401  (registers the generic blocks' kernels)
+
+    own = getattr(block, "lockstep_kernel", None)
+    if own is not None:
+        k = own()
+    elif type(block) in _REGISTRY:
+        k = _REGISTRY[type(block)](block, n)
+    else:
+        return f"{type(block).__name__} has no lockstep kernel"
+    if isinstance(k, Kernel):
+        k.params = np.ascontiguousarray(np.broadcast_to(np.asarray(k.params, float), (n, np.shape(k.params)[-1])))
+    return k
+
+
+def plan(blocks: Sequence, wiring, settings, stepper) -> tuple["CompiledLoop | None", str]:
+    """A compiled loop for this batch, or None and one line saying why it runs interpreted."""
+    reason = available()
+    if reason:
+        return None, reason
+    w = wiring
+    if not stepper.compiled:
+        return None, "the FMU calls are not on the compiled helper (FMI 3, non-Real variables or no C compiler)"
+    if w.param_writes:
+        return None, "a block writes plant parameters (set per change, in Python)"
+    if any(k != "float" for k in w.kinds) or any(v.kind != "float" for v in w.outputs):
+        return None, "a signal is not a float"
+    if not settings.allow_out_of_range and w.ranged_inputs:
+        return None, "a plant input has a declared range, checked per value in Python"
+    if w.record_dtype(range(len(w.signals))) is not float:
+        return None, "a recorded signal needs exact (object) values"
+    kernels = []
+    for b in w.order:
+        k = kernel_for(blocks[b], stepper.n)
+        if isinstance(k, str):
+            return None, k
+        kernels.append(k)
+    return CompiledLoop(blocks, w, settings, stepper, kernels), ""
+
+
+def _fmi_functions(lib) -> tuple:
+    # pointer arguments declared as 64-bit integers: the same registers in the C ABI, and numba
+    # passes integers (array addresses plus offsets) without casts
+    p, u64 = ctypes.c_int64, ctypes.c_int64
+    set_real = ctypes.CFUNCTYPE(ctypes.c_int, p, u64, ctypes.c_size_t, u64)
+    do_step = ctypes.CFUNCTYPE(ctypes.c_int, p, ctypes.c_double, ctypes.c_double, ctypes.c_int)
+    get_real = ctypes.CFUNCTYPE(ctypes.c_int, p, u64, ctypes.c_size_t, u64)
+    return tuple(proto(ctypes.cast(lib[name], ctypes.c_void_p).value) for proto, name in
+                 ((set_real, "fmi2SetReal"), (do_step, "fmi2DoStep"), (get_real, "fmi2GetReal")))
+
+
+def _source(layout) -> str:
+    """The loop's Python source for one block layout (compiled by numba)."""
+    n_blocks = len(layout)
+    args = ", ".join(f"P{b}" for b in range(n_blocks))
+    lines = [
+        f"def advance(k, r, n_steps, t0, h, bound, dec, timed, Y, S, X, XN, alive, U, status, comps, n_out,",
+        f"            u_base, y_base, in_vr_p, out_vr_p, in_slots, rec_slots, rec, times{', ' + args if args else ''}):",
+        "    N = Y.shape[0]",
+        "    n_in = in_slots.shape[0]",
+        "    u_stride = U.shape[1] * 8",
+        "    y_stride = Y.shape[1] * 8",
+    ]
+    for b, (n_in_b, n_out_b, x0, nx, *_rest) in enumerate(layout):
+        lines += [f"    u{b} = np.empty({max(n_in_b, 1)})", f"    y{b} = np.empty({max(n_out_b, 1)})",
+                  f"    dx{b} = np.empty({max(nx, 1)})"]
+    lines += [
+        "    while True:",
+        "        t = t0 + k * h",
+        "        for i in range(N):",
+        "            if not alive[i]:",
+        "                continue",
+        "            for j in range(n_out):",
+        "                v = Y[i, j]",
+        "                S[i, j] = v",
+        "                if not (abs(v) <= bound):",
+        "                    return k, r, 0",
+        "        for i in range(N):",
+        "            if not alive[i]:",
+        "                continue",
+    ]
+    for b, (n_in_b, n_out_b, x0, nx, ins, outs, constrained) in enumerate(layout):
+        for m, s in enumerate(ins):
+            lines.append(f"            u{b}[{m}] = S[i, {s}]")
+        lines.append(f"            step{b}(t, h, X[i, {x0}:{x0 + nx}], u{b}, P{b}[i], y{b}, dx{b})")
+        for m, s in enumerate(outs):
+            lines.append(f"            S[i, {s}] = y{b}[{m}]")
+        if nx:
+            for m in range(nx):
+                lines.append(f"            XN[i, {x0 + m}] = X[i, {x0 + m}] + h * dx{b}[{m}]")
+            if constrained:
+                lines.append(f"            constrain{b}(XN[i, {x0}:{x0 + nx}], P{b}[i])")
+            # the interpreted check: isfinite(sum(states)), summed from 0 in declared order
+            lines.append("            acc = 0.0")
+            for m in range(nx):
+                lines.append(f"            acc = acc + XN[i, {x0 + m}]")
+            lines += ["            if not np.isfinite(acc):", "                return k, r, 0"]
+    lines += [
+        "            if k < n_steps and n_in:",
+        "                acc = 0.0",
+        "                for c in range(n_in):",
+        "                    acc = acc + S[i, in_slots[c]]",
+        "                if not np.isfinite(acc):",
+        "                    return k, r, 0",
+        # nothing stops an instance at step k: commit it
+        "        for i in range(N):",
+        "            if alive[i]:",
+        "                for m in range(X.shape[1]):",
+        "                    X[i, m] = XN[i, m]",
+        "        if k % dec == 0 or k == n_steps:",
+        "            times[r] = t",
+        "            for c in range(rec_slots.shape[0]):",
+        "                s = rec_slots[c]",
+        "                for i in range(N):",
+        "                    rec[r, c, i] = S[i, s]",
+        "            r += 1",
+        "        if k == n_steps:",
+        "            return k, r, 2",
+        "        fails = 0",
+        "        for i in range(N):",
+        "            if not alive[i]:",
+        "                continue",
+        "            for c in range(n_in):",
+        "                U[i, c] = S[i, in_slots[c]]",
+        "            st = 0",
+        "            if n_in:",
+        "                st = set_real(comps[i], in_vr_p, n_in, u_base + i * u_stride)",
+        "            if st <= 1:",
+        "                st = do_step(comps[i], t, h, 1)",
+        "            if st <= 1:",
+        "                st = get_real(comps[i], out_vr_p, n_out, y_base + i * y_stride)",
+        "            status[i] = st",
+        "            if st > 1:",
+        "                fails += 1",
+        "        if fails or (timed and (k & 7) == 0):",
+        "            return k, r, 1",
+        "        k += 1",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def _compile(layout, kernels: Sequence[Kernel], fns: tuple) -> Callable:
+    import numba
+
+    key = (layout, tuple((k.step, k.constrain) for k in kernels), tuple(ctypes.cast(f, ctypes.c_void_p).value for f in fns))
+    loop = _LOOPS.get(key)
+    if loop is None:
+        env = {"np": np, "set_real": fns[0], "do_step": fns[1], "get_real": fns[2]}
+        for b, k in enumerate(kernels):
+            env[f"step{b}"] = k.step
+            env[f"constrain{b}"] = k.constrain
+        exec(compile(_source(layout), f"<pyco.lockstep loop {len(_LOOPS)}>", "exec"), env)
+        loop = numba.njit(env["advance"])
+        _LOOPS[key] = loop
+    return loop
+
+
+@dataclass
+class CompiledLoop:
+    """The compiled loop bound to one batch's blocks, wiring, settings and stepper."""
+
+    blocks: Sequence
+    wiring: object
+    settings: object
+    stepper: object
+    kernels: list[Kernel]
+    _x0: list[int] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        w, st = self.wiring, self.stepper
+        layout, x0 = [], 0
+        for b, k in zip(w.order, self.kernels):
+            blk = self.blocks[b]
+            nx = len(blk.states)
+            self._x0.append(x0)
+            layout.append((len(w.block_in[b]), len(w.block_out[b]), x0, nx, tuple(w.block_in[b]), tuple(w.block_out[b]),
+                           k.constrain is not None))
+            x0 += nx
+        self.n_x = x0
+        self.layout = tuple(layout)
+        self._loop = _compile(self.layout, self.kernels, _fmi_functions(st.instances[0]._lib))
+        n = st.n
+        self.S = np.zeros((n, len(w.signals)))
+        self.X = np.zeros((n, max(x0, 1)))[:, :x0]
+        self.XN = np.zeros_like(self.X)
+        self.comps = np.array([inst._component for inst in st.instances], dtype=np.int64)
+        self.in_slots = np.array([s for s, _ in w.plant_inputs], dtype=np.int64)
+        self.in_vr = st._in_vr[: st.n_in].copy()
+        self.out_vr = st._out_vr[: st.n_out].copy()
+
+    def advance(self, k: int, r: int, sig: list, states: dict, alive: np.ndarray, rec: np.ndarray, times: np.ndarray,
+                rec_slots: Sequence[int], n_steps: int) -> tuple[int, int, int]:
+        """Run steps from ``k`` until one of :data:`BEFORE`, :data:`AFTER`, :data:`DONE`; returns (k, r, phase).
+
+        ``sig`` (for the plant parameters read), ``states`` (the blocks' state arrays, updated
+        here), ``alive``, ``rec``/``times`` (the record, from row ``r``) are the batch master's own.
+        """
+        w, s0, st = self.wiring, self.settings, self.stepper
+        for slot, _ in w.param_reads:
+            self.S[:, slot] = sig[slot]
+        for b, x0 in zip(w.order, self._x0):
+            for m, x in enumerate(states.get(b, ())):
+                self.X[:, x0 + m] = x
+        self.XN[:] = self.X
+        st.active[:] = alive
+        k, r, phase = self._loop(k, r, n_steps, s0.start_time, s0.step, float(s0.bound), s0.decimation,
+                                 s0.wall_clock_limit is not None, st.y, self.S, self.X, self.XN, alive, st.u, st.status,
+                                 self.comps, st.n_out, st.u.ctypes.data, st.y.ctypes.data, self.in_vr.ctypes.data,
+                                 self.out_vr.ctypes.data, self.in_slots,
+                                 np.asarray(rec_slots, dtype=np.int64), rec, times, *[kk.params for kk in self.kernels])
+        for b, x0 in zip(w.order, self._x0):
+            if b in states:
+                states[b][:] = [self.X[:, x0 + m].copy() for m in range(len(states[b]))]
+        if phase == AFTER:
+            self._after_step()
+        return int(k), int(r), int(phase)
+
+    def _after_step(self) -> None:
+        """What :meth:`pyco.fmi.BatchStepper.step` does after its compiled call, for the same statuses."""
+        st = self.stepper
+        failed = (st.status > 1) & (st.active != 0)
+        st.failures = int(failed.sum())
+        for i in np.nonzero((st.status == 2) & (st.active != 0))[0]:
+            t_end = st.instances[i].terminated_at()
+            if t_end is not None:
+                st.terminated[i] = t_end
+                st.y[i, : st.n_out] = st.instances[i].get_real([int(v) for v in self.out_vr])
+        st._deactivate_failed()
+
+
