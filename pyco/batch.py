@@ -297,9 +297,10 @@ class BatchMaster:
         wall = time.perf_counter() - wall0
         names = [w.signals[i] for i in rec_slots]
         results = []
+        by_run = np.ascontiguousarray(rec[:r].transpose(2, 0, 1))  # one copy: each run's rows contiguous, not strided by N
         for i in range(N):
             n_i = r if rows[i] < 0 else int(rows[i])
-            data = typed_frame(rec[:n_i, :, i], names, [w.dtypes[j] for j in rec_slots])
+            data = typed_frame(by_run[i, :n_i], names, [w.dtypes[j] for j in rec_slots])
             data.insert(0, "time", times[:n_i].copy())
             results.append(Result(status=status[i], stop_time=float(end_t if status[i] is Status.OK else stop_t[i]),
                                   data=data, message=message[i], step=h,

@@ -227,6 +227,13 @@ def _source(layout) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _inlined(fn: Callable) -> Callable:
+    import numba
+
+    py = getattr(fn, "py_func", fn)  # an @njit dispatcher, or a plain function to compile
+    return numba.njit(inline="always")(py)
+
+
 def _compile(layout, kernels: Sequence[Kernel], fns: tuple) -> Callable:
     import numba
 
@@ -235,8 +242,10 @@ def _compile(layout, kernels: Sequence[Kernel], fns: tuple) -> Callable:
     if loop is None:
         env = {"np": np, "set_real": fns[0], "do_step": fns[1], "get_real": fns[2]}
         for b, k in enumerate(kernels):
-            env[f"step{b}"] = k.step
-            env[f"constrain{b}"] = k.constrain
+            # inlined into the loop (numba IR inlining): a call per instance and step otherwise costs
+            # about a third of the ARSMC-FBL kernel's own work (array arguments, reference counts)
+            env[f"step{b}"] = _inlined(k.step)
+            env[f"constrain{b}"] = _inlined(k.constrain) if k.constrain is not None else None
         exec(compile(_source(layout), f"<pyco.lockstep loop {len(_LOOPS)}>", "exec"), env)
         loop = numba.njit(env["advance"])
         _LOOPS[key] = loop

@@ -60,10 +60,22 @@ ALTERNATIVES = ["batched_100_python_loop"]
 # The floor: fmi2DoStep called from C, n times, no Python in between. Compiled at bench time into a
 # temporary directory (nothing cached, nothing to trust on disk).
 _C_LOOP = r"""
+#include <stddef.h>
 typedef int (*do_step_t)(void *, double, double, int);
+typedef int (*set_real_t)(void *, const unsigned int *, size_t, const double *);
 int pyco_dostep_loop(do_step_t do_step, void *comp, double t0, double h, long n) {
     for (long k = 0; k < n; k++) {
         int status = do_step(comp, t0 + k * h, h, 1);
+        if (status > 1) return status;
+    }
+    return 0;
+}
+/* the same with the input of step k set first: a closed loop's recorded inputs replayed */
+int pyco_replay_loop(set_real_t set_real, do_step_t do_step, void *comp, unsigned int vr, const double *u,
+                     double t0, double h, long n) {
+    for (long k = 0; k < n; k++) {
+        int status = set_real(comp, &vr, 1, u + k);
+        if (status <= 1) status = do_step(comp, t0 + k * h, h, 1);
         if (status > 1) return status;
     }
     return 0;
@@ -81,6 +93,9 @@ def _c_loop_library(tmp: Path) -> ctypes.CDLL:
     dll = ctypes.CDLL(str(lib))
     dll.pyco_dostep_loop.restype = ctypes.c_int
     dll.pyco_dostep_loop.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_long]
+    dll.pyco_replay_loop.restype = ctypes.c_int
+    dll.pyco_replay_loop.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_uint, ctypes.c_void_p,
+                                     ctypes.c_double, ctypes.c_double, ctypes.c_long]
     return dll
 
 
@@ -126,6 +141,26 @@ class Bench:
         status = self._c_loop.pyco_dostep_loop(do_step, ctypes.c_void_p(self.slave.component), 0.0, H, self.n)
         elapsed = time.perf_counter() - t0
         assert status == 0, f"fmi2DoStep failed with status {status}"
+        return elapsed / self.n
+
+    def fmu_c_loop_closed(self) -> float:
+        """``fmu_c_loop`` with the closed loop's inputs (ARSMC-FBL at point B) replayed: the floor of this loop.
+
+        A feedback input keeps the FMU's adaptive solver busier than the open loop does, so this is
+        what the closed loop itself costs in the FMU, without any master or controller.
+        """
+        if not hasattr(self, "_u_closed"):
+            res = Master(self.plant, [controller()]).run(RunSettings(stop_time=self.n * H, step=H))
+            assert res.ok, res.message
+            self._u_closed = np.ascontiguousarray(res.data["u"].to_numpy()[: self.n], dtype=float)
+        self._init_slave()
+        fns = [ctypes.cast(self.slave.dll[f], ctypes.c_void_p) for f in ("fmi2SetReal", "fmi2DoStep")]
+        vr = self.plant.variable("u").value_reference
+        t0 = time.perf_counter()
+        status = self._c_loop.pyco_replay_loop(fns[0], fns[1], ctypes.c_void_p(self.slave.component), vr,
+                                               self._u_closed.ctypes.data, 0.0, H, self.n)
+        elapsed = time.perf_counter() - t0
+        assert status == 0, f"fmi2SetReal/fmi2DoStep failed with status {status}"
         return elapsed / self.n
 
     def raw_dostep(self) -> float:
