@@ -179,6 +179,8 @@ class BatchMaster:
         fast, self.lockstep_reason = (None, "not asked for") if kernels is False else lockstep_plan(self.blocks, w, s0, stepper)
         if kernels and fast is None:
             raise RuntimeError(f"the compiled lockstep loop is not available: {self.lockstep_reason}")
+        if fast is not None:
+            last_clock = time.perf_counter()  # a first use compiles the loop (once per process): not the runs' time
         resume, blocked = 0, -1  # the compiled loop has taken the steps before resume; step blocked is interpreted
 
         def stop(mask: np.ndarray, st: Status, t: float, text, row: int) -> None:
@@ -218,16 +220,17 @@ class BatchMaster:
                     continue
                 t = t0 + k * h
                 if fast is not None and k != blocked and alive.any() and not ending.any():
-                    k, r, phase = fast.advance(k, r, sig, states, alive, rec, times, rec_slots, n_steps)
+                    k_at, r, phase = fast.advance(k, r, sig, states, alive, rec, times, rec_slots, n_steps)
                     if phase == DONE:
                         break
                     if phase == AFTER:
-                        resume = k + 1
-                        if after_step(k, t0 + k * h):
+                        resume = k_at + 1
+                        if after_step(k_at, t0 + k_at * h):
                             break
                         continue
-                    resume = blocked = k  # BEFORE: step k stops an instance; the interpreted loop runs it
-                    continue
+                    resume = blocked = k_at  # BEFORE: step k_at stops an instance; the interpreted loop runs it
+                    if k_at > k:
+                        continue
                 for j in range(n_out):
                     sig[j] = Y[:, j]  # views: read within this step only (recording copies)
                 Yf = Y[:, :n_out] if all_float else Y[:, float_out].astype(float)

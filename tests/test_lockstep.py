@@ -1,0 +1,180 @@
+"""The compiled lockstep loop (pyco.lockstep) gives the interpreted batch's and the scalar master's results.
+
+Each case runs the same population three ways: the scalar :class:`pyco.Master` one run at a time
+(the reference: no stacking, no compiled code), the batch interpreted (``kernels=False``) and the
+batch compiled; statuses, stop times, messages, records and final block states must agree, values
+to 1e-12. The populations include runs that stop (bound, non-finite block state, non-finite input,
+an FMU error, the wall clock), so the hand-over between the compiled and interpreted loops is
+exercised, not only the happy path.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+numba = pytest.importorskip("numba")
+
+from pyco import Constant, Master, Plant, RunSettings, SineBurst, StateFeedback, Status, Step  # noqa: E402
+from pyco.batch import BatchMaster  # noqa: E402
+from pyco.blocks import PID, Block, Gain  # noqa: E402
+from pyco.dfjm import ARSMCController, FBLController  # noqa: E402
+from pyco.lockstep import Kernel  # noqa: E402
+
+POINT_B = dict(k1=315.7167, k2=558.7352, k3=34.8271, k4=13.0941, lam=9.4526, K0=4678.4326, phi0=49.6325,
+               gamma1=275.2667, gamma2=42.5641)
+
+
+@pytest.fixture(scope="module")
+def dfjm(dfjm_fmu):
+    p = Plant(dfjm_fmu)
+    yield p
+    p.close()
+
+
+@pytest.fixture(scope="module")
+def pendulum(pendulum_fmu):
+    p = Plant(pendulum_fmu)
+    yield p
+    p.close()
+
+
+def _three_ways(plant, runs, settings):
+    """(scalar, interpreted batch, compiled batch) results, and the compiled master (for its reason)."""
+    settings = settings if isinstance(settings, list) else [settings] * len(runs)
+    scalar = [Master(plant, blocks).run(s) for blocks, s in zip(runs, settings)]
+    interpreted = BatchMaster(plant, runs).run(settings, kernels=False)
+    master = BatchMaster(plant, runs)
+    compiled = master.run(settings, kernels=True)
+    assert master.lockstep_reason == ""
+    return scalar, interpreted, compiled
+
+
+def _same(reference, other, tol=1e-12, messages=True):
+    for a, b in zip(reference, other):
+        assert (a.status, a.stop_time) == (b.status, b.stop_time), (a.message, b.message)
+        assert a.message == b.message or not messages
+        assert list(a.data.columns) == list(b.data.columns) and a.data.shape == b.data.shape, (a.data.shape, b.data.shape)
+        x, y = a.data.to_numpy(float), b.data.to_numpy(float)
+        assert np.array_equal(np.isnan(x), np.isnan(y))
+        np.testing.assert_allclose(y, x, rtol=tol, atol=tol, equal_nan=True)
+        assert a.block_states.keys() == b.block_states.keys()
+        for k in a.block_states:
+            np.testing.assert_allclose(b.block_states[k], a.block_states[k], rtol=tol, atol=tol, equal_nan=True)
+
+
+def _check(plant, runs, settings):
+    scalar, interpreted, compiled = _three_ways(plant, runs, settings)
+    _same(scalar, compiled, messages=False)  # the scalar master words a few stops differently
+    _same(interpreted, compiled)
+    return compiled
+
+
+def _arsmc_population(n, seed, **kw):
+    rng = np.random.default_rng(seed)
+    return [ARSMCController(**{k: abs(v * (1 + 0.3 * rng.standard_normal())) for k, v in POINT_B.items()}, **kw)
+            for _ in range(n)]
+
+
+@pytest.mark.parametrize("reading", ["errata", "eq49+65", "eq50-double-alpha"])
+def test_arsmc_readings_agree_with_the_interpreted_paths(dfjm, reading):
+    kw = dict(reading=reading, expose_states=reading == "errata")
+    ctrls = _arsmc_population(6, 1, **kw)
+    ctrls[2] = ARSMCController(**dict(POINT_B, K0=1e8, phi0=1e-3), **kw)  # leaves the bound at once
+    runs = [[c, SineBurst("d", start=0.3, duration=0.2)] for c in ctrls]
+    bound = 50.0 if reading == "errata" else 1e12  # let the unstable literal readings run a while
+    res = _check(dfjm, runs, RunSettings(stop_time=1.0, step=1e-3, bound=bound))
+    assert res[2].status is Status.DIVERGED
+    if reading == "errata":  # the literal readings are unstable at these points (ERRATA.md): they diverge later
+        assert sum(r.ok for r in res) >= 3
+    assert max(len(r.data) for r in res) > 5
+
+
+def test_fbl_with_sources_and_an_fmu_error(dfjm):
+    gains = [(315.7, 558.7, 34.8, 13.1), (200.0, 400.0, 30.0, 12.0), (315.7, 558.7, 34.8, 13.1), (100.0, 300.0, 25.0, 10.0)]
+    runs = [[FBLController(*g), Step("d", 0.2, 0.3)] for g in gains]
+    settings = [RunSettings(stop_time=0.5, step=1e-3, bound=100.0)] * 4
+    settings[2] = RunSettings(stop_time=0.5, step=1e-3, bound=100.0, parameters={"J_eq": 1e-300})
+    res = _check(dfjm, runs, settings)
+    assert [r.status for r in res] == [Status.OK, Status.OK, Status.FMU_ERROR, Status.OK]
+
+
+def test_generic_blocks_on_the_pendulum(pendulum):
+    runs = []
+    for k in range(4):
+        runs.append([StateFeedback(["phi", "omega"], [8.0 + k, 1.5], output="tau", references={"phi": "r"},
+                                   lower=-2.0 - k, upper=3.0), Step("r", 0.1, 0.4 + 0.1 * k)])
+    _check(pendulum, runs, RunSettings(stop_time=1.0, step=1e-3, decimation=3))
+    runs = [[PID("r", "phi", "tau", kp=10.0 + k, ki=2.0, kd=0.5 + 0.1 * k, step=1e-3, lower=-1.5, upper=1.5 + k),
+             SineBurst("r", amplitude=0.5, start=0.05, half_period=0.2, duration=0.4)] for k in range(4)]
+    _check(pendulum, runs, RunSettings(stop_time=1.0, step=1e-3))
+    runs = [[StateFeedback(["phi", "omega"], [6.0, 1.0 + k], output="tau", references={"phi": "r"}), Constant("r", 0.2 * k)]
+            for k in range(3)]
+    _check(pendulum, runs, RunSettings(stop_time=0.3, step=1e-3))
+    runs = [[Gain("phi", "tau", -5.0 - k)] for k in range(3)]
+    _check(pendulum, runs, RunSettings(stop_time=0.3, step=1e-3))
+
+
+class Blowup(Block):
+    """dx/dt = a x^2 and u = x: x reaches inf in finite time (a non-finite state), or NaN input if ``nan_at``."""
+
+    inputs = ("phi",)
+    outputs = ("tau",)
+    states = ("x",)
+
+    def __init__(self, a: float, nan_at: float = math.inf):
+        self.a, self.nan_at = float(a), float(nan_at)
+
+    def initial_state(self):
+        return [1.0]
+
+    def _outputs(self, t, x, u):
+        return (x[0] * 0.0 + np.where(t >= self.nan_at, np.nan, 0.0) if not isinstance(x[0], float)
+                else (math.nan if t >= self.nan_at else x[0] * 0.0),)
+
+    def _derivatives(self, t, x, u):
+        return (self.a * x[0] * x[0],)
+
+    def lockstep_kernel(self):
+        return Kernel(_blowup, np.column_stack([np.broadcast_to(self.a, (np.size(self.a),)),
+                                                np.broadcast_to(self.nan_at, (np.size(self.a),))]))
+
+
+@numba.njit
+def _blowup(t, h, x, u, p, y, dx):
+    y[0] = np.nan if t >= p[1] else x[0] * 0.0
+    dx[0] = p[0] * x[0] * x[0]
+
+
+def test_non_finite_states_and_inputs_stop_the_same_runs_at_the_same_row(pendulum):
+    runs = [[Blowup(0.0)], [Blowup(1e4)], [Blowup(0.0, nan_at=0.0123)], [Blowup(3e3)], [Blowup(0.0)]]
+    res = _check(pendulum, runs, RunSettings(stop_time=0.05, step=1e-3))
+    assert [r.status for r in res] == [Status.OK, Status.DIVERGED, Status.DIVERGED, Status.DIVERGED, Status.OK]
+    assert "non-finite plant input" in res[2].message and "block state" in res[1].message
+
+
+def test_a_wall_clock_limit_times_out_on_both_paths(dfjm):
+    runs = [[c] for c in _arsmc_population(3, 2)]
+    settings = RunSettings(stop_time=50.0, step=1e-3, wall_clock_limit=0.02)
+    for kernels in (False, True):
+        res = BatchMaster(dfjm, runs).run([settings] * 3, kernels=kernels)
+        assert all(r.status is Status.TIMEOUT for r in res)
+        assert all(0 < r.stop_time < 50.0 for r in res)
+
+
+def test_blocks_without_kernels_fall_back_with_the_reason(dfjm):
+    runs = [[c] for c in _arsmc_population(2, 3, online=False)]
+    from pyco.blocks import Schedule
+    from pyco.dfjm.kernels import _arsmc_kernel
+    from pyco.lockstep import kernel_for
+
+    assert "online" in _arsmc_kernel(ARSMCController(**POINT_B, online=True), 1)
+    assert isinstance(kernel_for(runs[0][0], 1), Kernel)
+
+    sched = BatchMaster(dfjm, [r + [Schedule({"m": [(0.0, 0.403), (0.5, 0.42)]})] for r in runs])
+    sched.run([RunSettings(stop_time=0.01, step=1e-3)] * 2)
+    assert "plant parameters" in sched.lockstep_reason
+    with pytest.raises(RuntimeError, match="plant parameters"):
+        sched.run([RunSettings(stop_time=0.01, step=1e-3)] * 2, kernels=True)
