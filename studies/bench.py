@@ -11,7 +11,11 @@ drifts. Writes ``bench.json`` (``per_step_us`` and ``per_run_ms``, per instance)
 
 * ``fmpy_loop``: fmpy's FMU2Slave setReal / doStep / getReal with the controller in between;
 * ``master_scalar``: :class:`pyco.Master`, one run;
-* ``batched_N``: :class:`pyco.batch.BatchMaster`, N runs in lockstep (cost per instance);
+* ``batched_N``: :class:`pyco.batch.BatchMaster`, N runs in lockstep (cost per instance), on the compiled
+  lockstep loop (:mod:`pyco.lockstep`) when numba is there; ``batched_100_interpreted`` the same on the
+  interpreted loop, ``batched_100_python_loop`` without the C helper for the FMU calls either;
+* ``fmu_c_loop_closed``: ``fmu_c_loop`` with the closed loop's inputs set before each step (the floor
+  of this closed loop; a feedback input could make the FMU's adaptive solver work harder);
 * ``numpy_lockstep``: the same closed loop for 100 instances in pure numpy, plant by classic RK4 with
   10 substeps per 1 ms (no FMU: the floor for Python);
 * ``scipy_lsoda``: one run as one continuous ODE (plant + K + phi) with ``solve_ivp(method="LSODA")``.
@@ -53,8 +57,9 @@ POINT_B = dict(k1=315.7167, k2=558.7352, k3=34.8271, k4=13.0941, lam=9.4526, K0=
                gamma1=275.2667, gamma2=42.5641)
 KEYS = ["fmu_c_loop", "raw_dostep", "fmpy_loop", "master_scalar", "batched_1", "batched_10", "batched_100", "numpy_lockstep",
         "scipy_lsoda"]
-# measured too, to justify the choice of the compiled helper; reported apart from the fixed keys
-ALTERNATIVES = ["batched_100_python_loop"]
+# measured too, to justify the choice of the compiled helper and of the compiled lockstep loop
+# (pyco.lockstep, used by batched_N when every block has a kernel); reported apart from the fixed keys
+ALTERNATIVES = ["batched_100_python_loop", "batched_100_interpreted", "fmu_c_loop_closed"]
 
 
 # The floor: fmi2DoStep called from C, n times, no Python in between. Compiled at bench time into a
@@ -124,7 +129,10 @@ class Bench:
         self._tmp = tempfile.TemporaryDirectory(prefix="pyco-bench-")
         self._c_loop = _c_loop_library(Path(self._tmp.name))
         self.masters = {n: BatchMaster(self.plant, [[controller()] for _ in range(n)]) for n in (1, 10, 100)}
+        t0 = time.perf_counter()
         self.masters[100].run([RunSettings(stop_time=10 * H, step=H)] * 100)  # instantiate all 100 once
+        self.first_batch_s = time.perf_counter() - t0  # includes compiling the lockstep loop (pyco.lockstep)
+        self.lockstep = self.masters[100].lockstep_reason or "compiled"
 
     def _init_slave(self) -> None:
         s = self.slave
@@ -199,9 +207,9 @@ class Bench:
         assert res.ok, res.message
         return res.wall_time / self.n
 
-    def batched(self, n: int, compiled: bool | None = None) -> float:
+    def batched(self, n: int, compiled: bool | None = None, kernels: bool | None = None) -> float:
         t0 = time.perf_counter()
-        results = self.masters[n].run([RunSettings(stop_time=self.n * H, step=H)] * n, compiled=compiled)
+        results = self.masters[n].run([RunSettings(stop_time=self.n * H, step=H)] * n, compiled=compiled, kernels=kernels)
         assert all(r.ok for r in results)
         return (time.perf_counter() - t0) / self.n / n
 
@@ -260,7 +268,9 @@ class Bench:
         return {"fmu_c_loop": self.fmu_c_loop, "raw_dostep": self.raw_dostep, "fmpy_loop": self.fmpy_loop, "master_scalar": self.master_scalar,
                 "batched_1": lambda: self.batched(1), "batched_10": lambda: self.batched(10),
                 "batched_100": lambda: self.batched(100), "numpy_lockstep": self.numpy_lockstep,
-                "batched_100_python_loop": lambda: self.batched(100, compiled=False),
+                "batched_100_python_loop": lambda: self.batched(100, compiled=False, kernels=False),
+                "batched_100_interpreted": lambda: self.batched(100, kernels=False),
+                "fmu_c_loop_closed": self.fmu_c_loop_closed,
                 "scipy_lsoda": self.scipy_lsoda}
 
     def close(self) -> None:
@@ -277,6 +287,7 @@ def measure(n_steps: int, repeats: int) -> dict[str, float]:
         for key in KEYS + ALTERNATIVES:
             times[key].append(methods[key]())
     bench.close()
+    print(f"bench: lockstep loop {bench.lockstep}; first batch of 100 (with its compile) {bench.first_batch_s:.2f} s")
     return {k: statistics.median(v) * 1e6 for k, v in times.items()}
 
 
@@ -314,18 +325,20 @@ def scaling(n_steps: int, repeats: int, out: Path, floor_us: float) -> dict:
     from pyco.runners import ProcessRunner, RunSpec
 
     plant = Plant(FMU_PATH)
-    per_n = {}
+    per_n, per_n_interpreted = {}, {}
     for n in SCALING_N:
         master = BatchMaster(plant, [[controller()] for _ in range(n)])
         settings = [RunSettings(stop_time=n_steps * H, step=H)] * n
         master.run([RunSettings(stop_time=10 * H, step=H)] * n)  # instantiate outside the timing
-        times = []
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            results = master.run(settings)
-            times.append((time.perf_counter() - t0) / n_steps / n)
-            assert all(r.ok for r in results)
+        times, times_i = [], []
+        for _ in range(repeats):  # the compiled loop (when available) and the interpreted one, interleaved
+            for kernels, acc in ((None, times), (False, times_i)):
+                t0 = time.perf_counter()
+                results = master.run(settings, kernels=kernels)
+                acc.append((time.perf_counter() - t0) / n_steps / n)
+                assert all(r.ok for r in results)
         per_n[n] = statistics.median(times) * 1e6
+        per_n_interpreted[n] = statistics.median(times_i) * 1e6
     plant.close()
 
     cores = os.cpu_count() or 1
@@ -357,12 +370,15 @@ def scaling(n_steps: int, repeats: int, out: Path, floor_us: float) -> dict:
     except ImportError:
         pass
 
-    data = {"batch_us_per_instance_step": per_n, "process_runner_us_per_run_step": per_workers,
+    data = {"batch_us_per_instance_step": per_n, "batch_interpreted_us_per_instance_step": per_n_interpreted,
+            "process_runner_us_per_run_step": per_workers,
             "dask_local_cluster_us_per_run_step": dask_us, "dask_workers": cores, "runs": n_runs,
             "fmu_c_loop_us": floor_us, "steps_per_measurement": n_steps, "repeats": repeats}
     (out / "scaling.json").write_text(json.dumps(data, indent=2) + "\n")
-    lines = ["| batch size N | us per instance-step | ratio to fmu_c_loop |", "|---:|---:|---:|"]
-    lines += [f"| {n} | {v:.3f} | {v / floor_us:.2f} |" for n, v in per_n.items()]
+    lines = ["| batch size N | us per instance-step | ratio to fmu_c_loop | interpreted (kernels=False) | ratio |",
+             "|---:|---:|---:|---:|---:|"]
+    lines += [f"| {n} | {v:.3f} | {v / floor_us:.2f} | {per_n_interpreted[n]:.3f} | {per_n_interpreted[n] / floor_us:.2f} |"
+              for n, v in per_n.items()]
     lines += ["", f"| runner ({n_runs} runs) | us per run-step (wall / runs / steps) | ratio to fmu_c_loop |",
               "|---|---:|---:|"]
     lines += [f"| ProcessRunner, {w} worker{'s' if w > 1 else ''} | {v:.3f} | {v / floor_us:.2f} |"
@@ -379,7 +395,8 @@ def scaling(n_steps: int, repeats: int, out: Path, floor_us: float) -> dict:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6, 4))
-    ax.loglog(list(per_n), list(per_n.values()), "o-", label="BatchMaster, one process")
+    ax.loglog(list(per_n), list(per_n.values()), "o-", label="BatchMaster, compiled lockstep loop")
+    ax.loglog(list(per_n_interpreted), list(per_n_interpreted.values()), "^-", label="BatchMaster, interpreted")
     ax.axhline(floor_us, color="k", ls="--", label="fmu_c_loop (the FMU's own cost)")
     for w, v in per_workers.items():
         ax.plot([100], [v], "s", label=f"ProcessRunner, {w} worker(s), per run-step")
