@@ -14,6 +14,8 @@ drifts. Writes ``bench.json`` (``per_step_us`` and ``per_run_ms``, per instance)
 * ``batched_N``: :class:`pyco.batch.BatchMaster`, N runs in lockstep (cost per instance), on the compiled
   lockstep loop (:mod:`pyco.lockstep`) when numba is there; ``batched_100_interpreted`` the same on the
   interpreted loop, ``batched_100_python_loop`` without the C helper for the FMU calls either;
+* ``fmu_c_loop_lockstep_100``: ``fmu_c_loop`` for 100 instances in turn, step by step (the floor of any
+  lockstep master);
 * ``fmu_c_loop_closed``: ``fmu_c_loop`` with the closed loop's inputs set before each step (the floor
   of this closed loop; a feedback input could make the FMU's adaptive solver work harder);
 * ``numpy_lockstep``: the same closed loop for 100 instances in pure numpy, plant by classic RK4 with
@@ -59,7 +61,7 @@ KEYS = ["fmu_c_loop", "raw_dostep", "fmpy_loop", "master_scalar", "batched_1", "
         "scipy_lsoda"]
 # measured too, to justify the choice of the compiled helper and of the compiled lockstep loop
 # (pyco.lockstep, used by batched_N when every block has a kernel); reported apart from the fixed keys
-ALTERNATIVES = ["batched_100_python_loop", "batched_100_interpreted", "fmu_c_loop_closed"]
+ALTERNATIVES = ["batched_100_python_loop", "batched_100_interpreted", "fmu_c_loop_closed", "fmu_c_loop_lockstep_100"]
 
 
 # The floor: fmi2DoStep called from C, n times, no Python in between. Compiled at bench time into a
@@ -72,6 +74,16 @@ int pyco_dostep_loop(do_step_t do_step, void *comp, double t0, double h, long n)
     for (long k = 0; k < n; k++) {
         int status = do_step(comp, t0 + k * h, h, 1);
         if (status > 1) return status;
+    }
+    return 0;
+}
+/* n_inst instances stepped in lockstep: step k of every instance, then step k + 1 */
+int pyco_dostep_lockstep(do_step_t do_step, void *const *comps, int n_inst, double t0, double h, long n) {
+    for (long k = 0; k < n; k++) {
+        for (int i = 0; i < n_inst; i++) {
+            int status = do_step(comps[i], t0 + k * h, h, 1);
+            if (status > 1) return status;
+        }
     }
     return 0;
 }
@@ -98,6 +110,9 @@ def _c_loop_library(tmp: Path) -> ctypes.CDLL:
     dll = ctypes.CDLL(str(lib))
     dll.pyco_dostep_loop.restype = ctypes.c_int
     dll.pyco_dostep_loop.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_long]
+    dll.pyco_dostep_lockstep.restype = ctypes.c_int
+    dll.pyco_dostep_lockstep.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_double, ctypes.c_double,
+                                         ctypes.c_long]
     dll.pyco_replay_loop.restype = ctypes.c_int
     dll.pyco_replay_loop.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_uint, ctypes.c_void_p,
                                      ctypes.c_double, ctypes.c_double, ctypes.c_long]
@@ -170,6 +185,26 @@ class Bench:
         elapsed = time.perf_counter() - t0
         assert status == 0, f"fmi2SetReal/fmi2DoStep failed with status {status}"
         return elapsed / self.n
+
+    def fmu_c_loop_lockstep_100(self) -> float:
+        """``fmu_c_loop`` for 100 instances in lockstep (open loop, in C): the floor of any lockstep master.
+
+        Stepping 100 instances in turn touches 100 instances' memory per step, where one instance
+        stays in the cache; the difference to ``fmu_c_loop`` is the price of the lockstep order.
+        """
+        from pyco.master import begin_instance
+
+        insts = self.plant.instances(100)
+        for inst in insts:
+            begin_instance(self.plant, inst, RunSettings(stop_time=self.n * H, step=H))
+            inst.exit_initialization_mode()
+        comps = (ctypes.c_void_p * 100)(*[inst._component for inst in insts])
+        do_step = ctypes.cast(insts[0]._lib["fmi2DoStep"], ctypes.c_void_p)
+        t0 = time.perf_counter()
+        status = self._c_loop.pyco_dostep_lockstep(do_step, comps, 100, 0.0, H, self.n)
+        elapsed = time.perf_counter() - t0
+        assert status == 0, f"fmi2DoStep failed with status {status}"
+        return elapsed / self.n / 100
 
     def raw_dostep(self) -> float:
         self._init_slave()
@@ -270,7 +305,7 @@ class Bench:
                 "batched_100": lambda: self.batched(100), "numpy_lockstep": self.numpy_lockstep,
                 "batched_100_python_loop": lambda: self.batched(100, compiled=False, kernels=False),
                 "batched_100_interpreted": lambda: self.batched(100, kernels=False),
-                "fmu_c_loop_closed": self.fmu_c_loop_closed,
+                "fmu_c_loop_closed": self.fmu_c_loop_closed, "fmu_c_loop_lockstep_100": self.fmu_c_loop_lockstep_100,
                 "scipy_lsoda": self.scipy_lsoda}
 
     def close(self) -> None:
