@@ -278,7 +278,7 @@ class CompiledLoop:
         self._loop = _compile(self.layout, self.kernels, _fmi_functions(st.instances[0]._lib))
         n = st.n
         self.S = np.zeros((n, len(w.signals)))
-        self.X = np.zeros((n, max(x0, 1)))[:, :x0]
+        self.X = np.zeros((n, x0))  # C-contiguous (a sliced wider array would compile to strided access)
         self.XN = np.zeros_like(self.X)
         self.comps = np.array([inst._component for inst in st.instances], dtype=np.int64)
         self.in_slots = np.array([s for s, _ in w.plant_inputs], dtype=np.int64)
