@@ -101,6 +101,7 @@ def test_fbl_with_sources_and_an_fmu_error(dfjm):
     assert [r.status for r in res] == [Status.OK, Status.OK, Status.FMU_ERROR, Status.OK]
 
 
+@pytest.mark.slow  # four block layouts, each compiled once (~8 s on a loaded machine)
 def test_generic_blocks_on_the_pendulum(pendulum):
     runs = []
     for k in range(4):
