@@ -21,8 +21,8 @@ then runs it and stops the instances exactly as it always does. An FMU failure (
 Warning) and the wall-clock checks every 8 steps return right after the step, and the interpreted
 loop's own code handles them. So the compiled path adds no rule of its own for statuses.
 
-The loop is generated per block layout and compiled on first use in each process (about a second,
-:mod:`docs/lockstep.md`); compiled loops are kept for the process, keyed by layout, kernels and the
+The loop is generated per block layout and compiled on first use in each process (one to three
+seconds; docs/lockstep.md has the measurements); compiled loops are kept for the process, keyed by layout, kernels and the
 FMU's function addresses (which are baked into the machine code).
 """
 
