@@ -38,6 +38,8 @@ import pandas as pd
 from .blocks.base import Block
 from .blocks.stack import stack_blocks
 from .fmi import BatchStepper, FMUError
+from .lockstep import AFTER, DONE
+from .lockstep import plan as lockstep_plan
 from .master import (RunSettings, WiringError, _getter, _plain, _ranged, begin_instance, block_value_message,
                      diverged_message, record_buffer, record_slots, typed_frame, wire)
 from .variables import InexactIntegerError, VariableValueError
@@ -80,11 +82,16 @@ class BatchMaster:
         self.wiring = wire(plant, self.blocks, recorded)
 
     def run(self, settings: Sequence[RunSettings], tags: Sequence[object] | None = None,
-            compiled: bool | None = None, progress: Callable[[], None] | None = None) -> list[Result]:
+            compiled: bool | None = None, progress: Callable[[], None] | None = None,
+            kernels: bool | None = None) -> list[Result]:
         """Run all instances; ``settings[i]`` may differ in parameters and initial state only.
 
-        ``progress`` (optional) is called after every lockstep step: a worker's sign of life
-        (:class:`~pyco.runners.ProcessRunner` kills a batch that gives none for a run's limit).
+        ``compiled`` chooses the C helper for the FMI calls (:class:`pyco.fmi.BatchStepper`);
+        ``kernels`` the compiled lockstep loop (:mod:`pyco.lockstep`): None uses it when every block
+        has a kernel (else ``self.lockstep_reason`` says why not), False never, True or refuse.
+        ``progress`` (optional) is called after every lockstep step (after every stretch the
+        compiled loop takes): a worker's sign of life (:class:`~pyco.runners.ProcessRunner` kills a
+        batch that gives none for a run's limit).
         """
         if len(settings) != self.n:
             raise ValueError(f"{len(settings)} settings for a batch of {self.n}")
@@ -217,6 +224,12 @@ class BatchMaster:
         last_clock = wall0
         times = np.empty(n_rec)
         r = 0
+        fast, self.lockstep_reason = (None, "not asked for") if kernels is False else lockstep_plan(self.blocks, w, s0, stepper)
+        if kernels and fast is None:
+            raise RuntimeError(f"the compiled lockstep loop is not available: {self.lockstep_reason}")
+        if fast is not None:
+            last_clock = time.perf_counter()  # a first use compiles the loop (once per process): not the runs' time
+        resume, blocked = 0, -1  # the compiled loop has taken the steps before resume; step blocked is interpreted
 
         def stop(mask: np.ndarray, st: Status, t: float, text, row: int) -> None:
             for i in np.nonzero(mask & alive)[0]:
@@ -235,8 +248,52 @@ class BatchMaster:
             Y = stepper.read()
             failed = alive & (stepper.status > 1)
             stop(failed, Status.FMU_ERROR, t0, lambda i: f"at t = {t0:.6g}: {stepper.error(i)}", 0)
+
+            def after_step(k: int, t: float) -> bool:
+                """The checks after step k's doStep (FMU failures, wall clock); True: nothing left to run."""
+                nonlocal last_clock
+                if stepper.failures:
+                    failed = alive & (stepper.status > 1)
+                    ended = failed & ~np.isnan(stepper.terminated)
+                    if ended.any():
+                        # exactly at the next grid point: recorded there (the scalar master's time), then stopped
+                        on_grid = ended & (stepper.terminated == t0 + (k + 1) * h)
+                        ending[on_grid] = True  # in place: the caller's array
+                        # anywhere else: stopped at this row, with the FMU's end time when it got past this row
+                        # (the scalar master adds a row there; see the class docstring)
+                        between = ended & ~on_grid
+                        stop(between, Status.TERMINATED, t, lambda i: str(stepper.error(i)), r)
+                        stop_t[between] = np.where(stepper.terminated[between] > t, stepper.terminated[between], t)
+                    stop(failed & ~ended, Status.FMU_ERROR, t, lambda i: f"at t = {t:.6g}: {stepper.error(i)}", r)
+                if progress is not None:
+                    progress()
+                if limit is not None and (k & 7) == 0:  # every 8 lockstep steps: a few us, late by at most 7 steps
+                    last_clock = _charge(charged, alive, last_clock)
+                    over = alive & (charged > limit)
+                    if over.any():
+                        stop(over, Status.TIMEOUT, t + h, f"wall-clock limit of {limit} s reached at t = {t + h:.6g}", r)
+                        if not alive.any():
+                            return True
+                return False
+
             for k in range(n_steps + 1):
+                if k < resume:
+                    continue
                 t = t0 + k * h
+                if fast is not None and k != blocked and alive.any() and not ending.any():
+                    k_at, r, phase = fast.advance(k, r, sig, states, alive, rec, times, rec_slots, n_steps)
+                    if progress is not None:
+                        progress()
+                    if phase == DONE:
+                        break
+                    if phase == AFTER:
+                        resume = k_at + 1
+                        if after_step(k_at, t0 + k_at * h):
+                            break
+                        continue
+                    resume = blocked = k_at  # BEFORE: step k_at stops an instance; the interpreted loop runs it
+                    if k_at > k:
+                        continue
                 for j in range(n_out):
                     sig[j] = Y[:, j]  # views: read within this step only (recording copies)
                 Yf = Y[:, :n_out] if all_float else Y[:, float_out].astype(float)
@@ -315,37 +372,18 @@ class BatchMaster:
                                 refuse(i, exc, t)
                 stepper.active[:] = alive
                 Y = stepper.step(t, h)
-                if stepper.failures:
-                    failed = alive & (stepper.status > 1)
-                    ended = failed & ~np.isnan(stepper.terminated)
-                    if ended.any():
-                        # exactly at the next grid point: recorded there (the scalar master's time), then stopped
-                        on_grid = ended & (stepper.terminated == t0 + (k + 1) * h)
-                        ending |= on_grid
-                        # anywhere else: stopped at this row, with the FMU's end time when it got past this row
-                        # (the scalar master adds a row there; see the class docstring)
-                        between = ended & ~on_grid
-                        stop(between, Status.TERMINATED, t, lambda i: str(stepper.error(i)), r)
-                        stop_t[between] = np.where(stepper.terminated[between] > t, stepper.terminated[between], t)
-                    stop(failed & ~ended, Status.FMU_ERROR, t, lambda i: f"at t = {t:.6g}: {stepper.error(i)}", r)
-                if progress is not None:
-                    progress()
-                if limit is not None and (k & 7) == 0:  # every 8 lockstep steps: a few us, late by at most 7 steps
-                    last_clock = _charge(charged, alive, last_clock)
-                    over = alive & (charged > limit)
-                    if over.any():
-                        stop(over, Status.TIMEOUT, t + h, f"wall-clock limit of {limit} s reached at t = {t + h:.6g}", r)
-                        if not alive.any():
-                            break
+                if after_step(k, t):
+                    break
         if left_initializing or any(st in (Status.TERMINATED, Status.FMU_ERROR) for st in status):
             self.plant.discard_instances()  # a reset may not revive them: the next batch starts from new ones
         end_t = t0 + n_steps * h
         wall = time.perf_counter() - wall0
         names = [w.signals[i] for i in rec_slots]
         results = []
+        by_run = np.ascontiguousarray(rec[:r].transpose(2, 0, 1))  # one copy: each run's rows contiguous, not strided by N
         for i in range(N):
             n_i = r if rows[i] < 0 else int(rows[i])
-            data = typed_frame(rec[:n_i, :, i], names, [w.dtypes[j] for j in rec_slots])
+            data = typed_frame(by_run[i, :n_i], names, [w.dtypes[j] for j in rec_slots])
             data.insert(0, "time", times[:n_i].copy())
             results.append(Result(status=status[i], stop_time=float(end_t if status[i] is Status.OK else stop_t[i]),
                                   data=data, message=message[i], step=h,

@@ -11,7 +11,13 @@ drifts. Writes ``bench.json`` (``per_step_us`` and ``per_run_ms``, per instance)
 
 * ``fmpy_loop``: fmpy's FMU2Slave setReal / doStep / getReal with the controller in between;
 * ``master_scalar``: :class:`pyco.Master`, one run;
-* ``batched_N``: :class:`pyco.batch.BatchMaster`, N runs in lockstep (cost per instance);
+* ``batched_N``: :class:`pyco.batch.BatchMaster`, N runs in lockstep (cost per instance), on the compiled
+  lockstep loop (:mod:`pyco.lockstep`) when numba is there; ``batched_100_interpreted`` the same on the
+  interpreted loop, ``batched_100_python_loop`` without the C helper for the FMU calls either;
+* ``fmu_c_loop_lockstep_100``: ``fmu_c_loop`` for 100 instances in turn, step by step (the floor of any
+  lockstep master);
+* ``fmu_c_loop_closed``: ``fmu_c_loop`` with the closed loop's inputs set before each step (the floor
+  of this closed loop; a feedback input could make the FMU's adaptive solver work harder);
 * ``numpy_lockstep``: the same closed loop for 100 instances in pure numpy, plant by classic RK4 with
   10 substeps per 1 ms (no FMU: the floor for Python);
 * ``scipy_lsoda``: one run as one continuous ODE (plant + K + phi) with ``solve_ivp(method="LSODA")``.
@@ -57,8 +63,9 @@ POINT_B = dict(k1=315.7167, k2=558.7352, k3=34.8271, k4=13.0941, lam=9.4526, K0=
                gamma1=275.2667, gamma2=42.5641)
 KEYS = ["fmu_c_loop", "raw_dostep", "fmpy_loop", "master_scalar", "batched_1", "batched_10", "batched_100", "numpy_lockstep",
         "scipy_lsoda"]
-# measured too, to justify the choice of the compiled helper; reported apart from the fixed keys
-ALTERNATIVES = ["batched_100_python_loop"]
+# measured too, to justify the choice of the compiled helper and of the compiled lockstep loop
+# (pyco.lockstep, used by batched_N when every block has a kernel); reported apart from the fixed keys
+ALTERNATIVES = ["batched_100_python_loop", "batched_100_interpreted", "fmu_c_loop_closed", "fmu_c_loop_lockstep_100"]
 # the same floor and batch on the RK4 build of the model (pyco.export --solver rk4:N)
 RK4_KEYS = ["fmu_c_loop_rk4", "batched_100_rk4"]
 RK4_SUBSTEPS = 1  # docs/solver.md: 1 ms steps of the DFJM plant need no more for f1, f2 to 1e-8
@@ -67,10 +74,32 @@ RK4_SUBSTEPS = 1  # docs/solver.md: 1 ms steps of the DFJM plant need no more fo
 # The floor: fmi2DoStep called from C, n times, no Python in between. Compiled at bench time into a
 # temporary directory (nothing cached, nothing to trust on disk).
 _C_LOOP = r"""
+#include <stddef.h>
 typedef int (*do_step_t)(void *, double, double, int);
+typedef int (*set_real_t)(void *, const unsigned int *, size_t, const double *);
 int pyco_dostep_loop(do_step_t do_step, void *comp, double t0, double h, long n) {
     for (long k = 0; k < n; k++) {
         int status = do_step(comp, t0 + k * h, h, 1);
+        if (status > 1) return status;
+    }
+    return 0;
+}
+/* n_inst instances stepped in lockstep: step k of every instance, then step k + 1 */
+int pyco_dostep_lockstep(do_step_t do_step, void *const *comps, int n_inst, double t0, double h, long n) {
+    for (long k = 0; k < n; k++) {
+        for (int i = 0; i < n_inst; i++) {
+            int status = do_step(comps[i], t0 + k * h, h, 1);
+            if (status > 1) return status;
+        }
+    }
+    return 0;
+}
+/* the same with the input of step k set first: a closed loop's recorded inputs replayed */
+int pyco_replay_loop(set_real_t set_real, do_step_t do_step, void *comp, unsigned int vr, const double *u,
+                     double t0, double h, long n) {
+    for (long k = 0; k < n; k++) {
+        int status = set_real(comp, &vr, 1, u + k);
+        if (status <= 1) status = do_step(comp, t0 + k * h, h, 1);
         if (status > 1) return status;
     }
     return 0;
@@ -88,6 +117,12 @@ def _c_loop_library(tmp: Path) -> ctypes.CDLL:
     dll = ctypes.CDLL(str(lib))
     dll.pyco_dostep_loop.restype = ctypes.c_int
     dll.pyco_dostep_loop.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_long]
+    dll.pyco_dostep_lockstep.restype = ctypes.c_int
+    dll.pyco_dostep_lockstep.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_double, ctypes.c_double,
+                                         ctypes.c_long]
+    dll.pyco_replay_loop.restype = ctypes.c_int
+    dll.pyco_replay_loop.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_uint, ctypes.c_void_p,
+                                     ctypes.c_double, ctypes.c_double, ctypes.c_long]
     return dll
 
 
@@ -130,7 +165,10 @@ class Bench:
         self._tmp = tempfile.TemporaryDirectory(prefix="pyco-bench-")
         self._c_loop = _c_loop_library(Path(self._tmp.name))
         self.masters = {n: BatchMaster(self.plant, [[controller()] for _ in range(n)]) for n in (1, 10, 100)}
+        t0 = time.perf_counter()
         self.masters[100].run([RunSettings(stop_time=10 * H, step=H)] * 100)  # instantiate all 100 once
+        self.first_batch_s = time.perf_counter() - t0  # includes compiling the lockstep loop (pyco.lockstep)
+        self.lockstep = self.masters[100].lockstep_reason or "compiled"
         self.rk4_plant = self.rk4_slave = self.rk4_master = None
         if rk4_fmu is not None:
             self.rk4_plant = Plant(rk4_fmu)
@@ -155,6 +193,46 @@ class Bench:
         elapsed = time.perf_counter() - t0
         assert status == 0, f"fmi2DoStep failed with status {status}"
         return elapsed / self.n
+
+    def fmu_c_loop_closed(self) -> float:
+        """``fmu_c_loop`` with the closed loop's inputs (ARSMC-FBL at point B) replayed: the floor of this loop.
+
+        A feedback input keeps the FMU's adaptive solver busier than the open loop does, so this is
+        what the closed loop itself costs in the FMU, without any master or controller.
+        """
+        if not hasattr(self, "_u_closed"):
+            res = Master(self.plant, [controller()]).run(RunSettings(stop_time=self.n * H, step=H))
+            assert res.ok, res.message
+            self._u_closed = np.ascontiguousarray(res.data["u"].to_numpy()[: self.n], dtype=float)
+        self._init_slave()
+        fns = [ctypes.cast(self.slave.dll[f], ctypes.c_void_p) for f in ("fmi2SetReal", "fmi2DoStep")]
+        vr = self.plant.variable("u").value_reference
+        t0 = time.perf_counter()
+        status = self._c_loop.pyco_replay_loop(fns[0], fns[1], ctypes.c_void_p(self.slave.component), vr,
+                                               self._u_closed.ctypes.data, 0.0, H, self.n)
+        elapsed = time.perf_counter() - t0
+        assert status == 0, f"fmi2SetReal/fmi2DoStep failed with status {status}"
+        return elapsed / self.n
+
+    def fmu_c_loop_lockstep_100(self) -> float:
+        """``fmu_c_loop`` for 100 instances in lockstep (open loop, in C): the floor of any lockstep master.
+
+        Stepping 100 instances in turn touches 100 instances' memory per step, where one instance
+        stays in the cache; the difference to ``fmu_c_loop`` is the price of the lockstep order.
+        """
+        from pyco.master import begin_instance
+
+        insts = self.plant.instances(100)
+        for inst in insts:
+            begin_instance(self.plant, inst, RunSettings(stop_time=self.n * H, step=H))
+            inst.exit_initialization_mode()
+        comps = (ctypes.c_void_p * 100)(*[inst._component for inst in insts])
+        do_step = ctypes.cast(insts[0]._lib["fmi2DoStep"], ctypes.c_void_p)
+        t0 = time.perf_counter()
+        status = self._c_loop.pyco_dostep_lockstep(do_step, comps, 100, 0.0, H, self.n)
+        elapsed = time.perf_counter() - t0
+        assert status == 0, f"fmi2DoStep failed with status {status}"
+        return elapsed / self.n / 100
 
     def raw_dostep(self) -> float:
         self._init_slave()
@@ -192,9 +270,11 @@ class Bench:
         assert res.ok, res.message
         return res.wall_time / self.n
 
-    def batched(self, n: int, compiled: bool | None = None, master: BatchMaster | None = None) -> float:
+    def batched(self, n: int, compiled: bool | None = None, kernels: bool | None = None,
+                master: BatchMaster | None = None) -> float:
         t0 = time.perf_counter()
-        results = (master or self.masters[n]).run([RunSettings(stop_time=self.n * H, step=H)] * n, compiled=compiled)
+        results = (master or self.masters[n]).run([RunSettings(stop_time=self.n * H, step=H)] * n, compiled=compiled,
+                                                  kernels=kernels)
         assert all(r.ok for r in results)
         return (time.perf_counter() - t0) / self.n / n
 
@@ -253,7 +333,9 @@ class Bench:
         return {"fmu_c_loop": self.fmu_c_loop, "raw_dostep": self.raw_dostep, "fmpy_loop": self.fmpy_loop, "master_scalar": self.master_scalar,
                 "batched_1": lambda: self.batched(1), "batched_10": lambda: self.batched(10),
                 "batched_100": lambda: self.batched(100), "numpy_lockstep": self.numpy_lockstep,
-                "batched_100_python_loop": lambda: self.batched(100, compiled=False),
+                "batched_100_python_loop": lambda: self.batched(100, compiled=False, kernels=False),
+                "batched_100_interpreted": lambda: self.batched(100, kernels=False),
+                "fmu_c_loop_closed": self.fmu_c_loop_closed, "fmu_c_loop_lockstep_100": self.fmu_c_loop_lockstep_100,
                 "scipy_lsoda": self.scipy_lsoda,
                 "fmu_c_loop_rk4": lambda: self.fmu_c_loop(self.rk4_slave),
                 "batched_100_rk4": lambda: self.batched(100, master=self.rk4_master)}
@@ -277,6 +359,7 @@ def measure(n_steps: int, repeats: int, rk4_fmu: Path | None = None) -> dict[str
         for key in keys:
             times[key].append(methods[key]())
     bench.close()
+    print(f"bench: lockstep loop {bench.lockstep}; first batch of 100 (with its compile) {bench.first_batch_s:.2f} s")
     return {k: statistics.median(v) * 1e6 for k, v in times.items()}
 
 
@@ -324,18 +407,20 @@ def scaling(n_steps: int, repeats: int, out: Path, floor_us: float) -> dict:
     from pyco.runners import ProcessRunner, RunSpec
 
     plant = Plant(FMU_PATH)
-    per_n = {}
+    per_n, per_n_interpreted = {}, {}
     for n in SCALING_N:
         master = BatchMaster(plant, [[controller()] for _ in range(n)])
         settings = [RunSettings(stop_time=n_steps * H, step=H)] * n
         master.run([RunSettings(stop_time=10 * H, step=H)] * n)  # instantiate outside the timing
-        times = []
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            results = master.run(settings)
-            times.append((time.perf_counter() - t0) / n_steps / n)
-            assert all(r.ok for r in results)
+        times, times_i = [], []
+        for _ in range(repeats):  # the compiled loop (when available) and the interpreted one, interleaved
+            for kernels, acc in ((None, times), (False, times_i)):
+                t0 = time.perf_counter()
+                results = master.run(settings, kernels=kernels)
+                acc.append((time.perf_counter() - t0) / n_steps / n)
+                assert all(r.ok for r in results)
         per_n[n] = statistics.median(times) * 1e6
+        per_n_interpreted[n] = statistics.median(times_i) * 1e6
     plant.close()
 
     cores = os.cpu_count() or 1
@@ -367,12 +452,15 @@ def scaling(n_steps: int, repeats: int, out: Path, floor_us: float) -> dict:
     except ImportError:
         pass
 
-    data = {"batch_us_per_instance_step": per_n, "process_runner_us_per_run_step": per_workers,
+    data = {"batch_us_per_instance_step": per_n, "batch_interpreted_us_per_instance_step": per_n_interpreted,
+            "process_runner_us_per_run_step": per_workers,
             "dask_local_cluster_us_per_run_step": dask_us, "dask_workers": cores, "runs": n_runs,
             "fmu_c_loop_us": floor_us, "steps_per_measurement": n_steps, "repeats": repeats}
     (out / "scaling.json").write_text(json.dumps(data, indent=2) + "\n")
-    lines = ["| batch size N | us per instance-step | ratio to fmu_c_loop |", "|---:|---:|---:|"]
-    lines += [f"| {n} | {v:.3f} | {v / floor_us:.2f} |" for n, v in per_n.items()]
+    lines = ["| batch size N | us per instance-step | ratio to fmu_c_loop | interpreted (kernels=False) | ratio |",
+             "|---:|---:|---:|---:|---:|"]
+    lines += [f"| {n} | {v:.3f} | {v / floor_us:.2f} | {per_n_interpreted[n]:.3f} | {per_n_interpreted[n] / floor_us:.2f} |"
+              for n, v in per_n.items()]
     lines += ["", f"| runner ({n_runs} runs) | us per run-step (wall / runs / steps) | ratio to fmu_c_loop |",
               "|---|---:|---:|"]
     lines += [f"| ProcessRunner, {w} worker{'s' if w > 1 else ''} | {v:.3f} | {v / floor_us:.2f} |"
@@ -389,7 +477,8 @@ def scaling(n_steps: int, repeats: int, out: Path, floor_us: float) -> dict:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6, 4))
-    ax.loglog(list(per_n), list(per_n.values()), "o-", label="BatchMaster, one process")
+    ax.loglog(list(per_n), list(per_n.values()), "o-", label="BatchMaster, compiled lockstep loop")
+    ax.loglog(list(per_n_interpreted), list(per_n_interpreted.values()), "^-", label="BatchMaster, interpreted")
     ax.axhline(floor_us, color="k", ls="--", label="fmu_c_loop (the FMU's own cost)")
     for w, v in per_workers.items():
         ax.plot([100], [v], "s", label=f"ProcessRunner, {w} worker(s), per run-step")

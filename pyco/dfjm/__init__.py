@@ -10,6 +10,7 @@ from .arsmc import DESIGN_VARIABLES, ONLINE_COEFFICIENTS, READINGS, ARSMCControl
 from .fbl import STATE_ROLES, FBLController
 from .lie import PLANT_PARAMETERS, linearise
 from .model import NOMINAL, PlantModel
+from . import kernels as _kernels  # noqa: F401  (the controllers' lockstep kernels, pyco.lockstep)
 
 __all__ = ["FBLController", "ARSMCController", "READINGS", "DESIGN_VARIABLES", "ONLINE_COEFFICIENTS", "STATE_ROLES",
            "PLANT_PARAMETERS", "linearise", "PlantModel", "NOMINAL"]
