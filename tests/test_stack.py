@@ -25,8 +25,8 @@ def test_numbers_and_tuples_of_numbers_become_arrays():
     assert a.gains == [1.0, 2.0] and a.offset == 0.5  # the originals are left alone
     c = stack_blocks([ARSMCController(**POINT_B), ARSMCController(**dict(POINT_B, k2=1.0))])
     assert type(c.k) is tuple and [list(k) for k in c.k][1] == [558.7352, 1.0]
-    out = c.outputs_at(0.0, [np.array([1.0, 2.0]), np.array([3.0, 4.0])], [np.zeros(2)] * 4
-                       + [np.full(2, v) for v in (0.403, -9.81, 0.06, 0.0035, 1.2485, -836.9, 28.0, 49.3)])
+    # the four states (the controller's plant constants are its own model, not inputs)
+    out = c.outputs_at(0.0, [np.array([1.0, 2.0]), np.array([3.0, 4.0])], [np.zeros(2)] * 4)
     assert out[0].shape == (2,)
 
 
