@@ -90,3 +90,18 @@ def test_unfinished_runs_get_the_penalty(status):
     assert all(math.isnan(v) for v in (m.settling_time_theta, m.settling_time_alpha, m.overshoot_theta,
                                       m.overshoot_alpha))
 
+
+
+def test_the_default_band_is_two_percent_of_the_initial_offset():
+    from pyco.dfjm.metrics import DEFAULT_BAND
+
+    assert DEFAULT_BAND == pytest.approx(0.02 * math.pi / 180, rel=1e-15)  # 3.49e-4 rad
+    d = pd.DataFrame({"time": T, "theta": [-0.0174, 0.001, -0.0004, 0.0003, 0.0],
+                      "alpha": [0.0, 0.0004, -0.00036, 0.0, 0.0]})
+    assert settling_time(d, "theta") == 3.0  # |theta| = 4e-4 > 3.49e-4 at t = 2, 3e-4 inside from t = 3
+    assert settling_time(d, "alpha") == 3.0
+    m = metrics(Result(status=Status.OK, stop_time=4.0, data=d, step=1.0))
+    assert (m.settling_time_theta, m.settling_time_alpha) == (3.0, 3.0)
+    assert m.as_dict()["settling_time_theta"] == 3.0 and set(m.as_dict()) == {
+        "f1", "f2", "f2_volts", "f3", "settling_time_theta", "settling_time_alpha", "overshoot_theta",
+        "overshoot_alpha", "status", "stop_time"}
