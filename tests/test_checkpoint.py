@@ -28,19 +28,20 @@ class Stop(Exception):
     pass
 
 
-def test_uninterrupted_run_is_pymoos_minimize(tmp_path):
+def test_uninterrupted_run_is_pymoos_minimize(tmp_path, capsys):
     seen = []
-    algo = run_checkpointed(NSGA2(pop_size=8), Quadratics(), 4, tmp_path / "sub" / "ck.pkl", seed=3,
+    algo = run_checkpointed(NSGA2(pop_size=8), Quadratics(), 4, tmp_path / "sub" / "dir" / "ck.pkl", seed=3,
                             on_generation=lambda a, done: seen.append((done, a.n_gen)))
+    assert capsys.readouterr().out == ""  # quiet: a study prints its own progress
     ref = minimize(Quadratics(), NSGA2(pop_size=8), ("n_gen", 4), seed=3, verbose=False)
     np.testing.assert_array_equal(algo.pop.get("X"), ref.pop.get("X"))
     np.testing.assert_array_equal(algo.pop.get("F"), ref.pop.get("F"))
     assert seen == [(1, 2), (2, 3), (3, 4), (4, 5)]  # pymoo's n_gen runs one ahead of the generations done
-    with open(tmp_path / "sub" / "ck.pkl", "rb") as f:
+    with open(tmp_path / "sub" / "dir" / "ck.pkl", "rb") as f:
         state = pickle.load(f)
     assert state["generations_done"] == 4
     np.testing.assert_array_equal(state["algorithm"].pop.get("X"), ref.pop.get("X"))
-    assert [p.name for p in (tmp_path / "sub").iterdir()] == ["ck.pkl"]  # no temporary file left
+    assert [p.name for p in (tmp_path / "sub" / "dir").iterdir()] == ["ck.pkl"]  # no temporary file left
 
 
 def test_interrupted_run_resumes_to_the_same_result(tmp_path):

@@ -106,3 +106,29 @@ def test_unknown_name_suggests_difflibs_three_closest(fmu):
         fmu.lookup(["zzz", "qqq"], causality=("input",), what="input")
     assert str(info.value) == "DFJM.fmu has no input named 'zzz', 'qqq'. It has: u, d"
     assert re.fullmatch(r"FMU\('.*DFJM\.fmu', model='DFJM'\)", repr(fmu))
+
+
+def test_log_lines_are_decoded_and_keep_unknown_statuses(fmu):
+    inst = fmu.instantiate("l")
+    inst._on_log(None, b"l", 3, b"logStatusError", b"bad \xff byte")  # what the FMU's C logger passes
+    inst._on_log(None, b"l", 1, "cat", "already text")
+    inst._on_log(None, b"l", 9, b"c\xfe", b"x")
+    assert list(inst.log) == ["[Error] logStatusError: bad \ufffd byte", "[Warning] cat: already text", "[9] c\ufffd: x"]
+    inst.free()
+
+
+def test_a_failing_state_restore_names_its_call(fmu):
+    inst = _started(fmu)
+    with pytest.raises(FMUError) as info:
+        inst.set_state(None)
+    assert (info.value.call, info.value.status) == ("fmi2SetFMUstate", 3)
+    inst.free()
+
+
+def test_several_unknown_names_each_get_their_suggestions(fmu):
+    known = list(fmu.variables)
+    with pytest.raises(KeyError) as info:
+        fmu.lookup(["thetaa", "alphaa"])
+    hints = [f"{n!r}: did you mean {', '.join(difflib.get_close_matches(n, known, n=3))}?" for n in ("thetaa", "alphaa")]
+    assert str(info.value) == (f"DFJM.fmu has no variable named 'thetaa', 'alphaa'. {' '.join(hints)} "
+                               f"It has: {', '.join(known)}")

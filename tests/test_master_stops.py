@@ -164,3 +164,14 @@ def test_derived_parameters_are_reread_after_a_block_writes_a_primary_one(plant)
         # N1 as the block saw it: the row after each write, the FMU's recomputed value
         np.testing.assert_allclose(res.data["N1"].to_numpy()[1:], -ks[:-1] * (0.0026 + 0.0035) / (0.0026 * 0.0035),
                                    rtol=1e-14)
+
+
+def test_non_finite_inputs_from_two_blocks_are_all_named(plant):
+    class Both(Block):
+        outputs = ("u", "d")
+
+        def _outputs(self, t, x, u):
+            return (math.nan, math.inf)
+
+    res = Master(plant, [Both()]).run(RunSettings(stop_time=0.01))
+    assert res.message == "non-finite plant input at t = 0: Both gave u = nan; Both gave d = inf"

@@ -93,6 +93,9 @@ def test_problem_declares_its_bounds_and_counts(dfjm_fmu, problem):
     fresh = ControllerProblem(Loop(str(dfjm_fmu)), ("k1", "offset"), [0.0, -5.0], [5.0, 5.0],
                               objectives=("peak", "final"))
     assert type(fresh.runner) is SerialRunner and fresh.n_evaluated == 0 and fresh.n_failed == 0
+    ints = ControllerProblem(Loop(str(dfjm_fmu)), ("k1", "offset"), [0, -5], [5, 5])
+    assert ints.xl.dtype == ints.xu.dtype == np.float64  # bounds are floats, however given
+    ints.runner.close()
     fresh.evaluate(X[:2])
     fresh.evaluate(X[1:])
     assert fresh.n_evaluated == 5 and fresh.n_failed == 3  # counts add up over evaluations

@@ -73,9 +73,10 @@ def test_make_runner_picks_by_the_command_line():
     serial = make_runner(1)
     assert type(serial) is SerialRunner
     assert type(make_runner(0)) is SerialRunner
-    procs = make_runner(3)
-    assert type(procs) is ProcessRunner and procs.n_workers == 3
-    procs.close()
+    for n in (2, 3):
+        procs = make_runner(n)
+        assert type(procs) is ProcessRunner and procs.n_workers == n
+        procs.close()
 
 
 def test_dask_task_runs_in_process_and_unpacks_the_plant_files(dfjm_fmu, tmp_path):
@@ -90,8 +91,12 @@ def test_dask_task_runs_in_process_and_unpacks_the_plant_files(dfjm_fmu, tmp_pat
     assert sorted(files) == ["DFJM.fmu", "plant.toml"] and files["DFJM.fmu"] == dfjm_fmu.read_bytes()
     assert sorted(_plant_files(dfjm_fmu)) == ["DFJM.fmu", "DFJM.toml"]
     specs = _specs(dfjm_fmu, 4, reduce=final_theta) + _specs(toml, 1)
-    with distributed.Client(processes=False, n_workers=1, threads_per_worker=1, dashboard_address=None) as client:
-        got = DaskRunner(client=client, batch_size=2).run(specs, progress=False)
+    with distributed.LocalCluster(processes=False, n_workers=1, threads_per_worker=1, dashboard_address=None) as cluster:
+        with distributed.Client(cluster) as client:
+            got = DaskRunner(client=client, batch_size=2).run(specs, progress=False)
+        by_address = make_runner(scheduler=cluster.scheduler_address)  # what --scheduler ADDRESS makes
+        assert type(by_address) is DaskRunner and by_address.client.scheduler.address == cluster.scheduler_address
+        by_address.close()
     want = _alone(specs)
     assert [r.tag for r in got] == [s.tag for s in specs]
     assert [r.summary for r in got[:4]] == [r.summary for r in want[:4]] and len(set(r.summary for r in got[:4])) == 4

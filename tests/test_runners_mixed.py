@@ -120,6 +120,10 @@ def test_progress_bar_only_when_asked(dfjm_fmu, capsys):
     run_many(specs, progress=True)
     assert "runs:   0%|          | 0/3" in capsys.readouterr().err
     with SerialRunner() as runner:
+        given = run_many(specs, runner, progress=False)  # a runner of the caller's
+        assert capsys.readouterr().err == "" and [r.tag for r in given] == [s.tag for s in specs]
+        run_many(specs, runner, progress=True)
+        assert "runs:   0%|          | 0/3" in capsys.readouterr().err
         runner.run(specs[:1])  # one run: no bar by default
         assert capsys.readouterr().err == ""
         runner.run(specs)  # more than one: a bar by default
