@@ -175,3 +175,38 @@ def test_non_finite_inputs_from_two_blocks_are_all_named(plant):
 
     res = Master(plant, [Both()]).run(RunSettings(stop_time=0.01))
     assert res.message == "non-finite plant input at t = 0: Both gave u = nan; Both gave d = inf"
+
+
+def test_batch_refusals_say_what_is_wrong(plant):
+    fb = [StateFeedback(STATES, [1, 2, 0.1, 0.05])]
+    with pytest.raises(ValueError, match=r"^a batch needs at least one run$"):
+        BatchMaster(plant, [])
+    with pytest.raises(ValueError, match=r"^every run of a batch needs the same blocks$"):
+        BatchMaster(plant, [fb, fb + [Step("d", 0.1, 1.0)]])
+    batch = BatchMaster(plant, [fb, fb])
+    with pytest.raises(ValueError, match=r"^1 settings for a batch of 2$"):
+        batch.run([RunSettings(stop_time=0.01)])
+    for other in (dict(stop_time=0.02), dict(step=2e-3), dict(start_time=0.005), dict(record=["u"]), dict(decimation=2),
+                  dict(bound=5.0), dict(wall_clock_limit=9.0), dict(tolerance=1e-6)):
+        with pytest.raises(ValueError, match=r"^runs of a batch must share horizon, step, recording, bound and limits$"):
+            batch.run([RunSettings(stop_time=0.01), RunSettings(**{"stop_time": 0.01, **other})])
+    # what may differ: parameters and initial states
+    ok = batch.run([RunSettings(stop_time=0.01, parameters={"m": 0.41}), RunSettings(stop_time=0.01, initial_state={"theta": 0.1})])
+    assert [r.ok for r in ok] == [True, True] and [r.tag for r in ok] == [None, None]
+
+
+def test_a_master_closes_only_the_plant_it_opened(dfjm_fmu, plant):
+    m = Master(plant, [])
+    m.run(RunSettings(stop_time=0.01))
+    m.close()
+    assert plant._instance is not None and Master(plant, []).run(RunSettings(stop_time=0.01)).ok  # still open
+    with Master(str(dfjm_fmu), []) as own:
+        assert own.run(RunSettings(stop_time=0.01)).ok
+        opened = own.plant
+    assert opened._instance is None  # closed with its master
+
+
+def test_default_settings_are_fifteen_seconds_at_one_millisecond(plant):
+    res = Master(plant, []).run()
+    assert res.ok and res.stop_time == 15.0 and res.step == 1e-3 and len(res.data) == 15001
+    assert RunSettings() == RunSettings(stop_time=15.0, step=1e-3, start_time=0.0, decimation=1, bound=1e6)
