@@ -105,3 +105,8 @@ def test_the_default_band_is_two_percent_of_the_initial_offset():
     assert m.as_dict()["settling_time_theta"] == 3.0 and set(m.as_dict()) == {
         "f1", "f2", "f2_volts", "f3", "settling_time_theta", "settling_time_alpha", "overshoot_theta",
         "overshoot_alpha", "status", "stop_time"}
+
+
+def test_a_sample_on_the_band_is_inside_it():
+    # |theta| = 0.5 at t = 3 equals the band: inside ("exceeds" is strict)
+    assert settling_time(_data(), "theta", band=0.5) == 3.0
