@@ -64,14 +64,15 @@ def test_minimise_is_init_then_step_and_tell():
     def f(X):
         return ((X - 0.3) ** 2).sum(axis=1)
 
-    x, fx = minimise_pso(f, LO, HI, pop=7, iterations=4, seed=3, c1=0.8)
+    x, fx = minimise_pso(f, LO, HI, pop=7, iterations=12, seed=3, c1=0.8, w_start=0.5)
     rng = np.random.default_rng(3)
     X0 = LO + rng.random((7, 3)) * (HI - LO)  # a uniform swarm inside the bounds
     s = pso_init(X0, f(X0), LO, HI, rng)
     np.testing.assert_array_equal(s.V, np.zeros((7, 3)))
-    for _ in range(4):
-        pso_tell(s, f(pso_step(s, 4, c1=0.8)))
+    for _ in range(12):
+        pso_tell(s, f(pso_step(s, 12, c1=0.8, w_start=0.5)))
     np.testing.assert_array_equal(x, s.best[0])
     assert fx == s.best[1]
+    assert minimise_pso(f, LO, HI, pop=7, iterations=12, seed=3)[1] != fx  # the weights given were used
     x0, f0 = minimise_pso(f, LO, HI, pop=7, iterations=0, seed=3)
     assert f0 == f(X0).min() and ((X0 >= LO) & (X0 <= HI)).all()

@@ -65,6 +65,18 @@ def test_online_with_a_constant_estimator_is_offline_bit_for_bit(plant, design):
     assert off.data["K"].iloc[-1] > design["K0"] and off.data["phi"].iloc[-1] > design["phi0"]
 
 
+def test_online_reads_its_coefficients_not_its_constructors(plant):
+    # the online controller is built with other k, lam and gammas: only K0 and phi0 may count
+    design = DESIGNS[1]
+    decoy = dict(design, k1=1.0, k2=2.0, k3=3.0, k4=4.0, lam=5.0, gamma1=6.0, gamma2=7.0)
+    blocks = [EstimatorBlock(ConstantEstimator(design), DESIGN_VARIABLES),
+              ARSMCController(**decoy, online=True, expose_states=True), SineBurst("d", start=0.3)]
+    on = Master(plant, blocks).run(RunSettings(stop_time=0.5, step=1e-3))
+    off = Master(plant, _offline(design)).run(RunSettings(stop_time=0.5, step=1e-3))
+    for sig in ("u", "K", "phi"):
+        np.testing.assert_array_equal(on.data[sig].to_numpy(), off.data[sig].to_numpy(), err_msg=sig)
+
+
 def test_online_batch_is_offline_batch_bit_for_bit(plant):
     # one estimator for the batch (a block's estimator cannot differ within a batch); K0 and phi0
     # only start the states, so they can
