@@ -91,7 +91,7 @@ mutation: $(DEV_STAMP)
 	mkdir -p results/mutation
 	start=$$(date +%s); nice -n 19 $(BIN)/mutmut run --max-children $(MUTATION_CHILDREN) > results/mutation/mutmut.log 2>&1; \
 	  rc=$$?; echo "mutmut run: exit $$rc after $$(( $$(date +%s) - start )) s (log: results/mutation/mutmut.log)"
-	$(BIN)/python tools/mutation_report.py --out results/mutation
+	$(BIN)/python tests/mutation_report.py --out results/mutation
 
 clean:
 	rm -rf $(VENV) results .pytest_cache mutants

@@ -35,6 +35,7 @@ import tempfile
 import warnings
 import weakref
 import zipfile
+import zlib
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
@@ -212,7 +213,10 @@ class FMU:
             with zipfile.ZipFile(self.path) as zf:
                 names = set(zf.namelist())
                 check_archive(self.path, zf.infolist(), max_extract_bytes)
-                bad = zf.testzip()
+                try:
+                    bad = zf.testzip()
+                except (zlib.error, zipfile.BadZipFile, EOFError) as exc:  # a deflated member that cannot inflate
+                    raise FMUFormatError(f"{self.path} is corrupt: {exc}") from None
             if bad is not None:
                 raise FMUFormatError(f"{self.path} is corrupt: {bad} fails its checksum")
             if "modelDescription.xml" not in names:

@@ -1,6 +1,6 @@
 """The mutation report: mutmut's results in mutants/ as a score per module and the surviving mutants.
 
-    python tools/mutation_report.py [--out results/mutation] [--equivalents docs/mutation.md]
+    python tests/mutation_report.py [--out results/mutation] [--equivalents docs/mutation.md]
 
 Run by ``make mutation`` after ``mutmut run``, from the repository root. Writes ``report.md`` (a
 table per module, then every surviving mutant with its diff) and ``mutants.csv`` (one row per
