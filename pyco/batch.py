@@ -48,6 +48,8 @@ from .result import Result, Status
 
 __all__ = ["BatchMaster"]
 
+COMPILE_ALLOWANCE = 120.0  # s a first batch may spend compiling the lockstep loop before a watcher calls it hung
+
 
 def _charge(charged: np.ndarray, alive: np.ndarray, since: float) -> float:
     """Share the wall time since ``since`` among the running instances; returns the new reading."""
@@ -82,7 +84,7 @@ class BatchMaster:
         self.wiring = wire(plant, self.blocks, recorded)
 
     def run(self, settings: Sequence[RunSettings], tags: Sequence[object] | None = None,
-            compiled: bool | None = None, progress: Callable[[], None] | None = None,
+            compiled: bool | None = None, progress: Callable[..., None] | None = None,
             kernels: bool | None = None) -> list[Result]:
         """Run all instances; ``settings[i]`` may differ in parameters and initial state only.
 
@@ -91,7 +93,8 @@ class BatchMaster:
         has a kernel (else ``self.lockstep_reason`` says why not), False never, True or refuse.
         ``progress`` (optional) is called after every lockstep step (after every stretch the
         compiled loop takes): a worker's sign of life (:class:`~pyco.runners.ProcessRunner` kills a
-        batch that gives none for a run's limit).
+        batch that gives none for a run's limit); it is called with :data:`COMPILE_ALLOWANCE`
+        seconds before the compiled loop is first compiled in this process.
         """
         if len(settings) != self.n:
             raise ValueError(f"{len(settings)} settings for a batch of {self.n}")
@@ -227,8 +230,11 @@ class BatchMaster:
         fast, self.lockstep_reason = (None, "not asked for") if kernels is False else lockstep_plan(self.blocks, w, s0, stepper)
         if kernels and fast is None:
             raise RuntimeError(f"the compiled lockstep loop is not available: {self.lockstep_reason}")
-        if fast is not None:
-            last_clock = time.perf_counter()  # a first use compiles the loop (once per process): not the runs' time
+        if fast is not None and fast.needs_compile:  # once per layout and process: seconds, not the runs' time
+            if progress is not None:
+                progress(COMPILE_ALLOWANCE)  # compiling ahead, with no step to report: not a hang
+            fast.compile(alive, rec, times, rec_slots, n_steps)
+            last_clock = time.perf_counter()
         resume, blocked = 0, -1  # the compiled loop has taken the steps before resume; step blocked is interpreted
 
         def stop(mask: np.ndarray, st: Status, t: float, text, row: int) -> None:

@@ -293,6 +293,28 @@ class CompiledLoop:
         self.in_vr = st._in_vr[: st.n_in].copy()
         self.out_vr = st._out_vr[: st.n_out].copy()
 
+    @property
+    def needs_compile(self) -> bool:
+        """Whether the next :meth:`advance` compiles the loop first (once per layout and process)."""
+        return not self._loop.signatures
+
+    def _arguments(self, k, r, alive, rec, times, rec_slots, n_steps) -> tuple:
+        s0, st = self.settings, self.stepper
+        return (k, r, n_steps, s0.start_time, s0.step, float(s0.bound), s0.decimation,
+                s0.wall_clock_limit is not None, st.y, self.S, self.X, self.XN, alive, st.u, st.status,
+                self.comps, st.n_out, st.u.ctypes.data, st.y.ctypes.data, self.in_vr.ctypes.data,
+                self.out_vr.ctypes.data, self.in_slots,
+                np.asarray(rec_slots, dtype=np.int64), rec, times, *[kk.params for kk in self.kernels])
+
+    def compile(self, alive, rec, times, rec_slots, n_steps) -> None:
+        """Compile the loop for these argument types now, without running it (numba compiles on the
+        first call otherwise: inside a run, where a wall-clock limit would count it)."""
+        import numba
+
+        if self.needs_compile:
+            self._loop.compile(tuple(numba.typeof(a) for a in self._arguments(0, 0, alive, rec, times, rec_slots,
+                                                                              n_steps)))
+
     def advance(self, k: int, r: int, sig: list, states: dict, alive: np.ndarray, rec: np.ndarray, times: np.ndarray,
                 rec_slots: Sequence[int], n_steps: int) -> tuple[int, int, int]:
         """Run steps from ``k`` until one of :data:`BEFORE`, :data:`AFTER`, :data:`DONE`; returns (k, r, phase).
@@ -300,7 +322,7 @@ class CompiledLoop:
         ``sig`` (for the plant parameters read), ``states`` (the blocks' state arrays, updated
         here), ``alive``, ``rec``/``times`` (the record, from row ``r``) are the batch master's own.
         """
-        w, s0, st = self.wiring, self.settings, self.stepper
+        w, st = self.wiring, self.stepper
         for slot, _ in w.param_reads:
             self.S[:, slot] = sig[slot]
         for b, x0 in zip(w.order, self._x0):
@@ -308,11 +330,7 @@ class CompiledLoop:
                 self.X[:, x0 + m] = x
         self.XN[:] = self.X
         st.active[:] = alive
-        k, r, phase = self._loop(k, r, n_steps, s0.start_time, s0.step, float(s0.bound), s0.decimation,
-                                 s0.wall_clock_limit is not None, st.y, self.S, self.X, self.XN, alive, st.u, st.status,
-                                 self.comps, st.n_out, st.u.ctypes.data, st.y.ctypes.data, self.in_vr.ctypes.data,
-                                 self.out_vr.ctypes.data, self.in_slots,
-                                 np.asarray(rec_slots, dtype=np.int64), rec, times, *[kk.params for kk in self.kernels])
+        k, r, phase = self._loop(*self._arguments(k, r, alive, rec, times, rec_slots, n_steps))
         for b, x0 in zip(w.order, self._x0):
             if b in states:
                 states[b][:] = [self.X[:, x0 + m].copy() for m in range(len(states[b]))]

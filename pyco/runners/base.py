@@ -119,14 +119,14 @@ def worker_chunks(specs: Sequence[RunSpec], batch_size: int, workers: int) -> li
 
 
 def execute_many(specs: Sequence[RunSpec], cache: PlantCache, batch_size: int = DEFAULT_BATCH,
-                 progress: Callable[[], None] | None = None) -> list[Result]:
+                 progress: Callable[..., None] | None = None) -> list[Result]:
     """Run specifications, in lockstep batches where they fit together (scalar where alone).
 
     Results are identical to :func:`execute` one by one (``pyco.batch`` is held to that).
     ``progress`` is called before and after every run and after every lockstep step of a batch
     (:class:`~pyco.runners.ProcessRunner` measures its hang deadline from it).
     """
-    beat = progress or (lambda: None)
+    beat = progress or (lambda busy=0.0: None)
     from ..batch import BatchMaster
 
     results: list[Result | None] = [None] * len(specs)

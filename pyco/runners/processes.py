@@ -55,9 +55,10 @@ def _worker(conn, parent: int, beat=None) -> None:
     threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
     cache = PlantCache()
 
-    def progress() -> None:
+    def progress(busy: float = 0.0) -> None:
+        # busy: seconds of known, bounded work ahead without progress (compiling the lockstep loop)
         if beat is not None:
-            beat.value = time.monotonic()  # CLOCK_MONOTONIC: the parent reads the same clock
+            beat.value = time.monotonic() + busy  # CLOCK_MONOTONIC: the parent reads the same clock
 
     try:
         while True:

@@ -35,5 +35,5 @@ def test_fbl_outputs_the_voltage_and_the_command_beta_u():
     ctrl = FBLController(40.0, 90.0, 60.0, 12.0, output="volts")
     assert ctrl.outputs == ("volts", "v_cmd") and ctrl.gains == (40.0, 90.0, 60.0, 12.0)
     x = [0.1, -0.02, 0.3, -0.4]
-    u, cmd = ctrl.outputs_at(0.0, [], [*x, p["m"], p["g"], p["h"], p["J_l"], p["K_s"], n1, n2, n3])
+    u, cmd = ctrl.outputs_at(0.0, [], x)  # the states: its plant constants are its own (nominal) model
     assert u * p["K_s"] / p["J_l"] * n3 == pytest.approx(cmd, rel=1e-14)  # v_cmd = beta u, beta = K_s N3 / J_l
