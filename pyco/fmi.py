@@ -16,7 +16,7 @@ caller:
   status, not as an error;
 * **a fast path** (:class:`Stepper`): the FMI functions bound once as raw ctypes pointers with
   preallocated arrays, which is what makes a Python co-simulation loop cost little more than the
-  FMU itself (``../shared/design/PERF-NOTES.md``: declaring ``argtypes`` costs ~20 % per call).
+  FMU itself (measured on these machines: declaring ``argtypes`` costs ~20 % per call).
 
 Every FMI error raises :class:`FMUError` carrying the messages the FMU logged.
 """
