@@ -30,7 +30,7 @@ from pyco.dfjm.continuous import continuous_run  # noqa: E402
 from pyco.dfjm.scenario import Scenario, make_controller  # noqa: E402
 from pyco.runners import run_many  # noqa: E402
 from manifest import write_manifest  # noqa: E402
-from table2 import PAPER, POINT_CONTROLLER  # noqa: E402
+from table2 import PAPER, our_designs  # noqa: E402
 
 STEPS = {"smoke": (1e-3, 5e-3), "default": (2.5e-4, 5e-4, 1e-3, 2e-3, 5e-3)}
 
@@ -40,13 +40,7 @@ def points(table2: Path | None, budget: str) -> dict[str, tuple[str, dict]]:
     names = ("B",) if budget == "smoke" else ("A", "B", "C")
     out = {f"{n} (paper)": ("arsmc-fbl", {k: PAPER[n][k] for k in DESIGN_VARIABLES}) for n in names}
     if budget != "smoke" and table2 is not None and table2.exists():
-        t = pd.read_csv(table2, index_col=0)
-        for n in "ABCD":
-            col = f"{n} (ours)"
-            if col in t.columns:
-                c = POINT_CONTROLLER[n]
-                keys = DESIGN_VARIABLES if c == "arsmc-fbl" else ("k1", "k2", "k3", "k4")
-                out[col] = (c, {k: float(t.at[k, col]) for k in keys})
+        out.update(our_designs(table2))
     return out
 
 

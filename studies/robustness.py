@@ -34,7 +34,7 @@ from pyco.dfjm.model import NOMINAL  # noqa: E402
 from pyco.dfjm.scenario import Scenario  # noqa: E402
 from pyco.runners import make_runner, run_many  # noqa: E402
 from manifest import write_manifest  # noqa: E402
-from table2 import PAPER, POINT_CONTROLLER  # noqa: E402
+from table2 import PAPER, POINT_CONTROLLER, our_designs  # noqa: E402
 
 SPREAD = {"m": 0.20, "h": 0.20, "K_s": 0.10, "B_eq": 0.10, "J_l": 0.10}
 THETA0_DEG = (0.5, 3.0)
@@ -65,13 +65,7 @@ def designs(table2: Path | None) -> dict[str, tuple[str, dict]]:
         keys = DESIGN_VARIABLES if c == "arsmc-fbl" else ("k1", "k2", "k3", "k4")
         out[f"{n} (paper)"] = (c, {k: PAPER[n][k] for k in keys})
     if table2 is not None and table2.exists():
-        t = pd.read_csv(table2, index_col=0)
-        for n in "ABCD":
-            col = f"{n} (ours)"
-            if col in t.columns:
-                c = POINT_CONTROLLER[n]
-                keys = DESIGN_VARIABLES if c == "arsmc-fbl" else ("k1", "k2", "k3", "k4")
-                out[col] = (c, {k: float(t.at[k, col]) for k in keys})
+        out.update(our_designs(table2))
     out["u = 0"] = ("none", {})
     return out
 

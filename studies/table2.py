@@ -81,6 +81,19 @@ PAPER = {
     "D": dict(f1=0.004816, f2=4913.5704, k1=636.8911, k2=570.1993, k3=32.1279, k4=10.5603),
 }
 POINT_CONTROLLER = {"A": "arsmc-fbl", "B": "arsmc-fbl", "C": "arsmc-fbl", "D": "fbl"}
+
+
+def our_designs(table2_csv: Path) -> dict[str, tuple[str, dict]]:
+    """Our A-D from a written ``table2.csv``: ``"A (ours)" -> (controller, design values)``."""
+    t = pd.read_csv(table2_csv, index_col=0)
+    out = {}
+    for n in "ABCD":
+        col = f"{n} (ours)"
+        if col in t.columns:
+            c = POINT_CONTROLLER[n]
+            keys = controller_variables(c)
+            out[col] = (c, {k: float(t.at[k, col]) for k in keys})
+    return out
 HV_MARGIN = 0.05  # the reference point sits 5 % beyond the union's nadir in normalised objectives
 
 
