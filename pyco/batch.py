@@ -233,7 +233,7 @@ class BatchMaster:
         if fast is not None and fast.needs_compile:  # once per layout and process: seconds, not the runs' time
             if progress is not None:
                 progress(COMPILE_ALLOWANCE)  # compiling ahead, with no step to report: not a hang
-            fast.compile(alive, rec, times, rec_slots, n_steps)
+            fast.compile(alive, rec, times, rec_slots, n_steps, charged)
             last_clock = time.perf_counter()
         resume, blocked = 0, -1  # the compiled loop has taken the steps before resume; step blocked is interpreted
 
@@ -287,7 +287,11 @@ class BatchMaster:
                     continue
                 t = t0 + k * h
                 if fast is not None and k != blocked and alive.any() and not ending.any():
-                    k_at, r, phase = fast.advance(k, r, sig, states, alive, rec, times, rec_slots, n_steps)
+                    if fast.clocked and limit is not None:  # the loop charges from its own start on
+                        last_clock = _charge(charged, alive, last_clock)
+                    k_at, r, phase = fast.advance(k, r, sig, states, alive, rec, times, rec_slots, n_steps, charged)
+                    if fast.clocked:
+                        last_clock = time.perf_counter()  # the loop charged up to its return (to within us)
                     if progress is not None:
                         progress()
                     if phase == DONE:

@@ -18,8 +18,14 @@ The same results as the interpreted path, step by step: the compiled loop checks
 that would stop an instance (outputs beyond the bound or non-finite, a block state or plant input
 non-finite) *before* it commits a step, and returns to the interpreted loop at that step, which
 then runs it and stops the instances exactly as it always does. An FMU failure (status above
-Warning) and the wall-clock checks every 8 steps return right after the step, and the interpreted
-loop's own code handles them. So the compiled path adds no rule of its own for statuses.
+Warning) returns right after the step, and the interpreted loop's own code handles it. The
+wall-clock limit is charged inside the loop, every 8 steps as the interpreted loop does, each
+running instance its share of the time since the last reading (``clock_gettime``, the clock of
+``time.perf_counter``); the loop returns right after the step at which an instance goes over, and
+the interpreted loop stops it. So the compiled path adds no rule of its own for statuses. It also
+returns every :data:`SLICE` seconds, so a watching runner sees progress and Ctrl-C is heard.
+(Where libc's ``clock_gettime`` cannot be loaded, a timed loop returns every 8 steps instead and
+Python charges the time, which costs about a fifth more per step at N = 100.)
 
 The loop is generated per block layout and compiled on first use in each process (one to three
 seconds; docs/lockstep.md has the measurements); compiled loops are kept for the process, keyed by layout, kernels and the
@@ -40,6 +46,7 @@ __all__ = ["Kernel", "register_kernel", "kernel_for", "plan", "CompiledLoop", "a
 BEFORE = 0  # step k not taken: something at k stops an instance; the interpreted loop runs step k
 AFTER = 1  # step k taken through doStep; the interpreted loop runs its post-step checks for k
 DONE = 2  # the last step (k = n_steps) taken and recorded
+SLICE = 0.25  # s: the longest the compiled loop runs before handing back (progress, Ctrl-C)
 
 
 @dataclass
@@ -137,18 +144,44 @@ def _fmi_functions(lib) -> tuple:
                  ((set_real, "fmi2SetReal"), (do_step, "fmi2DoStep"), (get_real, "fmi2GetReal")))
 
 
-def _source(layout) -> str:
-    """The loop's Python source for one block layout (compiled by numba)."""
+def _clock() -> tuple | None:
+    """libc's ``clock_gettime`` as a ctypes function and the clock id of ``time.perf_counter``, or None."""
+    import ctypes.util
+    import time
+
+    info = time.get_clock_info("perf_counter").implementation
+    ids = {"clock_gettime(CLOCK_MONOTONIC)": getattr(time, "CLOCK_MONOTONIC", None)}
+    clk_id = ids.get(info)
+    name = ctypes.util.find_library("c")
+    if clk_id is None or name is None:
+        return None
+    try:
+        fn = ctypes.CDLL(name)["clock_gettime"]
+    except (OSError, AttributeError):
+        return None
+    proto = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_int, ctypes.c_int64)  # (clockid_t, struct timespec *)
+    return proto(ctypes.cast(fn, ctypes.c_void_p).value), clk_id
+
+
+def _source(layout, clocked: bool) -> str:
+    """The loop's Python source for one block layout (compiled by numba); ``clocked``: charge the
+    wall clock in the loop (``clock_gettime``), else return every 8 steps of a timed run."""
     n_blocks = len(layout)
     args = ", ".join(f"P{b}" for b in range(n_blocks))
     lines = [
         f"def advance(k, r, n_steps, t0, h, bound, dec, timed, Y, S, X, XN, alive, U, status, comps, n_out,",
-        f"            u_base, y_base, in_vr_p, out_vr_p, in_slots, rec_slots, rec, times{', ' + args if args else ''}):",
+        f"            u_base, y_base, in_vr_p, out_vr_p, in_slots, rec_slots, rec, times, charged, limit, ts,",
+        f"            slice_s{', ' + args if args else ''}):",
         "    N = Y.shape[0]",
         "    n_in = in_slots.shape[0]",
         "    u_stride = U.shape[1] * 8",
         "    y_stride = Y.shape[1] * 8",
     ]
+    if clocked:
+        lines += ["    ts_p = ts.ctypes.data",
+                  "    clock_gettime(clk_id, ts_p)",
+                  "    entry = ts[0] + ts[1] * 1e-9",
+                  "    last = entry"]
     for b, (n_in_b, n_out_b, x0, nx, *_rest) in enumerate(layout):
         lines += [f"    u{b} = np.empty({max(n_in_b, 1)})", f"    y{b} = np.empty({max(n_out_b, 1)})",
                   f"    dx{b} = np.empty({max(nx, 1)})"]
@@ -228,10 +261,34 @@ def _source(layout) -> str:
         "            status[i] = st",
         "            if st > 1:",
         "                fails += 1",
-        "        if fails or (timed and (k & 7) == 0):",
-        "            return k, r, 1",
-        "        k += 1",
     ]
+    if clocked:
+        # the interpreted loop's charging (batch._charge), every 8 steps: each running instance its share
+        lines += [
+            "        if fails:",
+            "            return k, r, 1",
+            "        if (k & 7) == 0:",
+            "            clock_gettime(clk_id, ts_p)",
+            "            now = ts[0] + ts[1] * 1e-9",
+            "            n_alive = 0",
+            "            for i in range(N):",
+            "                if alive[i]:",
+            "                    n_alive += 1",
+            "            over = False",
+            "            if timed and n_alive:",
+            "                share = (now - last) / n_alive",
+            "                for i in range(N):",
+            "                    if alive[i]:",
+            "                        charged[i] += share",
+            "                        if charged[i] > limit:",
+            "                            over = True",
+            "            last = now",
+            "            if over or now - entry >= slice_s:",
+            "                return k, r, 1",
+        ]
+    else:
+        lines += ["        if fails or (timed and (k & 7) == 0):", "            return k, r, 1"]
+    lines += ["        k += 1"]
     return "\n".join(lines) + "\n"
 
 
@@ -242,19 +299,22 @@ def _inlined(fn: Callable) -> Callable:
     return numba.njit(inline="always")(py)
 
 
-def _compile(layout, kernels: Sequence[Kernel], fns: tuple) -> Callable:
+def _compile(layout, kernels: Sequence[Kernel], fns: tuple, clock: tuple | None) -> Callable:
     import numba
 
-    key = (layout, tuple((k.step, k.constrain) for k in kernels), tuple(ctypes.cast(f, ctypes.c_void_p).value for f in fns))
+    key = (layout, tuple((k.step, k.constrain) for k in kernels), tuple(ctypes.cast(f, ctypes.c_void_p).value for f in fns),
+           clock is not None)
     loop = _LOOPS.get(key)
     if loop is None:
         env = {"np": np, "set_real": fns[0], "do_step": fns[1], "get_real": fns[2]}
+        if clock is not None:
+            env["clock_gettime"], env["clk_id"] = clock
         for b, k in enumerate(kernels):
             # inlined into the loop (numba IR inlining): a call per instance and step otherwise costs
             # about a third of the ARSMC-FBL kernel's own work (array arguments, reference counts)
             env[f"step{b}"] = _inlined(k.step)
             env[f"constrain{b}"] = _inlined(k.constrain) if k.constrain is not None else None
-        exec(compile(_source(layout), f"<pyco.lockstep loop {len(_LOOPS)}>", "exec"), env)
+        exec(compile(_source(layout, clock is not None), f"<pyco.lockstep loop {len(_LOOPS)}>", "exec"), env)
         loop = numba.njit(env["advance"])
         _LOOPS[key] = loop
     return loop
@@ -283,7 +343,10 @@ class CompiledLoop:
             x0 += nx
         self.n_x = x0
         self.layout = tuple(layout)
-        self._loop = _compile(self.layout, self.kernels, _fmi_functions(st.instances[0]._lib))
+        clock = _clock()
+        self.clocked = clock is not None  # the loop charges the wall clock itself (else Python, every 8 steps)
+        self._loop = _compile(self.layout, self.kernels, _fmi_functions(st.instances[0]._lib), clock)
+        self._ts = np.zeros(2, dtype=np.int64)  # struct timespec {time_t tv_sec; long tv_nsec;} on LP64
         n = st.n
         self.S = np.zeros((n, len(w.signals)))
         self.X = np.zeros((n, x0))  # C-contiguous (a sliced wider array would compile to strided access)
@@ -298,29 +361,33 @@ class CompiledLoop:
         """Whether the next :meth:`advance` compiles the loop first (once per layout and process)."""
         return not self._loop.signatures
 
-    def _arguments(self, k, r, alive, rec, times, rec_slots, n_steps) -> tuple:
+    def _arguments(self, k, r, alive, rec, times, rec_slots, n_steps, charged) -> tuple:
         s0, st = self.settings, self.stepper
+        limit = s0.wall_clock_limit
         return (k, r, n_steps, s0.start_time, s0.step, float(s0.bound), s0.decimation,
-                s0.wall_clock_limit is not None, st.y, self.S, self.X, self.XN, alive, st.u, st.status,
+                limit is not None, st.y, self.S, self.X, self.XN, alive, st.u, st.status,
                 self.comps, st.n_out, st.u.ctypes.data, st.y.ctypes.data, self.in_vr.ctypes.data,
                 self.out_vr.ctypes.data, self.in_slots,
-                np.asarray(rec_slots, dtype=np.int64), rec, times, *[kk.params for kk in self.kernels])
+                np.asarray(rec_slots, dtype=np.int64), rec, times, charged,
+                float("inf") if limit is None else float(limit), self._ts, SLICE, *[kk.params for kk in self.kernels])
 
-    def compile(self, alive, rec, times, rec_slots, n_steps) -> None:
+    def compile(self, alive, rec, times, rec_slots, n_steps, charged) -> None:
         """Compile the loop for these argument types now, without running it (numba compiles on the
         first call otherwise: inside a run, where a wall-clock limit would count it)."""
         import numba
 
         if self.needs_compile:
             self._loop.compile(tuple(numba.typeof(a) for a in self._arguments(0, 0, alive, rec, times, rec_slots,
-                                                                              n_steps)))
+                                                                              n_steps, charged)))
 
     def advance(self, k: int, r: int, sig: list, states: dict, alive: np.ndarray, rec: np.ndarray, times: np.ndarray,
-                rec_slots: Sequence[int], n_steps: int) -> tuple[int, int, int]:
+                rec_slots: Sequence[int], n_steps: int, charged: np.ndarray) -> tuple[int, int, int]:
         """Run steps from ``k`` until one of :data:`BEFORE`, :data:`AFTER`, :data:`DONE`; returns (k, r, phase).
 
         ``sig`` (for the plant parameters read), ``states`` (the blocks' state arrays, updated
-        here), ``alive``, ``rec``/``times`` (the record, from row ``r``) are the batch master's own.
+        here), ``alive``, ``rec``/``times`` (the record, from row ``r``) and ``charged`` (each
+        instance's share of the wall clock, charged here from the call on when :attr:`clocked`)
+        are the batch master's own.
         """
         w, st = self.wiring, self.stepper
         for slot, _ in w.param_reads:
@@ -330,7 +397,7 @@ class CompiledLoop:
                 self.X[:, x0 + m] = x
         self.XN[:] = self.X
         st.active[:] = alive
-        k, r, phase = self._loop(*self._arguments(k, r, alive, rec, times, rec_slots, n_steps))
+        k, r, phase = self._loop(*self._arguments(k, r, alive, rec, times, rec_slots, n_steps, charged))
         for b, x0 in zip(w.order, self._x0):
             if b in states:
                 states[b][:] = [self.X[:, x0 + m].copy() for m in range(len(states[b]))]
