@@ -92,17 +92,30 @@ def test_arsmc_readings_agree_with_the_interpreted_paths(dfjm, reading):
     assert max(len(r.data) for r in res) > 5
 
 
-def test_a_controller_model_apart_from_the_plant_agrees_and_measured_runs_interpreted(dfjm):
-    """The kernels take the controller's own model (here not the plant's); measured constants fall back."""
+def test_a_controller_model_apart_from_the_plant_agrees(dfjm):
+    """The kernels take the controller's own model (here not the plant's)."""
     from pyco.dfjm import NOMINAL
 
     wrong = NOMINAL.with_values({"m": 0.45, "K_s": 1.1})
     runs = [[c] for c in _arsmc_population(3, 3, model=wrong)] + [[FBLController(315.7, 558.7, 34.8, 13.1, model=wrong)]]
     _check(dfjm, runs[:3], RunSettings(stop_time=0.5, step=1e-3))
     _check(dfjm, runs[3:] * 2, RunSettings(stop_time=0.5, step=1e-3))
-    measured = BatchMaster(dfjm, [[c] for c in _arsmc_population(3, 4, measured=("m", "h"))])
-    measured.run([RunSettings(stop_time=0.05, step=1e-3)] * 3)
-    assert "measured" in measured.lockstep_reason
+
+
+@pytest.mark.parametrize("measured", [("m", "h"), ("K_s",), ("h", "J_l", "m")])
+def test_measured_constants_are_read_from_each_runs_plant_on_both_paths(dfjm, measured):
+    """Measured constants come from the plant's parameters, which differ per run here (Table 4's
+    setting): a kernel reading a wrong input index or the model's value instead fails the comparison."""
+    wrong = __import__("pyco.dfjm", fromlist=["NOMINAL"]).NOMINAL.with_values({"m": 0.45, "h": 0.05, "K_s": 1.0,
+                                                                                "J_l": 0.002})
+    runs = [[c] for c in _arsmc_population(3, 4, measured=measured, model=wrong)]
+    runs += [[FBLController(315.7, 558.7, 34.8, 13.1, measured=measured, model=wrong)]]
+    plant_values = [{"m": 0.39, "h": 0.058}, {"m": 0.42, "h": 0.0625, "K_s": 1.4}, {"m": 0.40, "h": 0.06, "J_l": 0.0024},
+                    {"m": 0.41, "h": 0.059, "K_s": 1.3}]
+    settings = [RunSettings(stop_time=0.4, step=1e-3, parameters=v) for v in plant_values]
+    _check(dfjm, runs[:3], settings[:3])
+    res = _check(dfjm, runs[3:] * 2, [settings[3], settings[0]])
+    assert res[0].ok and len(res[0].data) == 401
 
 
 def test_fbl_with_sources_and_an_fmu_error(dfjm):

@@ -4,9 +4,10 @@ They repeat :func:`pyco.dfjm.lie.linearise`, :class:`~pyco.dfjm.fbl.FBLControlle
 :class:`~pyco.dfjm.arsmc.ARSMCController` operation for operation (same order, so the same
 rounding); ``tests/lockstep`` compares them with the interpreted blocks to 1e-12, which catches a
 change in those modules that is not repeated here. Supported: every reading, with or without
-``expose_states``, the controller's own model (its eight constants are kernel parameters);
-``online=True`` (coefficients read as signals each step) and ``measured`` constants (read from the
-plant each step) run interpreted.
+``expose_states``, the controller's own model (its eight constants are kernel parameters) and
+``measured`` constants (read from the plant's parameters each step, as inputs: the kernel's
+parameters say which input holds which); ``online=True`` (coefficients read as signals each step)
+runs interpreted.
 numba is imported on first use, so importing the case does not need it.
 """
 
@@ -28,11 +29,19 @@ def _compiled() -> dict:
         return _FNS
     import numba
 
+    @numba.njit(inline="always")
+    def believed(u, p, o, j):
+        # constant j: the model's p[o + j], or read from the plant (measured) at u[p[o + 8 + j]]
+        s = p[o + 8 + j]
+        return u[int(s)] if s >= 0.0 else p[o + j]
+
     @numba.njit
     def linearise(u, p, o):
         # the states from the inputs, the believed constants (m g h J_l K_s N1 N2 N3) from p[o:o + 8]
+        # or, for the measured ones, from the inputs (p[o + 8:o + 16] says where)
         x1, x2, x3, x4 = u[0], u[1], u[2], u[3]
-        m, g, hh, J_l, K_s, N1, N2, N3 = p[o], p[o + 1], p[o + 2], p[o + 3], p[o + 4], p[o + 5], p[o + 6], p[o + 7]
+        m, g, hh, J_l = believed(u, p, o, 0), believed(u, p, o, 1), believed(u, p, o, 2), believed(u, p, o, 3)
+        K_s, N1, N2, N3 = believed(u, p, o, 4), believed(u, p, o, 5), believed(u, p, o, 6), believed(u, p, o, 7)
         c = m * g * hh / J_l
         q = x1 + x2
         a = c * np.cos(q)
@@ -45,7 +54,7 @@ def _compiled() -> dict:
         return q, z2, z3, z4, alpha, ks * N3
 
     @numba.njit
-    def fbl(t, h, x, u, p, y, dx):  # p: k1..k4, the 8 believed constants
+    def fbl(t, h, x, u, p, y, dx):  # p: k1..k4, the 8 believed constants, where the measured ones are read
         z1, z2, z3, z4, alpha, beta = linearise(u, p, 4)
         v = -(p[0] * z1 + p[1] * z2 + p[2] * z3 + p[3] * z4)
         cmd = v - alpha
@@ -55,7 +64,8 @@ def _compiled() -> dict:
     @numba.njit
     def arsmc(t, h, x, u, p, y, dx):
         # p: k1..k4, c1, c2, c3, gamma1, gamma2, phi_min, reading (READINGS' index: 0 errata, 1 gradient,
-        # 2 eq49+65, 3 eq50-double-alpha), expose, then the 8 believed constants
+        # 2 eq49+65, 3 eq50-double-alpha), expose, then the 8 believed constants and where the measured
+        # ones are read
         z1, z2, z3, z4, alpha, beta = linearise(u, p, 12)
         K, phi = x[0], x[1]
         c1, c2, c3 = p[4], p[5], p[6]
@@ -103,17 +113,13 @@ def _col(n: int, *values) -> np.ndarray:
     return np.column_stack([np.broadcast_to(np.asarray(v, float), (n,)) for v in values])
 
 
-def _no_kernel(b) -> str | None:
-    if b.measured:
-        return (f"{type(b).__name__} reads {', '.join(b.measured)} from the plant each step (measured): "
-                "interpreted only")
-    return None
+def _sources(b) -> list[float]:
+    """Per believed constant: the input index it is measured at (the block's ``_measured_at``), or -1."""
+    return [float(b._measured_at.get(j, -1)) for j in range(len(b._constants))]
 
 
 def _fbl_kernel(b: FBLController, n: int):
-    if _no_kernel(b):
-        return _no_kernel(b)
-    return Kernel(_compiled()["fbl"], _col(n, *b.k, *b._constants))
+    return Kernel(_compiled()["fbl"], _col(n, *b.k, *b._constants, *_sources(b)))
 
 
 def _arsmc_kernel(b: ARSMCController, n: int):
@@ -121,11 +127,10 @@ def _arsmc_kernel(b: ARSMCController, n: int):
         return "ARSMCController(online=True) reads its coefficients as signals: interpreted only"
     if b.reading not in READINGS:
         return f"ARSMCController reading {b.reading!r} has no kernel"
-    if _no_kernel(b):
-        return _no_kernel(b)
     f = _compiled()
     return Kernel(f["arsmc"], _col(n, *b.k, b._c1, b._c2, b._c3, b.gamma1, b.gamma2, b.phi_min,
-                                   float(READINGS.index(b.reading)), 1.0 if b.expose_states else 0.0, *b._constants),
+                                   float(READINGS.index(b.reading)), 1.0 if b.expose_states else 0.0, *b._constants,
+                                   *_sources(b)),
                   constrain=f["arsmc_constrain"])
 
 
