@@ -24,9 +24,10 @@ import pandas as pd
 from ..metrics import PENALTY, trapezoid
 from ..result import Result, Status
 
-__all__ = ["Metrics", "DEFAULT_BAND", "iae", "effort", "settling_time", "overshoot", "metrics", "PENALTY"]
+__all__ = ["Metrics", "DEFAULT_BAND", "METRIC_SIGNALS", "iae", "effort", "settling_time", "overshoot", "metrics", "PENALTY"]
 
 DEFAULT_BAND = 0.02 * math.pi / 180
+METRIC_SIGNALS = ("theta", "alpha", "v_cmd", "u")  # what metrics() reads: the plant's two, then the command's two
 
 
 def iae(data: pd.DataFrame, signal: str) -> float:

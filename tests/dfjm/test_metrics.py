@@ -57,3 +57,31 @@ def test_unfinished_runs_are_penalised():
     r.status = Status.DIVERGED
     m = metrics(r)
     assert m.penalised and m.f1 == m.f2 == m.f3 == PENALTY and math.isnan(m.settling_time_theta)
+
+
+def _same_metrics(a, b):
+    for x, y in zip(a.as_dict().values(), b.as_dict().values()):
+        assert x == y or (isinstance(x, float) and math.isnan(x) and math.isnan(y))
+
+
+@pytest.mark.parametrize("controller, values", [
+    ("arsmc-fbl", dict(k1=315.7167, k2=558.7352, k3=34.8271, k4=13.0941, lam=9.4526, K0=4678.4326, phi0=49.6325,
+                       gamma1=275.2667, gamma2=42.5641)),
+    ("fbl", dict(k1=200.0, k2=300.0, k3=30.0, k4=8.0)),
+    ("none", {}),
+])
+def test_a_study_run_records_only_what_the_metrics_read_and_scores_the_same(controller, values):
+    """Studies record theta, alpha and the commands only (a third of the batch's time per step): the
+    metrics must equal those of the fully recorded run, field for field."""
+    from dataclasses import replace
+
+    from pyco.runners import run_many
+    from pyco.dfjm.scenario import Scenario
+
+    sc = replace(Scenario(controller=controller), stop_time=2.0)
+    lean, full = sc.spec(values), sc.spec(values, keep_data=True)
+    assert lean.settings.record == (["theta", "alpha", "v_cmd", "u"] if controller != "none" else ["theta", "alpha"])
+    assert full.settings.record is None
+    a, b = run_many([lean, full], progress=False)
+    assert b.data.shape[1] > 5 and a.status is b.status
+    _same_metrics(a.summary, b.summary)
