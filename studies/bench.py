@@ -56,6 +56,7 @@ from pyco import Master, Plant, RunSettings  # noqa: E402
 from pyco.batch import BatchMaster  # noqa: E402
 from pyco.blocks.stack import stack_blocks  # noqa: E402
 from pyco.dfjm import PLANT_PARAMETERS, ARSMCController  # noqa: E402
+from pyco.floor import FloorUnavailable, c_loop_library  # noqa: E402
 
 FMU_PATH = ROOT / "fmus" / "DFJM.fmu"
 H = 1e-3
@@ -69,61 +70,6 @@ ALTERNATIVES = ["batched_100_python_loop", "batched_100_interpreted", "fmu_c_loo
 # the same floor and batch on the RK4 build of the model (pyco.export --solver rk4:N)
 RK4_KEYS = ["fmu_c_loop_rk4", "batched_100_rk4"]
 RK4_SUBSTEPS = 1  # docs/solver.md: 1 ms steps of the DFJM plant need no more for f1, f2 to 1e-8
-
-
-# The floor: fmi2DoStep called from C, n times, no Python in between. Compiled at bench time into a
-# temporary directory (nothing cached, nothing to trust on disk).
-_C_LOOP = r"""
-#include <stddef.h>
-typedef int (*do_step_t)(void *, double, double, int);
-typedef int (*set_real_t)(void *, const unsigned int *, size_t, const double *);
-int pyco_dostep_loop(do_step_t do_step, void *comp, double t0, double h, long n) {
-    for (long k = 0; k < n; k++) {
-        int status = do_step(comp, t0 + k * h, h, 1);
-        if (status > 1) return status;
-    }
-    return 0;
-}
-/* n_inst instances stepped in lockstep: step k of every instance, then step k + 1 */
-int pyco_dostep_lockstep(do_step_t do_step, void *const *comps, int n_inst, double t0, double h, long n) {
-    for (long k = 0; k < n; k++) {
-        for (int i = 0; i < n_inst; i++) {
-            int status = do_step(comps[i], t0 + k * h, h, 1);
-            if (status > 1) return status;
-        }
-    }
-    return 0;
-}
-/* the same with the input of step k set first: a closed loop's recorded inputs replayed */
-int pyco_replay_loop(set_real_t set_real, do_step_t do_step, void *comp, unsigned int vr, const double *u,
-                     double t0, double h, long n) {
-    for (long k = 0; k < n; k++) {
-        int status = set_real(comp, &vr, 1, u + k);
-        if (status <= 1) status = do_step(comp, t0 + k * h, h, 1);
-        if (status > 1) return status;
-    }
-    return 0;
-}
-"""
-
-
-def _c_loop_library(tmp: Path) -> ctypes.CDLL:
-    src, lib = tmp / "dostep_loop.c", tmp / "dostep_loop.so"
-    src.write_text(_C_LOOP)
-    cc = shutil.which("gcc") or shutil.which("cc")
-    if cc is None:
-        raise SystemExit("bench: fmu_c_loop needs a C compiler (gcc or cc)")
-    subprocess.run([cc, "-O2", "-shared", "-fPIC", "-o", str(lib), str(src)], check=True)
-    dll = ctypes.CDLL(str(lib))
-    dll.pyco_dostep_loop.restype = ctypes.c_int
-    dll.pyco_dostep_loop.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_long]
-    dll.pyco_dostep_lockstep.restype = ctypes.c_int
-    dll.pyco_dostep_lockstep.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_double, ctypes.c_double,
-                                         ctypes.c_long]
-    dll.pyco_replay_loop.restype = ctypes.c_int
-    dll.pyco_replay_loop.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_uint, ctypes.c_void_p,
-                                     ctypes.c_double, ctypes.c_double, ctypes.c_long]
-    return dll
 
 
 def controller() -> ARSMCController:
@@ -163,7 +109,10 @@ class Bench:
         self.params = _params(self.plant)
         self.slave = _slave(self.plant, "bench")
         self._tmp = tempfile.TemporaryDirectory(prefix="pyco-bench-")
-        self._c_loop = _c_loop_library(Path(self._tmp.name))
+        try:
+            self._c_loop = c_loop_library(Path(self._tmp.name))
+        except FloorUnavailable as exc:
+            raise SystemExit(f"bench: {exc}") from None
         self.masters = {n: BatchMaster(self.plant, [[controller()] for _ in range(n)]) for n in (1, 10, 100)}
         t0 = time.perf_counter()
         self.masters[100].run([RunSettings(stop_time=10 * H, step=H)] * 100)  # instantiate all 100 once

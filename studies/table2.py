@@ -51,6 +51,7 @@ import pandas as pd
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from pyco import Plant  # noqa: E402
 from pyco.dfjm import DESIGN_VARIABLES, READINGS  # noqa: E402
 from pyco.dfjm.figures import time_plot  # noqa: E402
 from pyco.dfjm.fronts import bounds_of, coverage, normalised_hypervolume, strict_dominated_share  # noqa: E402
@@ -351,7 +352,8 @@ def run_study(args, budget: Budget, out: Path, progress: Progress, seeds: list[i
 
     runner = make_runner(args.workers, args.scheduler, isolate=True)
     try:
-        per_seed, problems = {}, None
+        per_seed, problems, searched = {}, None, []
+        t_tune = time.perf_counter()
         for k, seed in enumerate(seeds):
             where = out if k == 0 else out / f"seed_{seed}"
             where.mkdir(parents=True, exist_ok=True)
@@ -359,6 +361,8 @@ def run_study(args, budget: Budget, out: Path, progress: Progress, seeds: list[i
                          args.stop_after, args.plant)
             per_seed[seed] = fr
             problems = problems or p
+            searched += p.values()
+        t_tune = time.perf_counter() - t_tune
         fronts = per_seed[seeds[0]]
 
         # our points A-D, the paper's A-D (under every reading), and u = 0, re-simulated with full data
@@ -376,6 +380,7 @@ def run_study(args, budget: Budget, out: Path, progress: Progress, seeds: list[i
     finally:
         runner.close()
 
+    speed = tuning_speed(searched, t_tune, args, resumed=args.resume)
     columns = write_table(out, ours, results, readings)
     write_figures(out, fronts, ours, results, readings,
                   note="" if args.g is None else f"g = {args.g:+g} in plant and model (the published points are for "
@@ -393,11 +398,11 @@ def run_study(args, budget: Budget, out: Path, progress: Progress, seeds: list[i
                "readings": readings, "g": args.g,
                "evaluations": {c: p.n_evaluated for c, p in problems.items()},
                "failed": {c: p.n_failed for c, p in problems.items()},
-               "seconds": round(time.time() - t_start, 1)}
+               "seconds": round(time.time() - t_start, 1), "speed": speed}
     (out / "hypervolume.json").write_text(json.dumps(summary, indent=2) + "\n")
     write_manifest(out, "table2", t_start, {"budget": args.budget, "population": budget.pop,
                                             "generations": budget.gens, "seeds": seeds, "readings": readings,
-                                            "g": args.g, "workers": args.workers})
+                                            "g": args.g, "workers": args.workers, "speed": speed})
     print_table(out, columns)
     print("normalised hypervolume (ref 5 % beyond the union's nadir): "
           + ", ".join(f"{c} {v:.4g}" for c, v in summary["hypervolume_normalised"].items()))
@@ -407,8 +412,44 @@ def run_study(args, budget: Budget, out: Path, progress: Progress, seeds: list[i
             print(f"coverage over {len(seeds)} seed(s): C({c}, FBL) = {m[f'C({c}, fbl)']:.2f} +/- "
                   f"{sd[f'C({c}, fbl)']:.2f}, C(FBL, {c}) = {m[f'C(fbl, {c})']:.2f} +/- {sd[f'C(fbl, {c})']:.2f}")
     print("(nested design spaces: lam = K0 = gamma1 = 0 is FBL, so ARSMC-FBL covering FBL is expected)")
+    print(speed["line"])
     print(f"done in {summary['seconds']} s; results in {out}")
     return 0
+
+
+def tuning_speed(problems, seconds: float, args, resumed: bool) -> dict:
+    """The searches' wall time against their FMU-bound floor, the floor measured here and now.
+
+    The floor is what the searches would take if every step cost only the FMU's own ``fmi2DoStep``
+    (:func:`pyco.floor.dostep_floor`, open loop, looped in C, measured in this process after the
+    searches) spread perfectly over the workers: steps actually simulated (a run that stopped early
+    counts the steps it took) x that cost / workers.
+    """
+    from pyco.floor import FloorUnavailable, dostep_floor
+
+    step = Scenario().step
+    steps = sum(round(m.stop_time / step) for p in problems for m in p.archive_summaries)
+    runs = sum(len(p.archive_summaries) for p in problems)
+    speed = {"tuning_seconds": round(seconds, 2), "runs": runs, "steps": steps, "workers": args.workers}
+    if resumed:
+        speed["line"] = "speed: not compared with the FMU floor (a resumed study's wall time covers only part of it)"
+        return speed
+    try:
+        floor_us = dostep_floor(Plant(args.plant), step) * 1e6
+    except FloorUnavailable as exc:
+        speed["line"] = f"speed: {exc}"
+        return speed
+    speed["fmu_c_loop_us"] = round(floor_us, 4)
+    if args.scheduler:
+        speed["line"] = (f"speed: {runs} runs, {steps} steps in {seconds:.1f} s on the cluster; fmu_c_loop "
+                         f"{floor_us:.3f} us here (no floor: the cluster's cores are not known)")
+        return speed
+    floor_s = steps * floor_us * 1e-6 / args.workers
+    speed |= {"floor_seconds": round(floor_s, 2), "ratio_to_floor": round(seconds / floor_s, 2)}
+    speed["line"] = (f"speed: the searches took {seconds:.1f} s for {runs} runs ({steps:.3g} steps) = "
+                     f"{seconds / floor_s:.2f}x their FMU-bound floor of {floor_s:.1f} s ({steps:.3g} steps x "
+                     f"fmu_c_loop {floor_us:.3f} us measured in this run / {args.workers} workers)")
+    return speed
 
 
 ROWS = ["f1", "f2", "f1 vs paper", "f2 vs paper", "f2_volts", "f2 integral", "f2 peak", "k1", "k2", "k3", "k4", "lam",

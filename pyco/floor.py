@@ -1,0 +1,129 @@
+"""The floor: what the FMU itself costs, its ``fmi2DoStep`` called from C in a loop, no master around it.
+
+Every speed figure of pyco is a ratio to this number (``fmu_c_loop`` in ``make bench``; the
+studies' "FMU-bound floor"), so it is measured, on this machine and in the same run as what it is
+compared with, never taken from a table. The loops are compiled at measurement time into a
+temporary directory (nothing cached, nothing to trust on disk), with the compiler the batch helper
+uses (``CC``, default gcc).
+
+    >>> from pyco import Plant
+    >>> from pyco.floor import dostep_floor
+    >>> us = dostep_floor(Plant("fmus/DFJM.fmu"), step=1e-3, n_steps=2000) * 1e6  # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import shlex
+import shutil
+import statistics
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+from .master import RunSettings, begin_instance
+from .plant import Plant
+
+__all__ = ["FloorUnavailable", "c_loop_library", "dostep_floor"]
+
+
+class FloorUnavailable(RuntimeError):
+    """The floor cannot be measured here (no C compiler, or not an FMI 2.0 co-simulation plant)."""
+
+
+_C_LOOP = r"""
+#include <stddef.h>
+typedef int (*do_step_t)(void *, double, double, int);
+typedef int (*set_real_t)(void *, const unsigned int *, size_t, const double *);
+int pyco_dostep_loop(do_step_t do_step, void *comp, double t0, double h, long n) {
+    for (long k = 0; k < n; k++) {
+        int status = do_step(comp, t0 + k * h, h, 1);
+        if (status > 1) return status;
+    }
+    return 0;
+}
+/* n_inst instances stepped in lockstep: step k of every instance, then step k + 1 */
+int pyco_dostep_lockstep(do_step_t do_step, void *const *comps, int n_inst, double t0, double h, long n) {
+    for (long k = 0; k < n; k++) {
+        for (int i = 0; i < n_inst; i++) {
+            int status = do_step(comps[i], t0 + k * h, h, 1);
+            if (status > 1) return status;
+        }
+    }
+    return 0;
+}
+/* the same with the input of step k set first: a closed loop's recorded inputs replayed */
+int pyco_replay_loop(set_real_t set_real, do_step_t do_step, void *comp, unsigned int vr, const double *u,
+                     double t0, double h, long n) {
+    for (long k = 0; k < n; k++) {
+        int status = set_real(comp, &vr, 1, u + k);
+        if (status <= 1) status = do_step(comp, t0 + k * h, h, 1);
+        if (status > 1) return status;
+    }
+    return 0;
+}
+"""
+
+
+def c_loop_library(tmp: Path) -> ctypes.CDLL:
+    """Compile the floor's C loops into ``tmp`` and load them (``pyco_dostep_loop``,
+    ``pyco_dostep_lockstep``, ``pyco_replay_loop``, their argument types declared)."""
+    src, lib = Path(tmp) / "dostep_loop.c", Path(tmp) / "dostep_loop.so"
+    src.write_text(_C_LOOP)
+    cc = shlex.split(os.environ.get("CC") or "gcc")
+    if not cc or shutil.which(cc[0]) is None:
+        cc = [shutil.which("cc") or ""]
+    if not cc[0]:
+        raise FloorUnavailable("the FMU floor needs a C compiler (gcc or cc; set CC)")
+    done = subprocess.run([*cc, "-O2", "-shared", "-fPIC", "-o", str(lib), str(src)], capture_output=True, text=True)
+    if done.returncode != 0:
+        raise FloorUnavailable(f"the FMU floor's C loop did not compile: {done.stderr.strip()[:200]}")
+    dll = ctypes.CDLL(str(lib))
+    dll.pyco_dostep_loop.restype = ctypes.c_int
+    dll.pyco_dostep_loop.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_long]
+    dll.pyco_dostep_lockstep.restype = ctypes.c_int
+    dll.pyco_dostep_lockstep.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_double,
+                                         ctypes.c_double, ctypes.c_long]
+    dll.pyco_replay_loop.restype = ctypes.c_int
+    dll.pyco_replay_loop.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_uint,
+                                     ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_long]
+    return dll
+
+
+def dostep_floor(plant: Plant, step: float, n_steps: int = 5000, repeats: int = 3,
+                 settings: RunSettings | None = None) -> float:
+    """Seconds per ``fmi2DoStep`` of ``plant``, open loop (inputs at their start values), looped in C.
+
+    Parameters
+    ----------
+    plant:
+        An FMI 2.0 co-simulation plant.
+    step:
+        The communication step size (s).
+    n_steps:
+        Steps per measurement, from the start time.
+    repeats:
+        Measurements; the median is returned (each from a freshly initialised instance).
+    settings:
+        Start time, parameters and initial state (default: the FMU's own, from t = 0).
+    """
+    if plant.fmu.fmi_version != 2 or plant.fmu.interface != "cs":
+        raise FloorUnavailable(f"the FMU floor is measured for FMI 2.0 co-simulation, not FMI {plant.fmu.fmi_version} "
+                               f"{plant.fmu.interface}")
+    s = settings or RunSettings(stop_time=n_steps * step, step=step)
+    inst = plant.instances(1)[0]
+    times = []
+    with tempfile.TemporaryDirectory(prefix="pyco-floor-") as tmp:
+        dll = c_loop_library(Path(tmp))
+        do_step = ctypes.cast(inst._lib["fmi2DoStep"], ctypes.c_void_p)
+        for _ in range(repeats):
+            begin_instance(plant, inst, s)
+            inst.exit_initialization_mode()
+            t0 = time.perf_counter()
+            status = dll.pyco_dostep_loop(do_step, ctypes.c_void_p(inst._component), s.start_time, step, n_steps)
+            times.append((time.perf_counter() - t0) / n_steps)
+            if status > 1:
+                raise FloorUnavailable(f"fmi2DoStep failed with status {status} in the floor's loop")
+    return statistics.median(times)
