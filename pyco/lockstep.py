@@ -35,6 +35,7 @@ FMU's function addresses (which are baked into the machine code).
 from __future__ import annotations
 
 import ctypes
+import functools
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
@@ -144,19 +145,20 @@ def _fmi_functions(lib) -> tuple:
                  ((set_real, "fmi2SetReal"), (do_step, "fmi2DoStep"), (get_real, "fmi2GetReal")))
 
 
+@functools.cache  # once per process: the lookup is cheap, but a batch is built many times a second
 def _clock() -> tuple | None:
     """libc's ``clock_gettime`` as a ctypes function and the clock id of ``time.perf_counter``, or None."""
-    import ctypes.util
     import time
 
     info = time.get_clock_info("perf_counter").implementation
     ids = {"clock_gettime(CLOCK_MONOTONIC)": getattr(time, "CLOCK_MONOTONIC", None)}
     clk_id = ids.get(info)
-    name = ctypes.util.find_library("c")
-    if clk_id is None or name is None:
+    if clk_id is None:
         return None
     try:
-        fn = ctypes.CDLL(name)["clock_gettime"]
+        # the symbols already loaded into this process (libc among them); not ctypes.util.find_library,
+        # which runs ldconfig or a compiler in a subprocess
+        fn = ctypes.CDLL(None)["clock_gettime"]
     except (OSError, AttributeError):
         return None
     proto = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_int, ctypes.c_int64)  # (clockid_t, struct timespec *)

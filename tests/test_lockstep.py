@@ -183,6 +183,12 @@ def test_non_finite_states_and_inputs_stop_the_same_runs_at_the_same_row(pendulu
 
 
 def test_a_wall_clock_limit_times_out_on_both_paths(dfjm):
+    import sys
+
+    from pyco.lockstep import _clock
+
+    if sys.platform.startswith("linux"):  # the compiled loop charges the clock itself (else Python does)
+        assert _clock() is not None
     runs = [[c] for c in _arsmc_population(3, 2)]
     settings = RunSettings(stop_time=50.0, step=1e-3, wall_clock_limit=0.02)
     for kernels in (False, True):
