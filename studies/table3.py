@@ -123,18 +123,27 @@ def main(argv=None) -> int:
         d = ((s["m"] - 0.403) / 0.403) ** 2 + ((s["h"] - 0.06) / 0.06) ** 2
         nominal = s.loc[d.idxmin()].to_dict()
     scenario = Scenario(controller="none")
+    by_replicate = saved.get("by_replicate", [])
     for model in models:
         rows = cases(saved["estimators"], saved["names"], nominal, model)
+        # the estimator rows again with each GA-PSO replicate's estimators: their spread is the noise
+        # a difference between methods has to beat
+        replicate_rows = [{k: v for k, v in cases(est, saved["names"], None, model).items() if k in est}
+                          for est in by_replicate]
         specs = []
         for disturbed in (False, True):
+            extra = lambda: [Schedule(SCHEDULE)] + ([SineBurst("d")] if disturbed else [])  # noqa: E731
             for label, blocks in rows.items():
-                extra = [Schedule(SCHEDULE)] + ([SineBurst("d")] if disturbed else [])
-                specs.append(RunSpec(scenario.plant, [*blocks, *extra], scenario.settings(), tag=(label, disturbed)))
+                specs.append(RunSpec(scenario.plant, [*blocks, *extra()], scenario.settings(), tag=(label, disturbed)))
+            for r, rr in enumerate(replicate_rows):
+                for label, blocks in rr.items():
+                    specs.append(RunSpec(scenario.plant, [*blocks, *extra()], scenario.settings(),
+                                         tag=(label, disturbed, r)))
         with ProcessRunner(workers=2) as runner:  # worker processes: a crashing or hanging run fails alone
             results = {r.tag: r for r in run_many(specs, runner, progress=True)}
         where = out if model == models[0] else out / f"model_{model}"
         where.mkdir(parents=True, exist_ok=True)
-        write_condition(where, rows, results, model)
+        write_condition(where, rows, results, model, len(replicate_rows))
     write_manifest(out, "table3", t0, {"budget": args.budget, "estimators": str(args.estimators),
                                        "estimators_budget": made, "estimator_names": list(saved["estimators"]),
                                        "models": models, "schedule": SCHEDULE,
@@ -152,8 +161,18 @@ def _estimator_budget(path: Path) -> str | None:
     return json.loads(summary.read_text()).get("budget")
 
 
-def write_condition(out: Path, rows: dict, results: dict, model: str) -> None:
-    """table3.csv / table3.md and Figs. 13-17 of one model condition."""
+def replicate_spread(results: dict, label: str, disturbed: bool, n_replicates: int) -> tuple[float, float, int]:
+    """f3 of ``label``'s runs with each replicate's estimators: (mean, sd, runs that did not finish)."""
+    ms = [metrics(results[(label, disturbed, r)]) for r in range(n_replicates) if (label, disturbed, r) in results]
+    f3 = [m.f3 for m in ms if not m.penalised]
+    mean = float(np.mean(f3)) if f3 else float("nan")
+    sd = float(np.std(f3, ddof=1)) if len(f3) > 1 else float("nan")
+    return mean, sd, len(ms) - len(f3)
+
+
+def write_condition(out: Path, rows: dict, results: dict, model: str, n_replicates: int = 0) -> None:
+    """table3.csv / table3.md and Figs. 13-17 of one model condition; with ``n_replicates``, the
+    estimator rows' f3 over estimators fitted on each GA-PSO replicate (mean +/- sd) beside."""
     table = []
     for label in rows:
         row = {"method": label}
@@ -165,6 +184,10 @@ def write_condition(out: Path, rows: dict, results: dict, model: str) -> None:
                 row[f"{c} ({cond})"] = getattr(m, c)
                 row[f"{c} ({cond}, paper)"] = paper[i] if paper else np.nan
             row[f"status ({cond})"] = m.status
+            mean, sd, failed = replicate_spread(results, label, disturbed, n_replicates)
+            row[f"f3 over replicates, mean ({cond})"], row[f"f3 over replicates, sd ({cond})"] = mean, sd
+            row[f"f3 over replicates, did not finish ({cond})"] = failed
+        row["replicate fits"] = sum((label, False, r) in results for r in range(n_replicates))
         table.append(row)
     df = pd.DataFrame(table)
     df.to_csv(out / "table3.csv", index=False, float_format="%.6g")
@@ -179,6 +202,22 @@ def write_condition(out: Path, rows: dict, results: dict, model: str) -> None:
                 ours, paper = r[f"{c} ({cond})"], r[f"{c} ({cond}, paper)"]
                 cells.append(f"{ours:.4g} / {'-' if pd.isna(paper) else f'{paper:.4g}'}")
             lines.append(f"| {r['method']} | " + " | ".join(cells) + f" | {r[f'status ({cond})']} |")
+    spread = df[df["replicate fits"] > 0]
+    if len(spread):
+        lines += ["", f"### f3 against the optimiser's noise ({n_replicates} GA-PSO replicates)", "",
+                  "Each estimator fitted on one replicate's samples alone (studies/table4.py), run in the same loop: "
+                  "the spread of f3 over those fits is how much of a row's f3 is which GA-PSO run its samples came "
+                  "from. Two methods differ beyond that noise only if their f3 differ by clearly more than the sds "
+                  "(say 2 sd).", "",
+                  "| method | f3 without push: ours, replicates mean +/- sd | f3 with push: ours, replicates mean +/- sd |",
+                  "|---|---:|---:|"]
+        for _, r in spread.iterrows():
+            cells = [(f"{r[f'f3 ({c})']:.4g}" if r[f"status ({c})"] == "ok" else r[f"status ({c})"])
+                     + f"; {r[f'f3 over replicates, mean ({c})']:.4g} +/- {r[f'f3 over replicates, sd ({c})']:.2g}"
+                     + (f" ({int(r[f'f3 over replicates, did not finish ({c})'])} of {int(r['replicate fits'])} "
+                        "did not finish)" if r[f"f3 over replicates, did not finish ({c})"] else "")
+                     for c in ("without push", "with push")]
+            lines.append(f"| {r['method']} | " + " | ".join(cells) + " |")
     sched = "; ".join(f"{k}: " + ", ".join(f"{v} from {t:g} s" for t, v in pts) for k, pts in SCHEDULE.items())
     (out / "table3.md").write_text(
         "# Table 3: settling time, overshoot and f3 under drifting m and h\n\n"

@@ -27,7 +27,7 @@ import json
 import pickle
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -42,7 +42,8 @@ from pyco.dfjm.samples import optimise_samples  # noqa: E402
 from pyco.runners import make_runner  # noqa: E402
 from pyco.dfjm.scenario import Scenario  # noqa: E402
 from pyco.optim.session import StopStudy, positive, run_session  # noqa: E402
-from table2 import BOUNDS  # noqa: E402
+from pyco.runners import run_many  # noqa: E402
+from table2 import BOUNDS, PAPER  # noqa: E402
 from manifest import write_manifest  # noqa: E402
 
 M_RANGE = (0.38285, 0.42315)
@@ -75,6 +76,11 @@ BUDGETS = {
     "default": Budget((10, 6), pop=20, ga=15, pso=15, estimator_effort=1.0, replicates=3,
                       note="60 samples x 3 GA-PSO replicates of 20 x (1 + 15 + 15): about 112000 runs"),
 }
+
+
+def sample_scenario() -> Scenario:
+    """The samples' closed loop: ARSMC-FBL, the controller told the sample's m and h (the paper's assumption)."""
+    return Scenario(controller="arsmc-fbl", measured=("m", "h"))
 
 
 def grid(shape: tuple[int, int]) -> np.ndarray:
@@ -114,7 +120,8 @@ def replicate_noise(samples: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def cross_validated_rmse(make, X, Y, folds: int, seed: int) -> np.ndarray:
+def cross_validated_predictions(make, X, Y, folds: int, seed: int) -> np.ndarray:
+    """Each sample's coefficients predicted by an estimator fitted without it (``folds``-fold)."""
     rng = np.random.default_rng(seed)
     order = rng.permutation(len(X))
     pred = np.empty_like(Y)
@@ -122,7 +129,43 @@ def cross_validated_rmse(make, X, Y, folds: int, seed: int) -> np.ndarray:
         test = order[k::folds]
         train = np.setdiff1d(order, test)
         pred[test] = make().fit(X[train], Y[train]).predict(X[test])
-    return rmse(Y, pred)
+    return pred
+
+
+def closed_loop_scores(every: pd.DataFrame, samples: pd.DataFrame, designs: dict[str, np.ndarray], scenario: Scenario,
+                       runner, f3_noise: float | None) -> pd.DataFrame:
+    """What each way of choosing the coefficients achieves where it matters: f3 in closed loop.
+
+    ``designs[method]`` holds one coefficient vector per sample (row order of ``samples``), clipped
+    to the search bounds (an estimate outside them, e.g. a negative gain, is not a design the study
+    would run). Each is simulated at its sample's (m, h) with the samples' own scenario. The
+    regret is f3 minus the sample's best GA-PSO f3; ``f3_noise`` (the pooled sd of f3 between
+    GA-PSO replicates at one point) says how much of it is the optimiser's noise.
+    """
+    lo, hi = (np.array(b, float) for b in zip(*(BOUNDS[v] for v in DESIGN_VARIABLES)))
+    specs = []
+    for method, D in designs.items():
+        for i, ((m, h), x) in enumerate(zip(samples[["m", "h"]].to_numpy(), np.clip(D, lo, hi))):
+            sc = replace(scenario, parameters={**scenario.parameters, "m": float(m), "h": float(h)})
+            specs.append(sc.spec(dict(zip(DESIGN_VARIABLES, map(float, x))), tag=(method, i)))
+    results = {r.tag: r.summary for r in run_many(specs, runner, progress=True)}
+    best = samples["f3"].to_numpy()
+    mean_rep = every.groupby(["m", "h"])["f3"].mean().reindex(pd.MultiIndex.from_frame(samples[["m", "h"]])).to_numpy()
+    rows = []
+    for method in designs:
+        ms = [results[(method, i)] for i in range(len(samples))]
+        f3 = np.array([np.nan if m.penalised else m.f3 for m in ms])
+        regret = f3 - best
+        rows.append({"method": method, "median f3": np.nanmedian(f3), "mean f3": np.nanmean(f3),
+                     "median regret": np.nanmedian(regret), "mean regret": np.nanmean(regret),
+                     "regret within replicate sd": (float(np.mean(regret[~np.isnan(regret)] <= f3_noise))
+                                                    if f3_noise is not None and (~np.isnan(regret)).any() else np.nan),
+                     "did not finish": int(np.isnan(f3).sum())})
+    rows.append({"method": "(the point's replicates, mean: the optimiser's own spread)",
+                 "median f3": float(np.median(mean_rep)), "mean f3": float(np.mean(mean_rep)),
+                 "median regret": float(np.median(mean_rep - best)), "mean regret": float(np.mean(mean_rep - best)),
+                 "regret within replicate sd": np.nan, "did not finish": 0})
+    return pd.DataFrame(rows)
 
 
 def figures(samples: pd.DataFrame, out: Path) -> None:
@@ -197,8 +240,7 @@ def run_study(args, progress: dict) -> int:
         print(f"no checkpoint to resume in {out}: starting afresh")
     runner = make_runner(args.workers, args.scheduler, isolate=True)
     try:
-        # the paper's assumption for the samples: the controller is told the sample's m and h
-        searches = optimise_samples(points, Scenario(controller="arsmc-fbl", measured=("m", "h")), DESIGN_VARIABLES,
+        searches = optimise_samples(points, sample_scenario(), DESIGN_VARIABLES,
                                     lo, hi, runner,
                                     out / "checkpoint_samples.pkl", budget.pop, budget.ga, budget.pso, seed=args.seed,
                                     resume=args.resume, on_iteration=report, on_resume=resumed,
@@ -232,21 +274,56 @@ def run_study(args, progress: dict) -> int:
 
     X = samples[["m", "h"]].to_numpy()
     Y = samples[list(DESIGN_VARIABLES)].to_numpy()
-    fitted, table = {}, []
+    fitted, table, held_out = {}, [], {}
     folds = min(5, len(X))
     for name, est in estimators(budget.estimator_effort, args.seed).items():
         est.fit(X, Y)
         fitted[name] = est
         train = dict(zip(DESIGN_VARIABLES, rmse(Y, est.predict(X))))
-        cv = dict(zip(DESIGN_VARIABLES, cross_validated_rmse(
-            lambda n=name: estimators(budget.estimator_effort, args.seed)[n], X, Y, folds, args.seed)))
+        held_out[name] = cross_validated_predictions(lambda n=name: estimators(budget.estimator_effort, args.seed)[n],
+                                                     X, Y, folds, args.seed)
+        cv = dict(zip(DESIGN_VARIABLES, rmse(Y, held_out[name])))
         table += [{"method": name, "measure": "training RMSE (ours)", **train}]
         if name in PAPER_TABLE4:
             table += [{"method": name, "measure": "training RMSE (paper)", **PAPER_TABLE4[name]}]
         table += [{"method": name, "measure": f"{folds}-fold cross-validated RMSE (ours)", **cv}]
         print(f"fitted {name}")
+    # the same estimators fitted on each replicate's samples alone: how much of what Table 3 shows
+    # between methods is which GA-PSO run the samples came from (studies/table3.py runs them all)
+    by_replicate = []
+    for r in range(replicates if replicates > 1 else 0):
+        own = every[every["replicate"] == r]
+        Xr, Yr = own[["m", "h"]].to_numpy(), own[list(DESIGN_VARIABLES)].to_numpy()
+        by_replicate.append({name: est.fit(Xr, Yr) for name, est in estimators(budget.estimator_effort,
+                                                                                  args.seed).items()})
+        print(f"fitted the estimators on replicate {r}'s samples")
     with open(out / "estimators.pkl", "wb") as f:
-        pickle.dump({"names": list(DESIGN_VARIABLES), "estimators": fitted}, f)
+        pickle.dump({"names": list(DESIGN_VARIABLES), "estimators": fitted, "by_replicate": by_replicate}, f)
+
+    # the estimators scored in closed loop (held-out predictions), beside constant coefficients
+    f3_noise = float(noise.set_index("coefficient").at["f3", "replicate sd (within a point)"]) if noise is not None else None
+    nominal = samples.loc[(((samples["m"] - 0.403) / 0.403) ** 2 + ((samples["h"] - 0.06) / 0.06) ** 2).idxmin()]
+    constant = {"constant: the sample nearest nominal (m, h)": nominal[list(DESIGN_VARIABLES)].to_numpy(float),
+                "constant: the paper's point B": np.array([PAPER["B"][v] for v in DESIGN_VARIABLES])}
+    designs = {f"{n} (held out)": P for n, P in held_out.items()} | {
+        n: np.tile(v, (len(samples), 1)) for n, v in constant.items()} | {"the point's best GA-PSO sample": Y}
+    with make_runner(args.workers, args.scheduler, isolate=True) as runner:
+        scores = closed_loop_scores(every, samples, designs, sample_scenario(), runner, f3_noise)
+    scores.to_csv(out / "closed_loop.csv", index=False, float_format="%.6g")
+    (out / "closed_loop.md").write_text(
+        "# The estimators in closed loop: f3 their coefficients achieve\n\n"
+        f"At each of the {len(samples)} samples' (m, h), the coefficients each method gives there (an estimator "
+        f"fitted without that sample: {folds}-fold), clipped to the search bounds, simulated with the samples' "
+        "own scenario; regret = f3 minus the point's best GA-PSO f3. "
+        + (f"The optimiser's own noise: sd of f3 between replicates at one point = {f3_noise:.4g}; "
+           "'within' counts the points whose regret is below it. " if f3_noise is not None else "")
+        + "A method is only better than a constant design if its regret is clearly below the constant's.\n\n"
+        "| method | median f3 | mean f3 | median regret | mean regret | regret within replicate sd | "
+        "did not finish |\n|---|---:|---:|---:|---:|---:|---:|\n"
+        + "\n".join(f"| {r['method']} | {r['median f3']:.4g} | {r['mean f3']:.4g} | {r['median regret']:.4g} | "
+                    f"{r['mean regret']:.4g} | {r['regret within replicate sd']:.2f} | {r['did not finish']} |"
+                    for _, r in scores.iterrows()) + "\n")
+    print((out / "closed_loop.md").read_text())
     t4 = pd.DataFrame(table)[["method", "measure", *ORDER]]
     t4.to_csv(out / "table4.csv", index=False, float_format="%.6g")
     spread = dict(zip(DESIGN_VARIABLES, Y.std(axis=0)))

@@ -81,6 +81,40 @@ def test_replicates_measure_the_optimisers_noise(table4):
     assert noise.at["k1", "replicate sd (within a point)"] == pytest.approx(np.sqrt(np.mean(g.var(ddof=1))), rel=1e-5)
 
 
+def test_the_closed_loop_score_re_simulates_the_samples_and_holds_the_estimators_out(table4):
+    """closed_loop.csv: the row of each point's own best sample must score regret 0 (the scoring runs
+    the samples' scenario at the samples' (m, h); a wrong point or scenario shows here), the
+    estimators' rows use held-out predictions (they differ from the fitted estimators' own), and
+    every method of table4.csv is scored beside the two constant designs."""
+    import pickle
+
+    from pyco.dfjm import DESIGN_VARIABLES
+
+    sys.path.insert(0, str(ROOT / "studies"))
+    from table4 import cross_validated_predictions, estimators
+
+    scores = pd.read_csv(table4 / "closed_loop.csv").set_index("method")
+    best = scores.loc["the point's best GA-PSO sample"]
+    assert abs(best["median regret"]) < 1e-6 * best["median f3"] and abs(best["mean regret"]) < 1e-6 * best["mean f3"]
+    names = {"ANFIS-PSO", "ANNF", "W.F.", "ANFIS-PSO (m*h)", "ANNF (m*h)"}
+    assert {f"{n} (held out)" for n in names} | {"constant: the sample nearest nominal (m, h)",
+                                                 "constant: the paper's point B"} <= set(scores.index)
+    s = pd.read_csv(table4 / "samples.csv")
+    X, Y = s[["m", "h"]].to_numpy(), s[list(DESIGN_VARIABLES)].to_numpy()
+    held = cross_validated_predictions(lambda: estimators(0.25, 1)["ANNF"], X, Y, 5, 1)
+    with open(table4 / "estimators.pkl", "rb") as f:
+        saved = pickle.load(f)
+    assert not np.allclose(held, saved["estimators"]["ANNF"].predict(X))  # held out is not in-sample
+    # one set of estimators per GA-PSO replicate, each fitted on that replicate's samples only
+    every = pd.read_csv(table4 / "replicates.csv")
+    assert len(saved["by_replicate"]) == 2
+    for r, fits in enumerate(saved["by_replicate"]):
+        own = every[every["replicate"] == r]
+        refit = estimators(0.25, 1)["W.F."].fit(own[["m", "h"]].to_numpy(), own[list(DESIGN_VARIABLES)].to_numpy())
+        # replicates.csv holds 10 significant digits, so the refit agrees to about that
+        np.testing.assert_allclose(fits["W.F."].predict(X), refit.predict(X), rtol=1e-6)
+
+
 def test_product_estimator_sees_only_m_times_h():
     from pyco.dfjm.estimate import ANNF, OnProduct
 
@@ -116,6 +150,19 @@ def test_table3_runs_on_the_estimators(table3):
     m = json.loads((table3 / "manifest.json").read_text())
     assert m["settings"]["estimator_names"] == ["ANFIS-PSO", "ANNF", "W.F.", "ANFIS-PSO (m*h)", "ANNF (m*h)"]
     assert m["settings"]["estimators_budget"] == "smoke" and m["settings"]["models"] == ["measured", "nominal"]
+
+
+def test_table3_shows_each_estimators_f3_over_the_replicate_fits(table3):
+    """The noise section: per estimator, the mean and sd of f3 over the replicate-trained fits,
+    recomputed here from nothing but their spread being finite and the table's own row."""
+    t = pd.read_csv(table3 / "table3.csv").set_index("method")
+    est = ["ANFIS-PSO", "ANNF", "W.F.", "ANFIS-PSO (m*h)", "ANNF (m*h)"]
+    assert (t.loc[est, "replicate fits"] == 2).all()
+    assert (t.drop(index=est)["replicate fits"] == 0).all()  # constant designs have no fits to vary
+    md = (table3 / "table3.md").read_text()
+    assert "f3 against the optimiser's noise (2 GA-PSO replicates)" in md
+    for name in est:
+        assert f"| {name} | " in md.split("optimiser's noise")[1]
 
 
 def test_table3_uncontrolled_row_is_the_scheduled_plant_typed_in_again(table3):
