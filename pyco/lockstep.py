@@ -60,7 +60,9 @@ class Kernel:
         ``@njit`` function ``step(t, h, x, u, p, y, dx)`` for one instance: reads time ``t``, the
         communication step ``h``, states ``x``, inputs ``u`` and numbers ``p`` (1-D float arrays),
         writes outputs ``y`` and state derivatives ``dx`` in place. It must compute what the block's
-        ``_outputs`` and ``_derivatives`` do, operation for operation (a test compares them).
+        ``_outputs`` and ``_derivatives`` do, operation for operation (a test compares them). A
+        kernel that allocates no array lets the loop compile without numba's reference counting
+        (about a third faster at N = 100); one that does still works, on the slower loop.
     params:
         ``(N, P)`` float array: row ``i`` is ``p`` for instance ``i``.
     constrain:
@@ -173,7 +175,7 @@ def _source(layout, clocked: bool) -> str:
     lines = [
         f"def advance(k, r, n_steps, t0, h, bound, dec, timed, Y, S, X, XN, alive, U, status, comps, n_out,",
         f"            u_base, y_base, in_vr_p, out_vr_p, in_slots, rec_slots, rec, times, charged, limit, ts,",
-        f"            slice_s{', ' + args if args else ''}):",
+        f"            slice_s, WK{', ' + args if args else ''}):",
         "    N = Y.shape[0]",
         "    n_in = in_slots.shape[0]",
         "    u_stride = U.shape[1] * 8",
@@ -184,9 +186,13 @@ def _source(layout, clocked: bool) -> str:
                   "    clock_gettime(clk_id, ts_p)",
                   "    entry = ts[0] + ts[1] * 1e-9",
                   "    last = entry"]
+    # the blocks' work vectors, views of one scratch array made once per call (the loop is compiled
+    # without numba's reference counting, so it allocates nothing itself)
+    at = 0
     for b, (n_in_b, n_out_b, x0, nx, *_rest) in enumerate(layout):
-        lines += [f"    u{b} = np.empty({max(n_in_b, 1)})", f"    y{b} = np.empty({max(n_out_b, 1)})",
-                  f"    dx{b} = np.empty({max(nx, 1)})"]
+        for name, size in ((f"u{b}", n_in_b), (f"y{b}", n_out_b), (f"dx{b}", nx), (f"x{b}", nx)):
+            lines.append(f"    {name} = WK[{at}:{at + max(size, 1)}]")
+            at += max(size, 1)
     lines += [
         "    while True:",
         "        t = t0 + k * h",
@@ -317,7 +323,10 @@ def _compile(layout, kernels: Sequence[Kernel], fns: tuple, clock: tuple | None)
             env[f"step{b}"] = _inlined(k.step)
             env[f"constrain{b}"] = _inlined(k.constrain) if k.constrain is not None else None
         exec(compile(_source(layout, clock is not None), f"<pyco.lockstep loop {len(_LOOPS)}>", "exec"), env)
-        loop = numba.njit(env["advance"])
+        # without NRT: the per-instance array views (a block's states, its parameter row) otherwise
+        # take an atomic reference-count increment and decrement each, which measured 40 % of a
+        # worker's time at N = 100 (perf: NRT_incref/NRT_decref); the loop allocates nothing
+        loop = numba.njit(_nrt=False)(env["advance"])
         _LOOPS[key] = loop
     return loop
 
@@ -349,6 +358,7 @@ class CompiledLoop:
         self.clocked = clock is not None  # the loop charges the wall clock itself (else Python, every 8 steps)
         self._loop = _compile(self.layout, self.kernels, _fmi_functions(st.instances[0]._lib), clock)
         self._ts = np.zeros(2, dtype=np.int64)  # struct timespec {time_t tv_sec; long tv_nsec;} on LP64
+        self._wk = np.zeros(sum(max(a, 1) + max(b, 1) + 2 * max(nx, 1) for a, b, _, nx, *_ in self.layout))
         n = st.n
         self.S = np.zeros((n, len(w.signals)))
         self.X = np.zeros((n, x0))  # C-contiguous (a sliced wider array would compile to strided access)
@@ -371,7 +381,8 @@ class CompiledLoop:
                 self.comps, st.n_out, st.u.ctypes.data, st.y.ctypes.data, self.in_vr.ctypes.data,
                 self.out_vr.ctypes.data, self.in_slots,
                 np.asarray(rec_slots, dtype=np.int64), rec, times, charged,
-                float("inf") if limit is None else float(limit), self._ts, SLICE, *[kk.params for kk in self.kernels])
+                float("inf") if limit is None else float(limit), self._ts, SLICE, self._wk,
+                *[kk.params for kk in self.kernels])
 
     def compile(self, alive, rec, times, rec_slots, n_steps, charged) -> None:
         """Compile the loop for these argument types now, without running it (numba compiles on the
@@ -379,8 +390,15 @@ class CompiledLoop:
         import numba
 
         if self.needs_compile:
-            self._loop.compile(tuple(numba.typeof(a) for a in self._arguments(0, 0, alive, rec, times, rec_slots,
-                                                                              n_steps, charged)))
+            sig = tuple(numba.typeof(a) for a in self._arguments(0, 0, alive, rec, times, rec_slots, n_steps, charged))
+            try:
+                self._loop.compile(sig)
+            except numba.core.errors.NumbaError:
+                # a kernel that allocates (np.empty, a temporary array) needs numba's reference
+                # counting: the same loop with it, slower per step but the same results
+                key = next(k for k, v in _LOOPS.items() if v is self._loop)
+                self._loop = _LOOPS[key] = numba.njit(self._loop.py_func)
+                self._loop.compile(sig)
 
     def advance(self, k: int, r: int, sig: list, states: dict, alive: np.ndarray, rec: np.ndarray, times: np.ndarray,
                 rec_slots: Sequence[int], n_steps: int, charged: np.ndarray) -> tuple[int, int, int]:

@@ -211,3 +211,42 @@ def test_blocks_without_kernels_fall_back_with_the_reason(dfjm):
     assert "plant parameters" in sched.lockstep_reason
     with pytest.raises(RuntimeError, match="plant parameters"):
         sched.run([RunSettings(stop_time=0.01, step=1e-3)] * 2, kernels=True)
+
+
+class Squares(Block):
+    """u = -k x with dx/dt = -x, its kernel computing through a temporary array (an allocation)."""
+
+    inputs = ("phi",)
+    outputs = ("tau",)
+    states = ("x",)
+
+    def __init__(self, k: float):
+        self.k = k
+
+    def initial_state(self):
+        return [0.01]
+
+    def _outputs(self, t, x, u):
+        return (-self.k * x[0],)
+
+    def _derivatives(self, t, x, u):
+        return (-x[0],)
+
+    def lockstep_kernel(self):
+        return Kernel(_squares, np.broadcast_to(np.asarray(self.k, float), (np.size(self.k),))[:, None])
+
+
+@numba.njit
+def _squares(t, h, x, u, p, y, dx):
+    tmp = np.empty(1)  # allocates: the loop cannot compile without numba's reference counting
+    tmp[0] = -p[0] * x[0]
+    y[0] = tmp[0]
+    dx[0] = -x[0]
+
+
+def test_a_kernel_that_allocates_runs_on_the_loop_with_reference_counting(pendulum):
+    res = _check(pendulum, [[Squares(k)] for k in (0.5, 2.0, 4.0)], RunSettings(stop_time=0.2, step=1e-3))
+    assert all(r.ok for r in res) and len(res[0].data) == 201
+    # the recorded control is the hand-typed law on the recorded state: u = -k x(t), x(t) = 0.01 (1 - h)^k
+    x = 0.01 * (1 - 1e-3) ** np.arange(201)
+    np.testing.assert_allclose(res[1].data["tau"].to_numpy(), -2.0 * x, rtol=1e-12)

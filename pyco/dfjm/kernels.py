@@ -35,7 +35,7 @@ def _compiled() -> dict:
         s = p[o + 8 + j]
         return u[int(s)] if s >= 0.0 else p[o + j]
 
-    @numba.njit
+    @numba.njit(inline="always")  # inlined: a call would pass (and reference-count) two arrays per step
     def linearise(u, p, o):
         # the states from the inputs, the believed constants (m g h J_l K_s N1 N2 N3) from p[o:o + 8]
         # or, for the measured ones, from the inputs (p[o + 8:o + 16] says where)
