@@ -13,6 +13,7 @@ go in, results come out.
 
 from __future__ import annotations
 
+import gc
 import multiprocessing as mp
 import os
 import signal
@@ -71,6 +72,12 @@ def _worker(conn, parent: int, beat=None) -> None:
                 conn.send((index, True, execute_many(specs, cache, progress=progress)))
             except Exception as exc:  # configuration errors travel back and are raised there
                 conn.send((index, False, (exc, traceback.format_exc())))
+            # What is alive between jobs (modules, the compiled loops, the plant cache) stays alive:
+            # frozen, the garbage collector stops re-scanning it. Unfrozen, the full collections that
+            # a batch's results trigger walked numba's and pandas' object graphs, about a fifth of a
+            # worker's time (perf: gc_collect_main). Collected first, so no garbage is frozen.
+            gc.collect()
+            gc.freeze()
     except (EOFError, OSError, KeyboardInterrupt):
         pass
     finally:
