@@ -22,11 +22,14 @@ import subprocess
 import tempfile
 import time
 from pathlib import Path
+from typing import Mapping
+
+import numpy as np
 
 from .master import RunSettings, begin_instance
 from .plant import Plant
 
-__all__ = ["FloorUnavailable", "c_loop_library", "dostep_floor"]
+__all__ = ["FloorUnavailable", "c_loop_library", "dostep_floor", "replay_floor"]
 
 
 class FloorUnavailable(RuntimeError):
@@ -64,6 +67,16 @@ int pyco_replay_loop(set_real_t set_real, do_step_t do_step, void *comp, unsigne
     }
     return 0;
 }
+/* n_in inputs per step: u holds n rows of n_in values */
+int pyco_replay_inputs(set_real_t set_real, do_step_t do_step, void *comp, const unsigned int *vr, size_t n_in,
+                       const double *u, double t0, double h, long n) {
+    for (long k = 0; k < n; k++) {
+        int status = set_real(comp, vr, n_in, u + k * n_in);
+        if (status <= 1) status = do_step(comp, t0 + k * h, h, 1);
+        if (status > 1) return status;
+    }
+    return 0;
+}
 """
 
 
@@ -89,7 +102,62 @@ def c_loop_library(tmp: Path) -> ctypes.CDLL:
     dll.pyco_replay_loop.restype = ctypes.c_int
     dll.pyco_replay_loop.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_uint,
                                      ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_long]
+    dll.pyco_replay_inputs.restype = ctypes.c_int
+    dll.pyco_replay_inputs.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p,
+                                       ctypes.c_size_t, ctypes.c_void_p, ctypes.c_double, ctypes.c_double,
+                                       ctypes.c_long]
     return dll
+
+
+def _plain_cs2(plant: Plant) -> None:
+    if plant.fmu.fmi_version != 2 or plant.fmu.interface != "cs":
+        raise FloorUnavailable(f"the FMU floor is measured for FMI 2.0 co-simulation, not FMI {plant.fmu.fmi_version} "
+                               f"{plant.fmu.interface}")
+
+
+def replay_floor(plant: Plant, inputs: Mapping[str, np.ndarray], settings: RunSettings, repeats: int = 1) -> float:
+    """Seconds per ``fmi2DoStep`` of ``plant`` with a closed loop's inputs replayed, looped in C.
+
+    A feedback input can make an adaptive solver inside the FMU take more steps than the open loop
+    does (a chattering control, a stiff transient), so this is the FMU's own cost *of that closed
+    loop*: the floor a master driving it could reach.
+
+    Parameters
+    ----------
+    plant:
+        An FMI 2.0 co-simulation plant.
+    inputs:
+        Input variable name -> the value held over each communication step (as recorded by a
+        run: row k is the value over step k; the last row, the run's end, is not stepped).
+    settings:
+        The run's settings (start time, step, parameters, initial state).
+    repeats:
+        Measurements; the median is returned (each from a freshly initialised instance).
+    """
+    _plain_cs2(plant)
+    names = list(inputs)
+    if not names:
+        raise FloorUnavailable("replay_floor needs at least one input")
+    u = np.ascontiguousarray(np.column_stack([np.asarray(inputs[n], float) for n in names])[:-1])
+    n = len(u)
+    if n < 1:
+        raise FloorUnavailable("replay_floor needs a run of at least one step")
+    vrs = np.array([plant.variable(nm).value_reference for nm in names], dtype=np.uint32)
+    inst = plant.instances(1)[0]
+    times = []
+    with tempfile.TemporaryDirectory(prefix="pyco-floor-") as tmp:
+        dll = c_loop_library(Path(tmp))
+        fns = [ctypes.cast(inst._lib[f], ctypes.c_void_p) for f in ("fmi2SetReal", "fmi2DoStep")]
+        for _ in range(repeats):
+            begin_instance(plant, inst, settings)
+            inst.exit_initialization_mode()
+            t0 = time.perf_counter()
+            status = dll.pyco_replay_inputs(fns[0], fns[1], ctypes.c_void_p(inst._component), vrs.ctypes.data,
+                                            len(names), u.ctypes.data, settings.start_time, settings.step, n)
+            times.append((time.perf_counter() - t0) / n)
+            if status > 1:
+                raise FloorUnavailable(f"fmi2SetReal/fmi2DoStep failed with status {status} replaying the inputs")
+    return statistics.median(times)
 
 
 def dostep_floor(plant: Plant, step: float, n_steps: int = 5000, repeats: int = 3,
@@ -109,9 +177,7 @@ def dostep_floor(plant: Plant, step: float, n_steps: int = 5000, repeats: int = 
     settings:
         Start time, parameters and initial state (default: the FMU's own, from t = 0).
     """
-    if plant.fmu.fmi_version != 2 or plant.fmu.interface != "cs":
-        raise FloorUnavailable(f"the FMU floor is measured for FMI 2.0 co-simulation, not FMI {plant.fmu.fmi_version} "
-                               f"{plant.fmu.interface}")
+    _plain_cs2(plant)
     s = settings or RunSettings(stop_time=n_steps * step, step=step)
     inst = plant.instances(1)[0]
     times = []

@@ -425,7 +425,7 @@ def tuning_speed(problems, seconds: float, args, resumed: bool) -> dict:
     searches) spread perfectly over the workers: steps actually simulated (a run that stopped early
     counts the steps it took) x that cost / workers.
     """
-    from pyco.floor import FloorUnavailable, dostep_floor
+    from pyco.floor import FloorUnavailable, dostep_floor, replay_floor
 
     step = Scenario().step
     steps = sum(round(m.stop_time / step) for p in problems for m in p.archive_summaries)
@@ -440,16 +440,49 @@ def tuning_speed(problems, seconds: float, args, resumed: bool) -> dict:
         speed["line"] = f"speed: {exc}"
         return speed
     speed["fmu_c_loop_us"] = round(floor_us, 4)
+    closed_us = closed_loop_floor_us(problems, args.plant)
+    speed["fmu_c_loop_closed_us"] = round(closed_us, 4)
     if args.scheduler:
         speed["line"] = (f"speed: {runs} runs, {steps} steps in {seconds:.1f} s on the cluster; fmu_c_loop "
                          f"{floor_us:.3f} us here (no floor: the cluster's cores are not known)")
         return speed
     floor_s = steps * floor_us * 1e-6 / args.workers
-    speed |= {"floor_seconds": round(floor_s, 2), "ratio_to_floor": round(seconds / floor_s, 2)}
+    closed_s = steps * closed_us * 1e-6 / args.workers
+    g5 = lambda x: float(f"{x:.5g}")  # noqa: E731 (5 significant digits, whatever the scale)
+    speed |= {"floor_seconds": g5(floor_s), "ratio_to_floor": g5(seconds / floor_s),
+              "closed_floor_seconds": g5(closed_s), "ratio_to_closed_floor": g5(seconds / closed_s)}
     speed["line"] = (f"speed: the searches took {seconds:.1f} s for {runs} runs ({steps:.3g} steps) = "
                      f"{seconds / floor_s:.2f}x their FMU-bound floor of {floor_s:.1f} s ({steps:.3g} steps x "
-                     f"fmu_c_loop {floor_us:.3f} us measured in this run / {args.workers} workers)")
+                     f"fmu_c_loop {floor_us:.3f} us measured in this run / {args.workers} workers), "
+                     f"{seconds / closed_s:.2f}x the floor of their own closed loops ({closed_s:.1f} s: the FMU "
+                     f"with {CLOSED_SAMPLE} evaluated designs' inputs replayed costs {closed_us:.3f} us a step)")
     return speed
+
+
+CLOSED_SAMPLE = 10  # designs per search whose inputs are replayed for the closed-loop floor
+
+
+def closed_loop_floor_us(problems, plant_path: Path, seed: int = 0) -> float:
+    """The FMU's own cost per step in the searches' closed loops: ``CLOSED_SAMPLE`` designs drawn
+    from each search's evaluations, re-run to record their inputs, those replayed into the FMU in C
+    (:func:`pyco.floor.replay_floor`); steps-weighted mean, in us. A chattering control makes the
+    FMU's adaptive solver work harder than the open loop's ``fmu_c_loop`` shows."""
+    from pyco.floor import replay_floor
+
+    rng = np.random.default_rng(seed)
+    plant = Plant(plant_path)
+    total_s, total_steps = 0.0, 0
+    for p in problems:
+        X = np.array(p.archive_X)
+        for i in rng.choice(len(X), size=min(CLOSED_SAMPLE, len(X)), replace=False):
+            spec = p.scenario.spec(dict(zip(p.variables, map(float, X[i]))), keep_data=True)
+            res = run_many([spec], progress=False)[0]
+            if len(res.data) < 2 or "u" not in res.data:
+                continue
+            n = len(res.data) - 1
+            total_s += replay_floor(plant, {"u": res.data["u"].to_numpy()}, spec.settings) * n
+            total_steps += n
+    return total_s / total_steps * 1e6 if total_steps else float("nan")
 
 
 ROWS = ["f1", "f2", "f1 vs paper", "f2 vs paper", "f2_volts", "f2 integral", "f2 peak", "k1", "k2", "k3", "k4", "lam",

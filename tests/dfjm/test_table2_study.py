@@ -106,6 +106,20 @@ def test_statistics_recomputed_from_the_fronts(study):
     assert m["settings"]["seeds"] == [1] and m["settings"]["budget"] == "smoke" and len(m["commit"] or "x" * 40) == 40
 
 
+def test_the_speed_line_is_the_searches_own_steps_against_floors_measured_in_the_run(study):
+    """The study reports its wall time against the FMU's floor: the steps must be what the searches
+    simulated (every run of the archive, to its stop), the floors that count times each measured
+    cost / workers, recomputed here; and both costs come from this run's own measurement."""
+    s = json.loads((study / "hypervolume.json").read_text())["speed"]
+    assert s["runs"] == 72 and s["workers"] == 2  # 36 evaluations per controller at smoke budget
+    assert 0 < s["steps"] <= 72 * 15000 and s["steps"] > 36 * 15000  # most runs finish their 15 s
+    assert s["floor_seconds"] == pytest.approx(s["steps"] * s["fmu_c_loop_us"] * 1e-6 / 2, rel=1e-3)
+    assert s["closed_floor_seconds"] == pytest.approx(s["steps"] * s["fmu_c_loop_closed_us"] * 1e-6 / 2, rel=1e-3)
+    assert s["ratio_to_floor"] == pytest.approx(s["tuning_seconds"] / s["floor_seconds"], rel=2e-2)
+    assert 0.01 < s["fmu_c_loop_us"] < 100 and 0.01 < s["fmu_c_loop_closed_us"] < 100
+    assert "FMU-bound floor" in (study / "stdout.txt").read_text()
+
+
 def test_the_end_of_the_study_prints_table2(study):
     out = (study / "stdout.txt").read_text()
     table = pd.read_csv(study / "table2.csv", index_col=0)
