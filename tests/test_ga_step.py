@@ -68,3 +68,18 @@ def test_minimise_is_init_then_steps():
         s.X = ga_step(s, mutation=0.3)
         s.F = f(s.X)
     assert fx == s.best[1] and np.array_equal(x, s.best[0])
+
+
+def test_minimise_defaults_are_the_documented_40_by_100_from_seed_0():
+    """The signature's defaults are API (the weighting function's GA relies on them when not told):
+    40 rows per call, 1 + 100 calls, and the stream of seed 0."""
+    calls = []
+
+    def f(X):
+        calls.append(len(X))
+        return ((X - 0.5) ** 2).sum(axis=1)
+
+    x, fx = minimise_ga(f, LO, HI)
+    assert calls == [40] * 101
+    x0, f0 = minimise_ga(lambda X: ((X - 0.5) ** 2).sum(axis=1), LO, HI, pop=40, generations=100, seed=0)
+    assert fx == f0 and np.array_equal(x, x0)

@@ -75,6 +75,7 @@ def test_death_says_how_a_worker_died():
 def test_make_runner_picks_by_the_command_line():
     serial = make_runner(1)
     assert type(serial) is SerialRunner
+    assert type(make_runner()) is SerialRunner  # the default: one, in this process
     with pytest.raises(ValueError, match="at least 1"):  # zero workers is a mistake, not a request for serial
         make_runner(0)
     isolated = make_runner(1, isolate=True)
