@@ -8,7 +8,7 @@
 For each controller, NSGA-II minimises (f1, f2) over its design variables (Section 7 bounds; K0 and
 phi0 bounds chosen here, see BOUNDS), evaluating every population as one batch through the master's
 runners (in worker processes, so a crashing or hanging run fails alone). A checkpoint is written
-after every generation; ``--resume`` continues it only if it was written with the same settings
+at most every 5 s, at the end and when interrupted between generations; ``--resume`` continues it only if it was written with the same settings
 (budget, population, generations, seed, bounds, scenario with its reading and model, plant, pyco
 version), else it refuses, naming what differs. A run without ``--resume`` starts afresh. One study
 at a time per ``--out`` directory. Ctrl-C stops it with one line saying how to resume. Then:

@@ -25,12 +25,15 @@ import json
 import os
 import pickle
 import tempfile
+import time
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
 from pymoo.core.algorithm import Algorithm
 from pymoo.core.problem import Problem
+
+CHECKPOINT_EVERY = 5.0  # s: the most work an interruption inside a generation loses
 
 __all__ = ["run_checkpointed", "identity", "plant_identity", "save_checkpoint", "load_checkpoint",
            "CheckpointError", "CheckpointMismatch", "DirectoryLock", "DirectoryLocked"]
@@ -197,8 +200,15 @@ class DirectoryLock:
 def run_checkpointed(algorithm: Algorithm, problem: Problem, n_gen: int, path: str | Path, seed: int,
                      resume: bool = False, on_generation: Callable[[Algorithm, int], None] | None = None,
                      ident: Mapping[str, Any] | None = None,
-                     on_resume: Callable[[int], None] | None = None) -> Algorithm:
+                     on_resume: Callable[[int], None] | None = None, every: float = CHECKPOINT_EVERY) -> Algorithm:
     """Run ``algorithm`` on ``problem`` for ``n_gen`` generations with a checkpoint at ``path``.
+
+    The checkpoint is written after the last generation, after any generation whose callback
+    raises (a stop or an interruption between generations: it holds that generation), and
+    otherwise after a generation when ``every`` seconds have passed since the last write. Writing
+    after every generation pickled the whole growing archive each time, a main-process cost that
+    grew with the square of the generations and took CPU from the workers; an interruption inside
+    a generation loses at most ``every`` seconds of work.
 
     A generation is one ``algorithm.next()`` (the first evaluates the initial population). The
     count of completed generations is stored beside the algorithm: pymoo's own ``n_gen`` runs one
@@ -225,6 +235,8 @@ def run_checkpointed(algorithm: Algorithm, problem: Problem, n_gen: int, path: s
         What the checkpoint belongs to (:func:`identity`); ``n_gen`` and ``seed`` are added.
     on_resume:
         Called as ``on_resume(generations_done)`` when a checkpoint is continued.
+    every:
+        Seconds between checkpoint writes at most (0: after every generation).
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -238,10 +250,19 @@ def run_checkpointed(algorithm: Algorithm, problem: Problem, n_gen: int, path: s
     else:
         done = 0
         algorithm.setup(problem, termination=("n_gen", 10**9), seed=seed, verbose=False)
+    last = time.monotonic()
     while done < n_gen:
         algorithm.next()
         done += 1
-        save_checkpoint(path, ident, {"algorithm": algorithm, "generations_done": done})
+        saved = done == n_gen or time.monotonic() - last >= every
+        if saved:
+            save_checkpoint(path, ident, {"algorithm": algorithm, "generations_done": done})
+            last = time.monotonic()
         if on_generation is not None:
-            on_generation(algorithm, done)
+            try:
+                on_generation(algorithm, done)
+            except BaseException:  # a stop, Ctrl-C, an error in the callback: keep this generation
+                if not saved:
+                    save_checkpoint(path, ident, {"algorithm": algorithm, "generations_done": done})
+                raise
     return algorithm

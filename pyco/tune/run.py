@@ -1,8 +1,8 @@
 """``pyco tune``'s engine: a checked study, searched with a pymoo algorithm, then reported.
 
 The search is :func:`pyco.optim.run_checkpointed` on :func:`pyco.tune.problem.make_problem`: the
-same engine the DFJM's Table 2 study runs on. A checkpoint is written after every generation
-(``DIR/checkpoint.pkl``); ``resume`` continues from it. Then the picked points and the open loop
+same engine the DFJM's Table 2 study runs on. A checkpoint is written at most every 5 s, at the end and at an
+interruption between generations (``DIR/checkpoint.pkl``); ``resume`` continues from it. Then the picked points and the open loop
 are re-simulated with their time series for the report (:mod:`pyco.tune.report`).
 """
 

@@ -118,6 +118,43 @@ def test_uninterrupted_run_is_pymoos_minimize(tmp_path, capsys):
     assert [p.name for p in (tmp_path / "sub" / "dir").iterdir()] == ["ck.pkl"]  # no temporary file left
 
 
+def test_checkpoints_are_written_at_most_every_so_often_and_at_the_end(tmp_path):
+    """every=1e9: no write between generations (the file does not exist during the callbacks),
+    one at the end; every=0: a write after each generation, before its callback."""
+    path = tmp_path / "ck.pkl"
+    seen = []
+    run_checkpointed(NSGA2(pop_size=8), Quadratics(), 4, path, seed=3, every=1e9,
+                     on_generation=lambda a, done: seen.append(path.exists()))
+    assert seen == [False, False, False, True]
+    with open(path, "rb") as f:
+        assert pickle.load(f)["state"]["generations_done"] == 4
+    each = tmp_path / "each.pkl"
+    done_in_file = []
+
+    def read(a, done):
+        with open(each, "rb") as f:
+            done_in_file.append(pickle.load(f)["state"]["generations_done"])
+
+    run_checkpointed(NSGA2(pop_size=8), Quadratics(), 3, each, seed=3, every=0.0, on_generation=read)
+    assert done_in_file == [1, 2, 3]
+
+
+def test_an_interruption_between_generations_keeps_that_generation_whatever_the_interval(tmp_path):
+    path = tmp_path / "ck.pkl"
+
+    def interrupt(algorithm, done):
+        if done == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_checkpointed(NSGA2(pop_size=8), Quadratics(), 5, path, seed=11, on_generation=interrupt, every=1e9)
+    with open(path, "rb") as f:
+        assert pickle.load(f)["state"]["generations_done"] == 2
+    resumed = run_checkpointed(NSGA2(pop_size=8), Quadratics(), 5, path, seed=11, resume=True, every=1e9)
+    ref = minimize(Quadratics(), NSGA2(pop_size=8), ("n_gen", 5), seed=11, verbose=False)
+    np.testing.assert_array_equal(resumed.pop.get("X"), ref.pop.get("X"))
+
+
 def test_interrupted_run_resumes_to_the_same_result(tmp_path):
     path = tmp_path / "ck.pkl"
 
