@@ -47,5 +47,13 @@ def write_manifest(out: Path, study: str, started: float, settings: Mapping[str,
         "packages": {p: ver(p) for p in ("numpy", "scipy", "pymoo", "fmpy", "pandas")},
     }
     path = Path(out) / "manifest.json"
+    if "--resume" in sys.argv[1:] and path.exists():
+        # a resumed study's results come from its earlier runs too: keep what they recorded
+        try:
+            earlier = json.loads(path.read_text())
+        except (OSError, ValueError):
+            earlier = {"unreadable": str(path)}
+        manifest["resumed_from"] = [{k: v for k, v in earlier.items() if k != "resumed_from"},
+                                    *earlier.get("resumed_from", [])]
     path.write_text(json.dumps(manifest, indent=2, default=str) + "\n")
     return path

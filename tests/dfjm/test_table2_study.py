@@ -149,7 +149,10 @@ def _fronts_equal(a, b):
 
 
 def test_an_interrupted_study_resumes_to_the_same_result(study, tmp_path):
-    """Ctrl-C after the first generation, then the same command with --resume: the same fronts, byte for byte."""
+    """Ctrl-C once a checkpoint exists, then the same command with --resume: the same fronts, byte for
+    byte. (Checkpoints are written at most every 5 s and at a search's end, so at smoke budget the
+    signal lands in the FBL search after ARSMC-FBL's checkpoint; interruptions inside a search are
+    tests/optim/test_checkpoint.py's and --stop-after's.)"""
     cmd = [sys.executable, str(ROOT / "studies" / "table2.py"), "--budget", "smoke", "--out", str(tmp_path),
            "--workers", "1"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
