@@ -78,6 +78,13 @@ BUDGETS = {
 }
 
 
+def write_report(path: Path, head: str, columns: list[str], rows) -> None:
+    """A markdown report: ``head``, then a table (first column left-aligned, the rest right), printed too."""
+    path.write_text(head + "| " + " | ".join(columns) + " |\n|---|" + "---:|" * (len(columns) - 1) + "\n"
+                    + "\n".join("| " + " | ".join(r) + " |" for r in rows) + "\n")
+    print(path.read_text())
+
+
 def sample_scenario() -> Scenario:
     """The samples' closed loop: ARSMC-FBL, the controller told the sample's m and h (the paper's assumption)."""
     return Scenario(controller="arsmc-fbl", measured=("m", "h"))
@@ -262,15 +269,15 @@ def run_study(args, progress: dict) -> int:
     noise = replicate_noise(every) if replicates > 1 else None
     if noise is not None:
         noise.to_csv(out / "replicate_noise.csv", index=False, float_format="%.6g")
-        (out / "replicate_noise.md").write_text(
-            f"# Optimiser noise: {replicates} GA-PSO replicates per (m, h)\n\n"
-            "Replicate sd: root mean of the per-point variance between replicates; across: sd of the per-point "
-            "means over the grid. A ratio near or above 1 means the coefficient 'map' over (m, h) is mostly "
-            "the optimiser's noise.\n\n| coefficient | replicate sd | sd of point means | ratio |\n|---|---:|---:|---:|\n"
-            + "\n".join(f"| {r['coefficient']} | {r['replicate sd (within a point)']:.4g} | "
-                        f"{r['sd of point means (across the grid)']:.4g} | {r['ratio']:.2f} |"
-                        for _, r in noise.iterrows()) + "\n")
-        print((out / "replicate_noise.md").read_text())
+        write_report(out / "replicate_noise.md",
+                     f"# Optimiser noise: {replicates} GA-PSO replicates per (m, h)\n\n"
+                     "Replicate sd: root mean of the per-point variance between replicates; across: sd of the "
+                     "per-point means over the grid. A ratio near or above 1 means the coefficient 'map' over "
+                     "(m, h) is mostly the optimiser's noise.\n\n",
+                     ["coefficient", "replicate sd", "sd of point means", "ratio"],
+                     [[r["coefficient"], f"{r['replicate sd (within a point)']:.4g}",
+                       f"{r['sd of point means (across the grid)']:.4g}", f"{r['ratio']:.2f}"]
+                      for _, r in noise.iterrows()])
 
     X = samples[["m", "h"]].to_numpy()
     Y = samples[list(DESIGN_VARIABLES)].to_numpy()
@@ -310,20 +317,19 @@ def run_study(args, progress: dict) -> int:
     with make_runner(args.workers, args.scheduler, isolate=True) as runner:
         scores = closed_loop_scores(every, samples, designs, sample_scenario(), runner, f3_noise)
     scores.to_csv(out / "closed_loop.csv", index=False, float_format="%.6g")
-    (out / "closed_loop.md").write_text(
-        "# The estimators in closed loop: f3 their coefficients achieve\n\n"
-        f"At each of the {len(samples)} samples' (m, h), the coefficients each method gives there (an estimator "
-        f"fitted without that sample: {folds}-fold), clipped to the search bounds, simulated with the samples' "
-        "own scenario; regret = f3 minus the point's best GA-PSO f3. "
-        + (f"The optimiser's own noise: sd of f3 between replicates at one point = {f3_noise:.4g}; "
-           "'within' counts the points whose regret is below it. " if f3_noise is not None else "")
-        + "A method is only better than a constant design if its regret is clearly below the constant's.\n\n"
-        "| method | median f3 | mean f3 | median regret | mean regret | regret within replicate sd | "
-        "did not finish |\n|---|---:|---:|---:|---:|---:|---:|\n"
-        + "\n".join(f"| {r['method']} | {r['median f3']:.4g} | {r['mean f3']:.4g} | {r['median regret']:.4g} | "
-                    f"{r['mean regret']:.4g} | {r['regret within replicate sd']:.2f} | {r['did not finish']} |"
-                    for _, r in scores.iterrows()) + "\n")
-    print((out / "closed_loop.md").read_text())
+    write_report(out / "closed_loop.md",
+                 "# The estimators in closed loop: f3 their coefficients achieve\n\n"
+                 f"At each of the {len(samples)} samples' (m, h), the coefficients each method gives there (an "
+                 f"estimator fitted without that sample: {folds}-fold), clipped to the search bounds, simulated with "
+                 "the samples' own scenario; regret = f3 minus the point's best GA-PSO f3. "
+                 + (f"The optimiser's own noise: sd of f3 between replicates at one point = {f3_noise:.4g}; "
+                    "'within' counts the points whose regret is below it. " if f3_noise is not None else "")
+                 + "A method is only better than a constant design if its regret is clearly below the "
+                   "constant's.\n\n",
+                 ["method", "median f3", "mean f3", "median regret", "mean regret", "regret within replicate sd",
+                  "did not finish"],
+                 [[r["method"], *(f"{r[c]:.4g}" for c in ("median f3", "mean f3", "median regret", "mean regret")),
+                   f"{r['regret within replicate sd']:.2f}", str(r["did not finish"])] for _, r in scores.iterrows()])
     t4 = pd.DataFrame(table)[["method", "measure", *ORDER]]
     t4.to_csv(out / "table4.csv", index=False, float_format="%.6g")
     spread = dict(zip(DESIGN_VARIABLES, Y.std(axis=0)))
