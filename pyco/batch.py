@@ -29,6 +29,7 @@ runner a run's result is the scalar master's whatever its batch:
 
 from __future__ import annotations
 
+import gc
 import time
 from typing import Callable, Sequence
 
@@ -96,6 +97,18 @@ class BatchMaster:
         batch that gives none for a run's limit); it is called with :data:`COMPILE_ALLOWANCE`
         seconds before the compiled loop is first compiled in this process.
         """
+        # The cyclic garbage collector is paused for the batch (and restored as it was): the run
+        # allocates no cycles of its own, and the full collections its results triggered walked the
+        # whole process's objects, a tenth to a fifth of a batch's time (perf: gc_collect_main).
+        enabled = gc.isenabled()
+        gc.disable()
+        try:
+            return self._run(settings, tags, compiled, progress, kernels)
+        finally:
+            if enabled:
+                gc.enable()
+
+    def _run(self, settings, tags, compiled, progress, kernels) -> list[Result]:
         if len(settings) != self.n:
             raise ValueError(f"{len(settings)} settings for a batch of {self.n}")
         s0 = settings[0]
@@ -222,7 +235,7 @@ class BatchMaster:
         ranged = [] if s0.allow_out_of_range else w.ranged_inputs
         ending = np.zeros(N, bool)  # the FMU ended the run at the next grid point: record it, then stop
         n_rec = n_steps // dec + (1 if n_steps % dec else 0) + 1
-        rec = record_buffer(n_rec, len(rec_slots), N, dtype=w.record_dtype(rec_slots))
+        rec = record_buffer(n_rec, 1 + len(rec_slots), N, dtype=w.record_dtype(rec_slots))  # (N, rows, time + signals)
         charged = np.zeros(N)  # each instance's share of the wall clock: the limit is per run, not per batch
         last_clock = wall0
         times = np.empty(n_rec)
@@ -338,9 +351,9 @@ class BatchMaster:
                     if not finite[alive].all():
                         stop(alive & ~finite, Status.DIVERGED, t, f"a block output became non-finite at t = {t:.6g}", r)
                 if k % dec == 0 or k == n_steps:
-                    times[r] = t
+                    times[r] = rec[:, r, 0] = t
                     for c, slot in enumerate(rec_slots):
-                        rec[r, c] = sig[slot]
+                        rec[:, r, 1 + c] = sig[slot]
                     r += 1
                 if ending.any():
                     stop(ending, Status.TERMINATED, t, lambda i: str(stepper.error(i)), r)
@@ -389,12 +402,18 @@ class BatchMaster:
         end_t = t0 + n_steps * h
         wall = time.perf_counter() - wall0
         names = [w.signals[i] for i in rec_slots]
+        dtypes = [w.dtypes[j] for j in rec_slots]
         results = []
-        by_run = np.ascontiguousarray(rec[:r].transpose(2, 0, 1))  # one copy: each run's rows contiguous, not strided by N
+        plain = rec.dtype != object and all(d == "float64" for d in dtypes)
         for i in range(N):
             n_i = r if rows[i] < 0 else int(rows[i])
-            data = typed_frame(by_run[i, :n_i], names, [w.dtypes[j] for j in rec_slots])
-            data.insert(0, "time", times[:n_i].copy())
+            if plain:
+                # the record is run-major with time in column 0: the DataFrame views its slice (no
+                # copy, no column insert; the batch's results share the buffer)
+                data = pd.DataFrame(rec[i, :n_i], columns=["time", *names], copy=False)
+            else:
+                data = typed_frame(rec[i, :n_i, 1:], names, dtypes)
+                data.insert(0, "time", times[:n_i].copy())
             results.append(Result(status=status[i], stop_time=float(end_t if status[i] is Status.OK else stop_t[i]),
                                   data=data, message=message[i], step=h,
                                   block_states=frozen[i] if i in frozen else {b: [float(x[i]) for x in xb] for b, xb in states.items()},

@@ -190,7 +190,7 @@ def test_a_wall_clock_limit_times_out_on_both_paths(dfjm):
     if sys.platform.startswith("linux"):  # the compiled loop charges the clock itself (else Python does)
         assert _clock() is not None
     runs = [[c] for c in _arsmc_population(3, 2)]
-    settings = RunSettings(stop_time=50.0, step=1e-3, wall_clock_limit=0.02)
+    settings = RunSettings(stop_time=50.0, step=1e-3, wall_clock_limit=0.005)  # a run of 50 s takes ~0.02 s
     for kernels in (False, True):
         res = BatchMaster(dfjm, runs).run([settings] * 3, kernels=kernels)
         assert all(r.status is Status.TIMEOUT for r in res)
