@@ -11,6 +11,15 @@ FMUS = ROOT / "fmus"
 MODELICA = ROOT / "modelica"
 
 
+def interruptible() -> None:
+    """``preexec_fn`` for a child that a test interrupts with SIGINT: a process started in the
+    background of a non-interactive shell inherits SIGINT ignored, and Python then installs no
+    KeyboardInterrupt handler, so the test would measure how it was launched, not pyco."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.fixture(scope="session")
 def dfjm_fmu() -> Path:
     return FMUS / "DFJM.fmu"

@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from conftest import ROOT
+from conftest import ROOT, interruptible
 from pyco.dfjm.fronts import bounds_of, coverage, normalised_hypervolume
 
 sys.path.insert(0, str(ROOT / "studies"))
@@ -155,7 +155,7 @@ def test_an_interrupted_study_resumes_to_the_same_result(study, tmp_path):
     tests/optim/test_checkpoint.py's and --stop-after's.)"""
     cmd = [sys.executable, str(ROOT / "studies" / "table2.py"), "--budget", "smoke", "--out", str(tmp_path),
            "--workers", "1"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=interruptible)
     end = time.monotonic() + 300
     while not (tmp_path / "checkpoint_arsmc-fbl.pkl").exists() and proc.poll() is None and time.monotonic() < end:
         time.sleep(0.05)

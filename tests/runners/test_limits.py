@@ -17,7 +17,7 @@ from pyco.master import Master
 from pyco.plant import Plant
 from pyco.runners import ProcessRunner, RunSpec
 
-from conftest import ROOT
+from conftest import ROOT, interruptible
 
 from .blocks import Hang, HangAt, Sleepy
 
@@ -131,7 +131,8 @@ def _gone(pid: int, within: float) -> bool:
 def _parent_dies(dfjm_fmu, tmp_path, sig) -> None:
     script = tmp_path / "parent.py"
     script.write_text(PARENT.format(tests=str(ROOT / "tests"), root=str(ROOT), fmu=str(dfjm_fmu)))
-    proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=interruptible)
     worker = int(proc.stdout.readline())
     time.sleep(1.0)  # the worker is now stuck in its run
     os.kill(proc.pid, sig)
