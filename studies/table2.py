@@ -435,7 +435,8 @@ def tuning_speed(problems, seconds: float, args, resumed: bool) -> dict:
         speed["line"] = "speed: not compared with the FMU floor (a resumed study's wall time covers only part of it)"
         return speed
     try:
-        floor_us = dostep_floor(Plant(args.plant), step) * 1e6
+        # 5 x 50 000 steps (about 0.1 s): a few milliseconds measured the machine's mood, not the FMU
+        floor_us = dostep_floor(Plant(args.plant), step, n_steps=50_000, repeats=5) * 1e6
     except FloorUnavailable as exc:
         speed["line"] = f"speed: {exc}"
         return speed
