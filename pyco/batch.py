@@ -53,7 +53,8 @@ COMPILE_ALLOWANCE = 120.0  # s a first batch may spend compiling the lockstep lo
 
 
 def _charge(charged: np.ndarray, alive: np.ndarray, since: float) -> float:
-    """Share the wall time since ``since`` among the running instances; returns the new reading."""
+    """Share the wall time since ``since`` (a ``time.perf_counter`` reading) among the running
+    instances; returns the new reading."""
     now = time.perf_counter()
     n = int(alive.sum())
     if n:
@@ -302,9 +303,13 @@ class BatchMaster:
                 if fast is not None and k != blocked and alive.any() and not ending.any():
                     if fast.clocked and limit is not None:  # the loop charges from its own start on
                         last_clock = _charge(charged, alive, last_clock)
+                    alive_then = alive.copy()  # the instances the loop ran (it never changes alive)
                     k_at, r, phase = fast.advance(k, r, sig, states, alive, rec, times, rec_slots, n_steps, charged)
                     if fast.clocked:
-                        last_clock = time.perf_counter()  # the loop charged up to its return (to within us)
+                        # the loop charged up to its last clock reading (the same clock as perf_counter):
+                        # the time since, up to 8 steps, is charged here
+                        last_clock = _charge(charged, alive_then, fast.last_reading()) if limit is not None \
+                            else time.perf_counter()
                     if progress is not None:
                         progress()
                     if phase == DONE:
@@ -408,9 +413,9 @@ class BatchMaster:
         for i in range(N):
             n_i = r if rows[i] < 0 else int(rows[i])
             if plain:
-                # the record is run-major with time in column 0: the DataFrame views its slice (no
-                # copy, no column insert; the batch's results share the buffer)
-                data = pd.DataFrame(rec[i, :n_i], columns=["time", *names], copy=False)
+                # the record is run-major with time in column 0: one contiguous copy per run (no
+                # transpose, no column insert), and no result keeps the other runs' records alive
+                data = pd.DataFrame(rec[i, :n_i], columns=["time", *names], copy=True)
             else:
                 data = typed_frame(rec[i, :n_i, 1:], names, dtypes)
                 data.insert(0, "time", times[:n_i].copy())

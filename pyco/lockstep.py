@@ -368,6 +368,10 @@ class CompiledLoop:
         self.in_vr = st._in_vr[: st.n_in].copy()
         self.out_vr = st._out_vr[: st.n_out].copy()
 
+    def last_reading(self) -> float:
+        """The compiled loop's last clock reading (s, the clock of ``time.perf_counter``)."""
+        return float(self._ts[0]) + float(self._ts[1]) * 1e-9
+
     @property
     def needs_compile(self) -> bool:
         """Whether the next :meth:`advance` compiles the loop first (once per layout and process)."""
