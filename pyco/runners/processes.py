@@ -55,6 +55,7 @@ def _worker(conn, parent: int, beat=None) -> None:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
     threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
     cache = PlantCache()
+    last_full = time.monotonic()  # the last full collection of frozen objects (below)
 
     def progress(busy: float = 0.0) -> None:
         # busy: seconds of known, bounded work ahead without progress (compiling the lockstep loop)
@@ -75,7 +76,12 @@ def _worker(conn, parent: int, beat=None) -> None:
             # What is alive between jobs (modules, the compiled loops, the plant cache) stays alive:
             # frozen, the garbage collector stops re-scanning it. Unfrozen, the full collections that
             # a batch's results trigger walked numba's and pandas' object graphs, about a fifth of a
-            # worker's time (perf: gc_collect_main). Collected first, so no garbage is frozen.
+            # worker's time (perf: gc_collect_main). Collected first, so no garbage is frozen; and
+            # once a minute everything is unfrozen and collected in full, so a frozen object that
+            # dies later in a cycle (an FMU instance the cache discards) is freed after all.
+            if time.monotonic() - last_full > 60.0:
+                gc.unfreeze()
+                last_full = time.monotonic()
             gc.collect()
             gc.freeze()
     except (EOFError, OSError, KeyboardInterrupt):
