@@ -184,6 +184,10 @@ def write_condition(out: Path, rows: dict, results: dict, model: str, n_replicat
                 row[f"{c} ({cond})"] = getattr(m, c)
                 row[f"{c} ({cond}, paper)"] = paper[i] if paper else np.nan
             row[f"status ({cond})"] = m.status
+            for r in range(n_replicates):
+                if (label, disturbed, r) in results:
+                    m_r = metrics(results[(label, disturbed, r)])
+                    row[f"f3 replicate {r} ({cond})"] = np.nan if m_r.penalised else m_r.f3
             mean, sd, failed = replicate_spread(results, label, disturbed, n_replicates)
             row[f"f3 over replicates, mean ({cond})"], row[f"f3 over replicates, sd ({cond})"] = mean, sd
             row[f"f3 over replicates, did not finish ({cond})"] = failed

@@ -101,10 +101,23 @@ def test_the_closed_loop_score_re_simulates_the_samples_and_holds_the_estimators
                                                  "constant: the paper's point B"} <= set(scores.index)
     s = pd.read_csv(table4 / "samples.csv")
     X, Y = s[["m", "h"]].to_numpy(), s[list(DESIGN_VARIABLES)].to_numpy()
-    held = cross_validated_predictions(lambda: estimators(0.25, 1)["ANNF"], X, Y, 5, 1)
+    held = cross_validated_predictions(lambda: estimators(0.25, 1)["W.F."], X, Y, 5, 1)
     with open(table4 / "estimators.pkl", "rb") as f:
         saved = pickle.load(f)
-    assert not np.allclose(held, saved["estimators"]["ANNF"].predict(X))  # held out is not in-sample
+    assert not np.allclose(held, saved["estimators"]["W.F."].predict(X))  # held out is not in-sample
+    # the W.F. row is those held-out designs, clipped to the bounds, simulated at their points: re-run
+    # them here through the plain scenario (the study's scoring code not involved)
+    from pyco.dfjm.scenario import Scenario
+    from pyco.runners import run_many
+    from table2 import BOUNDS
+
+    lo, hi = (np.array(b, float) for b in zip(*(BOUNDS[v] for v in DESIGN_VARIABLES)))
+    specs = [Scenario(measured=("m", "h"), parameters={"m": float(m), "h": float(h)}).spec(
+        dict(zip(DESIGN_VARIABLES, map(float, x)))) for (m, h), x in zip(X, np.clip(held, lo, hi))]
+    f3 = [r.summary.f3 for r in run_many(specs, progress=False)]
+    assert scores.at["W.F. (held out)", "median f3"] == pytest.approx(np.median(f3), rel=1e-3)
+    assert scores.at["W.F. (held out)", "median regret"] == pytest.approx(np.median(np.array(f3) - s["f3"]), rel=1e-3,
+                                                                          abs=1e-6)
     # one set of estimators per GA-PSO replicate, each fitted on that replicate's samples only
     every = pd.read_csv(table4 / "replicates.csv")
     assert len(saved["by_replicate"]) == 2
@@ -152,13 +165,38 @@ def test_table3_runs_on_the_estimators(table3):
     assert m["settings"]["estimators_budget"] == "smoke" and m["settings"]["models"] == ["measured", "nominal"]
 
 
-def test_table3_shows_each_estimators_f3_over_the_replicate_fits(table3):
-    """The noise section: per estimator, the mean and sd of f3 over the replicate-trained fits,
-    recomputed here from nothing but their spread being finite and the table's own row."""
+def test_table3_shows_each_estimators_f3_over_the_replicate_fits(table3, table4):
+    """The noise section: replicate 0's W.F. run re-simulated here from estimators.pkl through the
+    study's own loop definition must give the f3 table3.csv lists for it, and the mean and sd the
+    table shows are those of the per-replicate f3 values."""
+    import pickle
+
+    sys.path.insert(0, str(ROOT / "studies"))
+    from table3 import SCHEDULE, cases
+
+    from pyco.blocks import Schedule
+    from pyco.dfjm.metrics import metrics
+    from pyco.master import Master
+    from pyco.plant import Plant
+    from pyco.dfjm.scenario import Scenario
+
     t = pd.read_csv(table3 / "table3.csv").set_index("method")
     est = ["ANFIS-PSO", "ANNF", "W.F.", "ANFIS-PSO (m*h)", "ANNF (m*h)"]
     assert (t.loc[est, "replicate fits"] == 2).all()
     assert (t.drop(index=est)["replicate fits"] == 0).all()  # constant designs have no fits to vary
+    with open(table4 / "estimators.pkl", "rb") as f:
+        saved = pickle.load(f)
+    blocks = cases({"W.F.": saved["by_replicate"][0]["W.F."]}, saved["names"], None, "measured")["W.F."]
+    sc = Scenario(controller="none")
+    with Plant(sc.plant) as plant:
+        res = Master(plant, [*blocks, Schedule(SCHEDULE)]).run(sc.settings())
+    assert t.at["W.F.", "f3 replicate 0 (without push)"] == pytest.approx(metrics(res).f3, rel=2e-6)  # %.6g in the csv
+    for name in est:
+        for cond in ("without push", "with push"):
+            f3 = t.loc[name, [f"f3 replicate {r} ({cond})" for r in (0, 1)]].to_numpy(float)
+            if np.isfinite(f3).all():
+                assert t.at[name, f"f3 over replicates, mean ({cond})"] == pytest.approx(f3.mean(), rel=2e-5)
+                assert t.at[name, f"f3 over replicates, sd ({cond})"] == pytest.approx(f3.std(ddof=1), rel=1e-3, abs=1e-3)
     md = (table3 / "table3.md").read_text()
     assert "f3 against the optimiser's noise (2 GA-PSO replicates)" in md
     for name in est:
