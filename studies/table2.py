@@ -466,8 +466,9 @@ CLOSED_SAMPLE = 10  # designs per search whose inputs are replayed for the close
 def closed_loop_floor_us(problems, plant_path: Path, seed: int = 0) -> float:
     """The FMU's own cost per step in the searches' closed loops: ``CLOSED_SAMPLE`` designs drawn
     from each search's evaluations, re-run to record their inputs, those replayed into the FMU in C
-    (:func:`pyco.floor.replay_floor`); steps-weighted mean, in us. A chattering control makes the
-    FMU's adaptive solver work harder than the open loop's ``fmu_c_loop`` shows."""
+    (:func:`pyco.floor.replay_floor`); steps-weighted mean, in us. A chattering control can make
+    the FMU's adaptive solver work harder than in the open loop's ``fmu_c_loop``; this measures
+    it rather than assuming either way (on the DFJM the two agree within this machine's noise)."""
     from pyco.floor import replay_floor
 
     rng = np.random.default_rng(seed)
