@@ -139,31 +139,17 @@ def test_checkpoints_are_written_at_most_every_so_often_and_at_the_end(tmp_path)
     assert done_in_file == [1, 2, 3]
 
 
-def test_an_interruption_between_generations_keeps_that_generation_whatever_the_interval(tmp_path):
+@pytest.mark.parametrize("stop", [Stop, KeyboardInterrupt])
+def test_interrupted_run_resumes_to_the_same_result(tmp_path, stop):
+    """A stop or Ctrl-C between generations keeps that generation, whatever the write interval."""
     path = tmp_path / "ck.pkl"
 
     def interrupt(algorithm, done):
         if done == 2:
-            raise KeyboardInterrupt
+            raise stop
 
-    with pytest.raises(KeyboardInterrupt):
+    with pytest.raises(stop):
         run_checkpointed(NSGA2(pop_size=8), Quadratics(), 5, path, seed=11, on_generation=interrupt, every=1e9)
-    with open(path, "rb") as f:
-        assert pickle.load(f)["state"]["generations_done"] == 2
-    resumed = run_checkpointed(NSGA2(pop_size=8), Quadratics(), 5, path, seed=11, resume=True, every=1e9)
-    ref = minimize(Quadratics(), NSGA2(pop_size=8), ("n_gen", 5), seed=11, verbose=False)
-    np.testing.assert_array_equal(resumed.pop.get("X"), ref.pop.get("X"))
-
-
-def test_interrupted_run_resumes_to_the_same_result(tmp_path):
-    path = tmp_path / "ck.pkl"
-
-    def interrupt(algorithm, done):
-        if done == 2:
-            raise Stop
-
-    with pytest.raises(Stop):
-        run_checkpointed(NSGA2(pop_size=8), Quadratics(), 5, path, seed=11, on_generation=interrupt)
     with open(path, "rb") as f:
         assert pickle.load(f)["state"]["generations_done"] == 2
     done = []
