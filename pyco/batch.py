@@ -303,12 +303,11 @@ class BatchMaster:
                 if fast is not None and k != blocked and alive.any() and not ending.any():
                     if fast.clocked and limit is not None:  # the loop charges from its own start on
                         last_clock = _charge(charged, alive, last_clock)
-                    alive_then = alive.copy()  # the instances the loop ran (it never changes alive)
                     k_at, r, phase = fast.advance(k, r, sig, states, alive, rec, times, rec_slots, n_steps, charged)
                     if fast.clocked:
                         # the loop charged up to its last clock reading (the same clock as perf_counter):
-                        # the time since, up to 8 steps, is charged here
-                        last_clock = _charge(charged, alive_then, fast.last_reading()) if limit is not None \
+                        # the time since, up to 8 steps, is charged here (the loop never changes alive)
+                        last_clock = _charge(charged, alive, fast.last_reading()) if limit is not None \
                             else time.perf_counter()
                     if progress is not None:
                         progress()

@@ -57,17 +57,8 @@ int pyco_dostep_lockstep(do_step_t do_step, void *const *comps, int n_inst, doub
     }
     return 0;
 }
-/* the same with the input of step k set first: a closed loop's recorded inputs replayed */
-int pyco_replay_loop(set_real_t set_real, do_step_t do_step, void *comp, unsigned int vr, const double *u,
-                     double t0, double h, long n) {
-    for (long k = 0; k < n; k++) {
-        int status = set_real(comp, &vr, 1, u + k);
-        if (status <= 1) status = do_step(comp, t0 + k * h, h, 1);
-        if (status > 1) return status;
-    }
-    return 0;
-}
-/* n_in inputs per step: u holds n rows of n_in values */
+/* the same with the inputs of step k set first (a closed loop's recorded inputs replayed):
+   u holds n rows of n_in values */
 int pyco_replay_inputs(set_real_t set_real, do_step_t do_step, void *comp, const unsigned int *vr, size_t n_in,
                        const double *u, double t0, double h, long n) {
     for (long k = 0; k < n; k++) {
@@ -82,7 +73,7 @@ int pyco_replay_inputs(set_real_t set_real, do_step_t do_step, void *comp, const
 
 def c_loop_library(tmp: Path) -> ctypes.CDLL:
     """Compile the floor's C loops into ``tmp`` and load them (``pyco_dostep_loop``,
-    ``pyco_dostep_lockstep``, ``pyco_replay_loop``, their argument types declared)."""
+    ``pyco_dostep_lockstep``, ``pyco_replay_inputs``, their argument types declared)."""
     src, lib = Path(tmp) / "dostep_loop.c", Path(tmp) / "dostep_loop.so"
     src.write_text(_C_LOOP)
     cc = shlex.split(os.environ.get("CC") or "gcc")
@@ -99,9 +90,6 @@ def c_loop_library(tmp: Path) -> ctypes.CDLL:
     dll.pyco_dostep_lockstep.restype = ctypes.c_int
     dll.pyco_dostep_lockstep.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_double,
                                          ctypes.c_double, ctypes.c_long]
-    dll.pyco_replay_loop.restype = ctypes.c_int
-    dll.pyco_replay_loop.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_uint,
-                                     ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_long]
     dll.pyco_replay_inputs.restype = ctypes.c_int
     dll.pyco_replay_inputs.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p,
                                        ctypes.c_size_t, ctypes.c_void_p, ctypes.c_double, ctypes.c_double,
@@ -113,6 +101,25 @@ def _plain_cs2(plant: Plant) -> None:
     if plant.fmu.fmi_version != 2 or plant.fmu.interface != "cs":
         raise FloorUnavailable(f"the FMU floor is measured for FMI 2.0 co-simulation, not FMI {plant.fmu.fmi_version} "
                                f"{plant.fmu.interface}")
+
+
+def _timed(plant: Plant, settings: RunSettings, repeats: int, n: int, loop, what: str) -> float:
+    """Median seconds per step of ``loop(dll, instance)`` (``n`` steps, a C status back), each repeat
+    from a freshly initialised instance of ``plant``."""
+    _plain_cs2(plant)
+    inst = plant.instances(1)[0]
+    times = []
+    with tempfile.TemporaryDirectory(prefix="pyco-floor-") as tmp:
+        dll = c_loop_library(Path(tmp))
+        for _ in range(repeats):
+            begin_instance(plant, inst, settings)
+            inst.exit_initialization_mode()
+            t0 = time.perf_counter()
+            status = loop(dll, inst)
+            times.append((time.perf_counter() - t0) / n)
+            if status > 1:
+                raise FloorUnavailable(f"{what} failed with status {status} in the floor's loop")
+    return statistics.median(times)
 
 
 def replay_floor(plant: Plant, inputs: Mapping[str, np.ndarray], settings: RunSettings, repeats: int = 1) -> float:
@@ -134,7 +141,6 @@ def replay_floor(plant: Plant, inputs: Mapping[str, np.ndarray], settings: RunSe
     repeats:
         Measurements; the median is returned (each from a freshly initialised instance).
     """
-    _plain_cs2(plant)
     names = list(inputs)
     if not names:
         raise FloorUnavailable("replay_floor needs at least one input")
@@ -143,21 +149,13 @@ def replay_floor(plant: Plant, inputs: Mapping[str, np.ndarray], settings: RunSe
     if n < 1:
         raise FloorUnavailable("replay_floor needs a run of at least one step")
     vrs = np.array([plant.variable(nm).value_reference for nm in names], dtype=np.uint32)
-    inst = plant.instances(1)[0]
-    times = []
-    with tempfile.TemporaryDirectory(prefix="pyco-floor-") as tmp:
-        dll = c_loop_library(Path(tmp))
+
+    def loop(dll, inst):
         fns = [ctypes.cast(inst._lib[f], ctypes.c_void_p) for f in ("fmi2SetReal", "fmi2DoStep")]
-        for _ in range(repeats):
-            begin_instance(plant, inst, settings)
-            inst.exit_initialization_mode()
-            t0 = time.perf_counter()
-            status = dll.pyco_replay_inputs(fns[0], fns[1], ctypes.c_void_p(inst._component), vrs.ctypes.data,
-                                            len(names), u.ctypes.data, settings.start_time, settings.step, n)
-            times.append((time.perf_counter() - t0) / n)
-            if status > 1:
-                raise FloorUnavailable(f"fmi2SetReal/fmi2DoStep failed with status {status} replaying the inputs")
-    return statistics.median(times)
+        return dll.pyco_replay_inputs(fns[0], fns[1], ctypes.c_void_p(inst._component), vrs.ctypes.data, len(names),
+                                      u.ctypes.data, settings.start_time, settings.step, n)
+
+    return _timed(plant, settings, repeats, n, loop, "fmi2SetReal/fmi2DoStep")
 
 
 def dostep_floor(plant: Plant, step: float, n_steps: int = 5000, repeats: int = 3,
@@ -177,19 +175,10 @@ def dostep_floor(plant: Plant, step: float, n_steps: int = 5000, repeats: int = 
     settings:
         Start time, parameters and initial state (default: the FMU's own, from t = 0).
     """
-    _plain_cs2(plant)
     s = settings or RunSettings(stop_time=n_steps * step, step=step)
-    inst = plant.instances(1)[0]
-    times = []
-    with tempfile.TemporaryDirectory(prefix="pyco-floor-") as tmp:
-        dll = c_loop_library(Path(tmp))
+
+    def loop(dll, inst):
         do_step = ctypes.cast(inst._lib["fmi2DoStep"], ctypes.c_void_p)
-        for _ in range(repeats):
-            begin_instance(plant, inst, s)
-            inst.exit_initialization_mode()
-            t0 = time.perf_counter()
-            status = dll.pyco_dostep_loop(do_step, ctypes.c_void_p(inst._component), s.start_time, step, n_steps)
-            times.append((time.perf_counter() - t0) / n_steps)
-            if status > 1:
-                raise FloorUnavailable(f"fmi2DoStep failed with status {status} in the floor's loop")
-    return statistics.median(times)
+        return dll.pyco_dostep_loop(do_step, ctypes.c_void_p(inst._component), s.start_time, step, n_steps)
+
+    return _timed(plant, s, repeats, n_steps, loop, "fmi2DoStep")

@@ -155,10 +155,10 @@ class Bench:
             self._u_closed = np.ascontiguousarray(res.data["u"].to_numpy()[: self.n], dtype=float)
         self._init_slave()
         fns = [ctypes.cast(self.slave.dll[f], ctypes.c_void_p) for f in ("fmi2SetReal", "fmi2DoStep")]
-        vr = self.plant.variable("u").value_reference
+        vr = (ctypes.c_uint * 1)(self.plant.variable("u").value_reference)
         t0 = time.perf_counter()
-        status = self._c_loop.pyco_replay_loop(fns[0], fns[1], ctypes.c_void_p(self.slave.component), vr,
-                                               self._u_closed.ctypes.data, 0.0, H, self.n)
+        status = self._c_loop.pyco_replay_inputs(fns[0], fns[1], ctypes.c_void_p(self.slave.component), vr, 1,
+                                                 self._u_closed.ctypes.data, 0.0, H, self.n)
         elapsed = time.perf_counter() - t0
         assert status == 0, f"fmi2SetReal/fmi2DoStep failed with status {status}"
         return elapsed / self.n
