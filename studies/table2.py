@@ -436,12 +436,13 @@ def tuning_speed(problems, seconds: float, args, resumed: bool) -> dict:
         return speed
     try:
         # 5 x 50 000 steps (about 0.1 s): a few milliseconds measured the machine's mood, not the FMU
-        floor_us = dostep_floor(Plant(args.plant), step, n_steps=50_000, repeats=5) * 1e6
+        plant = Plant(args.plant)  # one extraction for both floors
+        floor_us = dostep_floor(plant, step, n_steps=50_000, repeats=5) * 1e6
     except FloorUnavailable as exc:
         speed["line"] = f"speed: {exc}"
         return speed
     speed["fmu_c_loop_us"] = round(floor_us, 4)
-    closed_us = closed_loop_floor_us(problems, args.plant)
+    closed_us = closed_loop_floor_us(problems, plant)
     speed["fmu_c_loop_closed_us"] = round(closed_us, 4)
     if args.scheduler:
         speed["line"] = (f"speed: {runs} runs, {steps} steps in {seconds:.1f} s on the cluster; fmu_c_loop "
@@ -463,7 +464,7 @@ def tuning_speed(problems, seconds: float, args, resumed: bool) -> dict:
 CLOSED_SAMPLE = 10  # designs per search whose inputs are replayed for the closed-loop floor
 
 
-def closed_loop_floor_us(problems, plant_path: Path, seed: int = 0) -> float:
+def closed_loop_floor_us(problems, plant: Plant, seed: int = 0) -> float:
     """The FMU's own cost per step in the searches' closed loops: ``CLOSED_SAMPLE`` designs drawn
     from each search's evaluations, re-run to record their inputs, those replayed into the FMU in C
     (:func:`pyco.floor.replay_floor`); steps-weighted mean, in us. A chattering control can make
@@ -472,7 +473,6 @@ def closed_loop_floor_us(problems, plant_path: Path, seed: int = 0) -> float:
     from pyco.floor import replay_floor
 
     rng = np.random.default_rng(seed)
-    plant = Plant(plant_path)
     total_s, total_steps = 0.0, 0
     for p in problems:
         X = np.array(p.archive_X)
