@@ -30,15 +30,21 @@ DEFAULT_BAND = 0.02 * math.pi / 180
 METRIC_SIGNALS = ("theta", "alpha", "v_cmd", "u")  # what metrics() reads: the plant's two, then the command's two
 
 
+def _column(data, name: str) -> np.ndarray:
+    # a DataFrame's column, or an array of a mapping that metrics() filled once (pandas' column
+    # lookup costs more than the arithmetic on a 15 001-point run, and metrics() needs 13 of them)
+    return np.asarray(data[name])
+
+
 def iae(data: pd.DataFrame, signal: str) -> float:
     """Integral of ``|signal|`` dt (trapezoidal)."""
-    return trapezoid(np.abs(data[signal].to_numpy()), data["time"].to_numpy())
+    return trapezoid(np.abs(_column(data, signal)), _column(data, "time"))
 
 
 def effort(data: pd.DataFrame, signal: str) -> float:
     """Eq. 73 on one signal: integral of ``|signal|`` (held over each step) plus its peak."""
-    u = np.abs(data[signal].to_numpy())
-    t = data["time"].to_numpy()
+    u = np.abs(_column(data, signal))
+    t = _column(data, "time")
     if len(u) == 0:
         return 0.0
     widths = np.diff(t) if len(t) > 1 else np.array([])
@@ -47,8 +53,8 @@ def effort(data: pd.DataFrame, signal: str) -> float:
 
 def settling_time(data: pd.DataFrame, signal: str, band: float = DEFAULT_BAND) -> float:
     """Last time ``|signal|`` exceeds ``band`` (0 if never; the stop time if it ends outside)."""
-    s = np.abs(data[signal].to_numpy())
-    t = data["time"].to_numpy()
+    s = np.abs(_column(data, signal))
+    t = _column(data, "time")
     outside = np.nonzero(s > band)[0]
     if len(outside) == 0:
         return 0.0
@@ -58,7 +64,7 @@ def settling_time(data: pd.DataFrame, signal: str, band: float = DEFAULT_BAND) -
 
 def overshoot(data: pd.DataFrame, signal: str) -> float:
     """Past-zero excursion opposite the initial offset; the peak ``|s|`` when it starts at 0."""
-    s = data[signal].to_numpy()
+    s = _column(data, signal)
     if len(s) == 0:
         return 0.0
     if s[0] == 0:
@@ -100,6 +106,8 @@ def metrics(result: Result, band: float = DEFAULT_BAND, command: str = "v_cmd", 
     if not result.ok or len(data) == 0:
         nan = float("nan")
         return Metrics(PENALTY, PENALTY, PENALTY, PENALTY, nan, nan, nan, nan, result.status.value, result.stop_time)
+    # each column once, as an array: the same arithmetic as on the DataFrame, a third of the time
+    data = {c: data[c].to_numpy() for c in ("time", "theta", "alpha", command, voltage) if c in data}
     f1 = iae(data, "theta") + iae(data, "alpha")
     f2 = effort(data, command) if command in data else 0.0
     f2v = effort(data, voltage) if voltage in data else 0.0
