@@ -68,12 +68,18 @@ int pyco_replay_inputs(set_real_t set_real, do_step_t do_step, void *comp, const
     }
     return 0;
 }
+/* The other side of the floor: FMI calls that do nothing, for a master's own cost without the FMU's
+   (make bench: batched_100_no_fmu); the outputs keep whatever the buffer holds. */
+int pyco_null_set_real(void *comp, const unsigned int *vr, size_t n, const double *value) { return 0; }
+int pyco_null_do_step(void *comp, double t, double h, int no_prior) { return 0; }
+int pyco_null_get_real(void *comp, const unsigned int *vr, size_t n, double *value) { return 0; }
 """
 
 
 def c_loop_library(tmp: Path) -> ctypes.CDLL:
     """Compile the floor's C loops into ``tmp`` and load them (``pyco_dostep_loop``,
-    ``pyco_dostep_lockstep``, ``pyco_replay_inputs``, their argument types declared)."""
+    ``pyco_dostep_lockstep``, ``pyco_replay_inputs``, their argument types declared, and the
+    do-nothing ``pyco_null_set_real`` / ``pyco_null_do_step`` / ``pyco_null_get_real``)."""
     src, lib = Path(tmp) / "dostep_loop.c", Path(tmp) / "dostep_loop.so"
     src.write_text(_C_LOOP)
     cc = shlex.split(os.environ.get("CC") or "gcc")

@@ -18,6 +18,12 @@ drifts. Writes ``bench.json`` (``per_step_us`` and ``per_run_ms``, per instance)
   lockstep master);
 * ``fmu_c_loop_closed``: ``fmu_c_loop`` with the closed loop's inputs set before each step (the floor
   of this closed loop; a feedback input could make the FMU's adaptive solver work harder);
+* ``batched_100_no_fmu``: ``batched_100`` with the FMU's ``fmi2SetReal`` / ``fmi2DoStep`` / ``fmi2GetReal``
+  replaced by C functions that do nothing (the plant's outputs stay at their initial values): the
+  compiled master's own cost, the controller kernel, the checks, the record and the Python around the
+  loop, without the FMU's. ``batched_100`` is about ``fmu_c_loop_closed`` plus this;
+* ``batched_100_study_record``: ``batched_100`` recording only the four signals the DFJM metrics read
+  (``METRIC_SIGNALS``), as the studies do; every other ``batched_*`` row records all 24 signals;
 * ``numpy_lockstep``: the same closed loop for 100 instances in pure numpy, plant by classic RK4 with
   10 substeps per 1 ms (no FMU: the floor for Python);
 * ``scipy_lsoda``: one run as one continuous ODE (plant + K + phi) with ``solve_ivp(method="LSODA")``.
@@ -45,6 +51,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 from fmpy.fmi2 import FMU2Slave
@@ -56,6 +63,7 @@ from pyco import Master, Plant, RunSettings  # noqa: E402
 from pyco.batch import BatchMaster  # noqa: E402
 from pyco.blocks.stack import stack_blocks  # noqa: E402
 from pyco.dfjm import PLANT_PARAMETERS, ARSMCController  # noqa: E402
+from pyco.dfjm.metrics import METRIC_SIGNALS  # noqa: E402
 from pyco.floor import FloorUnavailable, c_loop_library  # noqa: E402
 
 FMU_PATH = ROOT / "fmus" / "DFJM.fmu"
@@ -66,7 +74,8 @@ KEYS = ["fmu_c_loop", "raw_dostep", "fmpy_loop", "master_scalar", "batched_1", "
         "scipy_lsoda"]
 # measured too, to justify the choice of the compiled helper and of the compiled lockstep loop
 # (pyco.lockstep, used by batched_N when every block has a kernel); reported apart from the fixed keys
-ALTERNATIVES = ["batched_100_python_loop", "batched_100_interpreted", "fmu_c_loop_closed", "fmu_c_loop_lockstep_100"]
+ALTERNATIVES = ["batched_100_python_loop", "batched_100_interpreted", "fmu_c_loop_closed", "fmu_c_loop_lockstep_100",
+                "batched_100_no_fmu", "batched_100_study_record"]
 # the same floor and batch on the RK4 build of the model (pyco.export --solver rk4:N)
 RK4_KEYS = ["fmu_c_loop_rk4", "batched_100_rk4"]
 RK4_SUBSTEPS = 1  # docs/solver.md: 1 ms steps of the DFJM plant need no more for f1, f2 to 1e-8
@@ -118,6 +127,7 @@ class Bench:
         self.masters[100].run([RunSettings(stop_time=10 * H, step=H)] * 100)  # instantiate all 100 once
         self.first_batch_s = time.perf_counter() - t0  # includes compiling the lockstep loop (pyco.lockstep)
         self.lockstep = self.masters[100].lockstep_reason or "compiled"
+        self.batched_100_no_fmu(steps=10)  # compiles the loop bound to the do-nothing FMI calls
         self.rk4_plant = self.rk4_slave = self.rk4_master = None
         if rk4_fmu is not None:
             self.rk4_plant = Plant(rk4_fmu)
@@ -220,12 +230,32 @@ class Bench:
         return res.wall_time / self.n
 
     def batched(self, n: int, compiled: bool | None = None, kernels: bool | None = None,
-                master: BatchMaster | None = None) -> float:
+                master: BatchMaster | None = None, record: Sequence[str] | None = None) -> float:
         t0 = time.perf_counter()
-        results = (master or self.masters[n]).run([RunSettings(stop_time=self.n * H, step=H)] * n, compiled=compiled,
-                                                  kernels=kernels)
+        results = (master or self.masters[n]).run([RunSettings(stop_time=self.n * H, step=H, record=record)] * n,
+                                                  compiled=compiled, kernels=kernels)
         assert all(r.ok for r in results)
         return (time.perf_counter() - t0) / self.n / n
+
+    def batched_100_no_fmu(self, steps: int | None = None) -> float:
+        """``batched_100`` on FMI calls that do nothing (:mod:`pyco.floor`'s ``pyco_null_*``): the master's own cost."""
+        import pyco.lockstep as lockstep
+
+        null = {"fmi2SetReal": self._c_loop.pyco_null_set_real, "fmi2DoStep": self._c_loop.pyco_null_do_step,
+                "fmi2GetReal": self._c_loop.pyco_null_get_real}
+        real = lockstep._fmi_functions  # the loop takes the FMU's function pointers from here (and bakes them in)
+        lockstep._fmi_functions = lambda _lib: real(null)
+        try:
+            n = steps or self.n
+            t0 = time.perf_counter()
+            results = self.masters[100].run([RunSettings(stop_time=n * H, step=H)] * 100, kernels=True)
+            assert all(r.ok for r in results), results[0].message
+            theta = results[0].data["theta"].to_numpy()
+            # the FMU really was not stepped (else this row would silently be batched_100 again)
+            assert np.all(theta == theta[0]), "batched_100_no_fmu: the plant moved, the FMU calls were not replaced"
+            return (time.perf_counter() - t0) / n / 100
+        finally:
+            lockstep._fmi_functions = real
 
     def numpy_lockstep(self, n: int = 100, sub: int = 10) -> float:
         """Plant in numpy (RK4, ``sub`` substeps per communication step), controller stacked."""
@@ -285,6 +315,8 @@ class Bench:
                 "batched_100_python_loop": lambda: self.batched(100, compiled=False, kernels=False),
                 "batched_100_interpreted": lambda: self.batched(100, kernels=False),
                 "fmu_c_loop_closed": self.fmu_c_loop_closed, "fmu_c_loop_lockstep_100": self.fmu_c_loop_lockstep_100,
+                "batched_100_no_fmu": self.batched_100_no_fmu,
+                "batched_100_study_record": lambda: self.batched(100, record=list(METRIC_SIGNALS)),
                 "scipy_lsoda": self.scipy_lsoda,
                 "fmu_c_loop_rk4": lambda: self.fmu_c_loop(self.rk4_slave),
                 "batched_100_rk4": lambda: self.batched(100, master=self.rk4_master)}

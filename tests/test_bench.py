@@ -1,0 +1,54 @@
+"""`make bench` at smoke budget, as a user runs it: every row measured and written (no timing is
+asserted: speed is the benchmark's business, not a test's)."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import pytest
+
+from conftest import ROOT
+
+sys.path.insert(0, str(ROOT / "studies"))
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def bench(tmp_path_factory):
+    out = tmp_path_factory.mktemp("bench")
+    proc = subprocess.run([sys.executable, str(ROOT / "studies" / "bench.py"), "--budget", "smoke", "--rk4-substeps", "0",
+                           "--out", str(out)], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return out, proc.stdout
+
+
+def test_every_row_is_measured_and_written(bench):
+    import bench as module
+
+    out, stdout = bench
+    data = json.loads((out / "bench.json").read_text())
+    rows = {**data["per_step_us"], **data["alternatives_per_step_us"]}
+    assert set(rows) == set(module.KEYS) | set(module.ALTERNATIVES)
+    assert all(math.isfinite(v) and v > 0 for v in rows.values()), rows
+    table = (out / "bench.md").read_text()
+    for key in rows:
+        assert key in table, key
+
+
+def test_the_smoke_budget_says_its_figures_are_indicative(bench):
+    _, stdout = bench
+    assert "indicative only" in stdout
+    assert "results in" in stdout
+
+
+def test_the_master_without_the_fmu_costs_less_than_with_it(bench):
+    # batched_100_no_fmu replaces the FMU's calls by empty ones (and refuses if the plant moved):
+    # whatever the machine's load, it cannot cost as much as the same batch stepping the FMU
+    out, _ = bench
+    alt = json.loads((out / "bench.json").read_text())["alternatives_per_step_us"]
+    per = json.loads((out / "bench.json").read_text())["per_step_us"]
+    assert alt["batched_100_no_fmu"] < per["batched_100"]
