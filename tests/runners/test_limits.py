@@ -57,7 +57,9 @@ def test_process_runner_kills_a_hung_worker_and_goes_on(dfjm_fmu):
     specs = [RunSpec(str(dfjm_fmu), [Constant("u", 0.0)], settings, tag="a"),
              RunSpec(str(dfjm_fmu), [Hang()], settings, tag="hang"),
              RunSpec(str(dfjm_fmu), [Constant("u", 0.0)], settings, tag="b")]
-    with ProcessRunner(workers=1, grace=1.0) as runner:
+    # grace 3 s: a fresh worker loads the plant before its first sign of life, which took over 1 s
+    # on a loaded machine (mutmut's stats run failed here with 1 s); the hang is still caught in 3.3 s
+    with ProcessRunner(workers=1, grace=3.0) as runner:
         t0 = time.perf_counter()
         results = runner.run(specs, progress=False)
         assert time.perf_counter() - t0 < 20
