@@ -53,17 +53,18 @@ def test_batch_stops_runs_past_their_limit(dfjm_fmu):
 
 
 def test_process_runner_kills_a_hung_worker_and_goes_on(dfjm_fmu):
-    settings = RunSettings(stop_time=0.1, wall_clock_limit=0.3)
-    specs = [RunSpec(str(dfjm_fmu), [Constant("u", 0.0)], settings, tag="a"),
-             RunSpec(str(dfjm_fmu), [Hang()], settings, tag="hang"),
-             RunSpec(str(dfjm_fmu), [Constant("u", 0.0)], settings, tag="b")]
-    # grace 3 s: a fresh worker loads the plant before its first sign of life, which took over 1 s
-    # on a loaded machine (mutmut's stats run failed here with 1 s); the hang is still caught in 3.3 s
+    # Only the hanging run has a limit: a fresh worker's first run (imports, loading the plant) took
+    # 5-9 s under mutmut's instrumented code, and a limit on the healthy runs killed them too there
+    # (a failure of the environment, not of the runner). The hang is still caught in 0.3 s + grace.
+    free, limited = RunSettings(stop_time=0.1), RunSettings(stop_time=0.1, wall_clock_limit=0.3)
+    specs = [RunSpec(str(dfjm_fmu), [Constant("u", 0.0)], free, tag="a"),
+             RunSpec(str(dfjm_fmu), [Hang()], limited, tag="hang"),
+             RunSpec(str(dfjm_fmu), [Constant("u", 0.0)], free, tag="b")]
     with ProcessRunner(workers=1, grace=3.0) as runner:
         t0 = time.perf_counter()
         results = runner.run(specs, progress=False)
-        assert time.perf_counter() - t0 < 20
-        assert [r.status for r in results] == [Status.OK, Status.TIMEOUT, Status.OK]
+        assert time.perf_counter() - t0 < 60  # not the hour the block sleeps
+        assert [r.status for r in results] == [Status.OK, Status.TIMEOUT, Status.OK], [r.message for r in results]
         assert "killed" in results[1].message
         assert all(w.process.is_alive() for w in runner._workers)  # a fresh worker took its place
 
