@@ -141,7 +141,9 @@ def _parent_dies(dfjm_fmu, tmp_path, sig) -> None:
     os.kill(proc.pid, sig)
     proc.wait(timeout=20)
     try:
-        assert _gone(worker, 10), "the worker outlived its parent"
+        # a worker exits within about 0.5 s of its parent once it runs; 60 s because under mutmut's
+        # instrumented imports a worker took many seconds to get that far (and failed at 10 s)
+        assert _gone(worker, 60), "the worker outlived its parent"
     finally:
         if not _gone(worker, 0):
             os.kill(worker, signal.SIGKILL)
