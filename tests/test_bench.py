@@ -52,3 +52,14 @@ def test_the_master_without_the_fmu_costs_less_than_with_it(bench):
     alt = json.loads((out / "bench.json").read_text())["alternatives_per_step_us"]
     per = json.loads((out / "bench.json").read_text())["per_step_us"]
     assert alt["batched_100_no_fmu"] < per["batched_100"]
+
+
+def test_generation_cost_accounts_for_a_whole_generation(capsys):
+    # studies/generation_cost.py splits a Table 2 generation into parts: a worker's batches are the
+    # sum of its runs' wall_time (a batch's time shared among its runs), which must fit inside the
+    # runner's call; a per-batch time summed per run, or chunks other than the runner's, would not
+    import generation_cost
+
+    parts = generation_cost.measure("fbl", generations=1, population=6, workers=2)
+    assert 0 < parts["faster_worker_loops"] <= parts["slower_worker_loops"] < parts["generation"]
+    assert parts["main_outside_runner"] > 0 and parts["runner_beyond_loops"] > 0

@@ -1,0 +1,97 @@
+"""Where one generation of the Table 2 search spends its time, measured on the study's own path.
+
+    python studies/generation_cost.py [--controller arsmc-fbl|fbl] [--generations 30] [--population 100]
+                                      [--workers 2]
+
+NSGA-II on the Table 2 scenario through a ``ProcessRunner``, exactly as ``studies/table2.py``
+evaluates it (one ``runner.run`` per generation, chunks from ``worker_chunks``), after one warm-up
+generation (workers started, loops compiled). Per generation it separates:
+
+* the main process outside ``runner.run`` (pymoo's ranking and mating, building the specs);
+* the batches in each worker (the sum of its runs' ``wall_time``: the batch from setting up its
+  FMU instances to the last step, FMU included), for the slower and the faster worker;
+* the rest of ``runner.run`` beyond the slower worker's batches: stacking the blocks, building each
+  result's DataFrame, the metrics, pickling both ways, the main process cutting the population
+  into chunks, and waiting for the slower worker at the end of the generation.
+
+Printed, not written: it explains the speed line of ``make study-table2``, it is not a result.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "studies"))
+
+from pyco.optim import ControllerProblem  # noqa: E402
+from pyco.optim.session import positive  # noqa: E402
+from pyco.runners import ProcessRunner  # noqa: E402
+from pyco.runners.base import worker_chunks  # noqa: E402
+from pyco.dfjm.scenario import Scenario, controller_variables  # noqa: E402
+from table2 import BOUNDS  # noqa: E402
+
+
+def measure(controller: str, generations: int, population: int, workers: int) -> dict[str, float]:
+    """Seconds per generation of each part (see the module docstring)."""
+    from pymoo.algorithms.moo.nsga2 import NSGA2
+
+    names = controller_variables(controller)
+    lo, hi = zip(*(BOUNDS[n] for n in names))
+    log: list[tuple[float, float, float]] = []  # per generation: runner.run, slower and faster worker's loops
+    with ProcessRunner(workers=workers) as runner:
+        run = runner.run
+
+        def timed(specs, progress=None):
+            t0 = time.perf_counter()
+            results = run(specs, progress)
+            elapsed = time.perf_counter() - t0
+            loops = [sum(results[i].wall_time for i in chunk)
+                     for chunk in worker_chunks(specs, runner.batch_size, runner.n_workers)]
+            log.append((elapsed, max(loops), min(loops)))
+            return results
+
+        runner.run = timed
+        problem = ControllerProblem(Scenario(controller=controller), names, lo, hi, ("f1", "f2"), runner=runner)
+        algorithm = NSGA2(pop_size=population)
+        algorithm.setup(problem, termination=("n_gen", 10**9), seed=1, verbose=False)
+        algorithm.next()  # warm-up: workers started, the lockstep loop compiled in each
+        log.clear()
+        t0 = time.perf_counter()
+        for _ in range(generations):
+            algorithm.next()
+        total = time.perf_counter() - t0
+    inside = sum(g[0] for g in log)
+    slow, fast = sum(g[1] for g in log), sum(g[2] for g in log)
+    return {"generation": total / generations, "main_outside_runner": (total - inside) / generations,
+            "slower_worker_loops": slow / generations, "faster_worker_loops": fast / generations,
+            "runner_beyond_loops": (inside - slow) / generations}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--controller", choices=["arsmc-fbl", "fbl"], default="arsmc-fbl")
+    parser.add_argument("--generations", type=positive, default=30)
+    parser.add_argument("--population", type=positive, default=100)
+    parser.add_argument("--workers", type=positive, default=2)
+    args = parser.parse_args(argv)
+    parts = measure(args.controller, args.generations, args.population, args.workers)
+    gen = parts["generation"]
+    print(f"{args.controller}, population {args.population}, {args.workers} workers, {args.generations} generations "
+          f"after a warm-up: {gen * 1e3:.0f} ms per generation")
+    labels = {"main_outside_runner": "main process outside runner.run (pymoo, specs)",
+              "slower_worker_loops": "the slower worker's batches (instances set up, every step, FMU included)",
+              "runner_beyond_loops": "runner.run beyond them (results, metrics, pickling, chunks)"}
+    for key, label in labels.items():
+        print(f"  {label:<75} {parts[key] * 1e3:6.1f} ms  {parts[key] / gen:5.1%}")
+    print(f"  (the faster worker's batches: {parts['faster_worker_loops'] * 1e3:.1f} ms; it then waits "
+          f"{(parts['slower_worker_loops'] - parts['faster_worker_loops']) * 1e3:.1f} ms for the slower one)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
