@@ -8,7 +8,7 @@ import zipfile
 
 import pytest
 
-from pyco.fmi import FMU, FMUFormatError, UnknownVariableError
+from pyco.fmi import FMU, FMUFormatError, MissingInterfaceError, UnknownVariableError
 
 
 def _rewrite(src, dst, edit_xml=None, drop=lambda name: False):
@@ -53,8 +53,9 @@ def test_model_exchange_only_opens_as_me_and_refuses_cs_clearly(dfjm_fmu, tmp_pa
                   edit_xml=lambda x: re.sub(r"<CoSimulation.*?</CoSimulation>", "", x, flags=re.S))
     with FMU(me) as fmu:
         assert fmu.interface == "me"
-    with pytest.raises(FMUFormatError, match="no Co-Simulation interface.*--interface me"):
+    with pytest.raises(FMUFormatError, match="no Co-Simulation interface.*--interface me") as err:
         FMU(me, interface="cs")
+    assert isinstance(err.value, MissingInterfaceError) and err.value.interface == "cs"  # what was asked for
 
 
 @pytest.mark.parametrize("version, words", [("1.0", "FMI 1.0"), ("3.0", "cannot read modelDescription.xml")])

@@ -62,6 +62,40 @@ def test_a_failing_build_is_reported_once_with_its_cost(cache, monkeypatch):
     assert len(record) == 1 and "gcc -no-such-flag-for-pyco failed" in str(record[0].message)
 
 
+_COST = "batches step in a Python loop instead, about 4.5x slower per batch step"
+
+
+def _fake_compiler(tmp_path, body: str):
+    cc = tmp_path / "fake-cc"
+    cc.write_text(body)
+    cc.chmod(0o755)
+    return str(cc)
+
+
+@pytest.mark.parametrize("body, last", [
+    ("#!/bin/sh\necho 'first line' >&2\necho 'fatal: the last line' >&2\nexit 1\n", "fatal: the last line"),
+    ("#!/bin/sh\necho 'said on stdout only'\nexit 1\n", "said on stdout only"),
+    ("#!/bin/sh\nexit 1\n", "no output"),
+])
+def test_a_failing_compiler_is_quoted_by_its_last_line(cache, monkeypatch, tmp_path, body, last):
+    cc = _fake_compiler(tmp_path, body)
+    monkeypatch.setenv("CC", cc)
+    with pytest.warns(RuntimeWarning) as record:
+        assert fmi._batch_helper() is None
+    assert str(record[0].message) == (f"pyco: the compiled batch helper is not available ({cc} failed: {last}); "
+                                      + _COST)
+    assert record[0].filename == __file__  # attributed to whoever asked for the helper, not to pyco
+
+
+def test_a_compiler_that_cannot_be_executed_is_named(cache, monkeypatch, tmp_path):
+    cc = _fake_compiler(tmp_path, "not a program\n")  # executable, but neither ELF nor script: exec fails
+    monkeypatch.setenv("CC", cc)
+    with pytest.warns(RuntimeWarning) as record:
+        assert fmi._batch_helper() is None
+    assert str(record[0].message).startswith(f"pyco: the compiled batch helper is not available ({cc} could not be "
+                                             "run: [Errno 8] Exec format error")
+
+
 def test_a_foreign_cache_directory_is_refused(cache, monkeypatch):
     if os.getuid() != 0:
         pytest.skip("needs root to make a directory owned by someone else")

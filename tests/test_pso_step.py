@@ -76,3 +76,17 @@ def test_minimise_is_init_then_step_and_tell():
     assert minimise_pso(f, LO, HI, pop=7, iterations=12, seed=3)[1] != fx  # the weights given were used
     x0, f0 = minimise_pso(f, LO, HI, pop=7, iterations=0, seed=3)
     assert f0 == f(X0).min() and ((X0 >= LO) & (X0 <= HI)).all()
+
+
+def test_minimise_defaults_are_a_swarm_of_40_for_100_iterations_from_seed_0():
+    calls = []
+
+    def f(X):
+        calls.append(len(X))
+        return ((X - 0.3) ** 2).sum(axis=1)
+
+    x, fx = minimise_pso(f, LO, HI)
+    assert calls == [40] * 101  # the initial swarm, then one evaluation per iteration
+    x_explicit, fx_explicit = minimise_pso(f, LO, HI, pop=40, iterations=100, seed=0)
+    np.testing.assert_array_equal(x, x_explicit)
+    assert fx == fx_explicit

@@ -4,7 +4,10 @@ and checkpointed pymoo runs give the same result as pymoo's own ``minimize``, in
 from __future__ import annotations
 
 import argparse
+import fcntl
+import os
 import pickle
+import stat
 
 import numpy as np
 import pytest
@@ -68,6 +71,66 @@ def test_one_study_per_directory(tmp_path):
                 pass
     with DirectoryLock(tmp_path):  # released
         pass
+
+
+def test_the_refusal_names_the_holder_exactly(tmp_path):
+    # the holder's pid and name come from the lock file it wrote; a missing directory is created
+    where = tmp_path / "a" / "b"
+    with DirectoryLock(where, "Table 2 study"):
+        with pytest.raises(DirectoryLocked) as err:
+            with DirectoryLock(where):
+                pass
+    assert str(err.value) == (f"another Table 2 study (pid {os.getpid()}) is writing to {where}: wait for it to "
+                              "finish or choose another output directory")
+
+
+def test_the_lock_file_holds_only_the_holders_pid_and_name(tmp_path):
+    lock = tmp_path / ".pyco.lock"
+    lock.write_text("99999999 an older and much longer holder's line\n")  # left by a study that ended
+    with DirectoryLock(tmp_path):  # the default name
+        assert lock.read_text() == f"{os.getpid()} study\n"
+        assert stat.S_IMODE(lock.stat().st_mode) == 0o644 & ~_umask()
+
+
+def test_a_holder_that_wrote_nothing_is_named_generically(tmp_path):
+    # another process holding the flock before writing its line: pid and name unknown
+    fd = os.open(tmp_path / ".pyco.lock", os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        with pytest.raises(DirectoryLocked) as err:
+            with DirectoryLock(tmp_path):
+                pass
+    finally:
+        os.close(fd)
+    assert str(err.value).startswith("another study (pid unknown) is writing to ")
+
+
+def test_leaving_a_lock_twice_or_unentered_is_harmless(tmp_path):
+    lock = DirectoryLock(tmp_path)
+    lock.__exit__(None, None, None)  # never entered
+    with lock:
+        pass
+    lock.__exit__(None, None, None)  # already left
+    with DirectoryLock(tmp_path):  # and the directory is free again
+        pass
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def test_a_mismatch_shortens_long_values_to_60_characters(tmp_path):
+    # json.dumps adds the quotes: 82, exactly 60 and 61 characters
+    long_theirs, exact, one_over = "x" * 80, "y" * 58, "w" * 59
+    save_checkpoint(tmp_path / "c.pkl", identity(a=long_theirs, b=exact, c=one_over), "state")
+    with pytest.raises(CheckpointMismatch) as err:
+        load_checkpoint(tmp_path / "c.pkl", identity(a="short", b="z", c="z"))
+    text = str(err.value)
+    assert f'a "{"x" * 56}... there, "short" here' in text  # 57 characters kept, then "..."
+    assert f'b "{exact}" there, "z" here' in text  # 60 characters: kept whole
+    assert f'c "{"w" * 56}... there, "z" here' in text  # 61: shortened
 
 
 def test_a_fresh_study_clears_stale_checkpoints_a_resumed_one_keeps_them(tmp_path):
