@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -60,6 +61,14 @@ def test_tracking_metrics_use_e_equal_r_minus_y_and_penalise_failures():
     assert bad.penalised and bad.status == "diverged"
     assert all(getattr(bad, k) == PENALTY for k in ("iae", "ise", "itae", "effort", "peak_u", "overshoot",
                                                     "settling_time"))
+
+
+def test_tracking_metrics_as_a_dict_are_every_field_by_name():
+    m = tracking_metrics(np.array([0.0, 1.0, 2.0]), np.ones(3), 1.0 - E, np.array([2.0, -2.0, 0.0]), final=1.0, step=1.0)
+    d = m.as_dict()
+    assert list(d) == [f.name for f in dataclasses.fields(m)]
+    assert all(d[k] == getattr(m, k) or (d[k] != d[k] and getattr(m, k) != getattr(m, k)) for k in d)  # NaN too
+    assert (d["iae"], d["peak_u"]) == (1.75, 2.0)
 
 
 def test_a_regulation_measures_overshoot_and_settling_against_the_initial_deviation():
