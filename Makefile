@@ -8,7 +8,7 @@ MODELS := $(wildcard modelica/*.mo)
 FMUS   := $(patsubst modelica/%.mo,fmus/%.fmu,$(MODELS))
 
 .PHONY: venv test fmu fmu-omc study-table2 study-table2-inverted study-table4 study-table3 study-robustness \
-        study-convergence tune bench mutation clean
+        study-convergence tune bench mutation mutation-sample clean
 
 venv: $(STAMP)
 
@@ -92,6 +92,25 @@ mutation: $(DEV_STAMP)
 	start=$$(date +%s); nice -n 19 $(BIN)/mutmut run --max-children $(MUTATION_CHILDREN) > results/mutation/mutmut.log 2>&1; \
 	  rc=$$?; echo "mutmut run: exit $$rc after $$(( $$(date +%s) - start )) s (log: results/mutation/mutmut.log)"
 	$(BIN)/python tests/mutation_report.py --out results/mutation
+
+# The same over a seeded random sample of every module (MUTATION_SAMPLE, default a tenth): the full
+# scope takes hours here, a tenth under an hour. A first mutmut run of one mutant generates every
+# mutant and the map of which tests call what; then the drawn ones run; the report estimates the
+# whole scope's score from them with a 95 % interval (docs/mutation.md).
+MUTATION_SAMPLE ?= 0.10
+MUTATION_SEED   ?= 20261215
+
+mutation-sample: $(DEV_STAMP)
+	test -n "$(MUTATION_KEEP)" || rm -rf mutants
+	mkdir -p results/mutation
+	nice -n 19 $(BIN)/mutmut run --max-children $(MUTATION_CHILDREN) "pyco.metrics.x_trapezoid__mutmut_1" \
+	  > results/mutation/mutmut.log 2>&1
+	PYTHONPATH=tests $(BIN)/python tests/mutation_sample.py --fraction $(MUTATION_SAMPLE) --seed $(MUTATION_SEED) \
+	  --out results/mutation
+	start=$$(date +%s); test ! -s results/mutation/sample.txt || nice -n 19 $(BIN)/mutmut run \
+	  --max-children $(MUTATION_CHILDREN) $$(cat results/mutation/sample.txt) >> results/mutation/mutmut.log 2>&1; \
+	  rc=$$?; echo "mutmut run: exit $$rc after $$(( $$(date +%s) - start )) s (log: results/mutation/mutmut.log)"
+	$(BIN)/python tests/mutation_report.py --out results/mutation --sample results/mutation/sample.json
 
 clean:
 	rm -rf $(VENV) results .pytest_cache mutants

@@ -1,6 +1,7 @@
 """The mutation report: mutmut's results in mutants/ as a score per module and the surviving mutants.
 
     python tests/mutation_report.py [--out results/mutation] [--equivalents docs/mutation.md]
+                                    [--sample results/mutation/sample.json]
 
 Run by ``make mutation`` after ``mutmut run``, from the repository root. Writes ``report.md`` (a
 table per module, then every surviving mutant with its diff) and ``mutants.csv`` (one row per
@@ -9,6 +10,13 @@ row under "## Equivalent mutants") are left out of the score and shown with thei
 
 The score of a module is (killed + timeout) / (checked mutants - equivalent - skipped): a mutant no
 fast test reaches ("no tests") counts as surviving; a partial run scores what it checked.
+
+With ``--sample`` (JSON: module path -> the mutant names drawn at random from it, as ``make
+mutation-sample`` draws them) only the drawn mutants are scored, and the whole scope's score is
+estimated from them, stratified by module (each module weighted by its number of mutants), with
+a 95 % interval (normal approximation of the stratified proportion, finite-population corrected;
+a module whose drawn mutants were all killed gets the variance of (k + 0.5) / (n + 1) rather
+than none).
 """
 
 from __future__ import annotations
@@ -16,6 +24,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import math
 import re
 import sys
 from collections import Counter
@@ -71,12 +80,28 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", type=Path, default=Path("results/mutation"))
     parser.add_argument("--equivalents", type=Path, default=Path("docs/mutation.md"))
+    parser.add_argument("--sample", type=Path, help="score only these mutants (JSON: module -> names) and "
+                                                    "estimate the whole scope's score from them")
     args = parser.parse_args(argv)
     root = Path.cwd()
     rows = collect(root)
     if not rows:
         print("mutation report: no results in mutants/; run `make mutation` first", file=sys.stderr)
         return 2
+    sizes = Counter(module for module, *_ in rows)  # every mutant of the scope, drawn or not
+    sample = None
+    if args.sample is not None:
+        try:
+            sample = {n for names in json.loads(args.sample.read_text()).values() for n in names}
+        except (OSError, ValueError, AttributeError) as exc:
+            print(f"mutation report: --sample {args.sample}: {exc}", file=sys.stderr)
+            return 2
+        missing = sample - {n for _, n, _, _ in rows}
+        if missing:
+            print(f"mutation report: --sample names {len(missing)} mutants this run does not have "
+                  f"(e.g. {sorted(missing)[0]}): the code changed since the sample was drawn", file=sys.stderr)
+            return 2
+        rows = [r for r in rows if r[1] in sample]
     equiv = equivalents(args.equivalents)
     args.out.mkdir(parents=True, exist_ok=True)
     with open(args.out / "mutants.csv", "w", newline="") as f:
@@ -103,6 +128,11 @@ def main(argv=None) -> int:
         total.update(c)
         lines.append(_row(module, c))
     lines.append(_row("**all**", total))
+    if sample is not None:
+        est, half = stratified_score(by_module, sizes)
+        lines += ["", f"**Estimated score of the whole scope** ({sum(sizes.values())} mutants, {len(sample)} drawn at "
+                      f"random per module and scored above): **{est:.1%}**, 95 % interval {est - half:.1%} to "
+                      f"{min(1.0, est + half):.1%} (stratified by module, each weighted by its number of mutants)."]
     survivors = [(m, n, s) for m, n, s, _ in rows
                  if s not in KILLED and s not in ("skipped", "not checked") and n not in equiv]
     lines += ["", f"## Surviving mutants ({len(survivors)})", ""]
@@ -120,6 +150,30 @@ def main(argv=None) -> int:
     print("\n".join(lines[4: 6 + len(by_module) + 1]))
     print(f"report: {args.out / 'report.md'}; {len(survivors)} surviving mutants")
     return 0
+
+
+def stratified_score(by_module: dict[str, Counter], sizes: Counter) -> tuple[float, float]:
+    """The whole scope's score estimated from per-module random samples, and the half-width of its 95 % interval.
+
+    Module m has ``sizes[m]`` mutants; of its ``n`` checked (drawn) ones ``e`` are equivalent and
+    ``k`` killed. Its share of non-equivalent mutants is estimated as ``N (n - e) / n``, its score as
+    ``k / (n - e)``; the scope's score is the weighted mean of the module scores.
+    """
+    strata = []
+    for module, c in by_module.items():
+        n = c["mutants"] - c["not checked"] - c["skipped"]
+        live = n - c["equivalent"]
+        if live <= 0:
+            continue
+        k = c["killed"] + c["segfault"] + c["timeout"]
+        strata.append((sizes[module] * live / n, k, live, sizes[module], n))
+    weight = sum(w for w, *_ in strata)
+    est = sum(w * k / live for w, k, live, _, _ in strata) / weight
+    var = 0.0
+    for w, k, live, size, n in strata:
+        p = k / live if 0 < k < live else (k + 0.5) / (live + 1)
+        var += (w / weight) ** 2 * p * (1 - p) / live * max(0.0, 1 - n / size)
+    return est, 1.96 * math.sqrt(var)
 
 
 def _row(module: str, c: Counter) -> str:
