@@ -33,7 +33,7 @@ def test_a_mismatch_names_every_differing_field(tmp_path):
     with pytest.raises(CheckpointMismatch) as err:
         load_checkpoint(tmp_path / "c.pkl", identity(study="s", population=100, seed=2))
     text = str(err.value)
-    assert "population 12 there, 100 here" in text and "seed 1 there, 2 here" in text and "study" not in text
+    assert "(population 12 there, 100 here; seed 1 there, 2 here)" in text and "study" not in text
 
 
 def test_the_plant_is_part_of_the_identity(tmp_path, dfjm_fmu, pendulum_fmu):
@@ -44,7 +44,9 @@ def test_the_plant_is_part_of_the_identity(tmp_path, dfjm_fmu, pendulum_fmu):
     assert plant_identity(copy)["plant_sha256"] != a["plant_sha256"]  # same FMU without its roles file
 
 
-@pytest.mark.parametrize("content", [b"", b"\x80\x04garbage", pickle.dumps({"algorithm": 1, "generations_done": 2})])
+@pytest.mark.parametrize("content", [b"", b"\x80\x04garbage", pickle.dumps({"algorithm": 1, "generations_done": 2}),
+                                     pickle.dumps({"format": "another", "identity": {}, "state": 1}),
+                                     pickle.dumps(["identity"])])
 def test_unreadable_or_old_checkpoints_are_refused(tmp_path, content):
     (tmp_path / "c.pkl").write_bytes(content)
     with pytest.raises(CheckpointError, match="c.pkl"):

@@ -157,6 +157,11 @@ def test_sigint_to_the_parent_takes_its_workers_down(dfjm_fmu, tmp_path):
     _parent_dies(dfjm_fmu, tmp_path, signal.SIGINT)
 
 
+def test_sigkill_to_the_parent_takes_its_workers_down(dfjm_fmu, tmp_path):
+    # no clean-up runs in a killed parent: only the worker's own watch on its parent ends it
+    _parent_dies(dfjm_fmu, tmp_path, signal.SIGKILL)
+
+
 def test_a_batch_of_one_records_like_a_scalar_run(dfjm_fmu):
     settings = RunSettings(stop_time=0.05)
     with Plant(dfjm_fmu) as plant:
