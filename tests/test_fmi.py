@@ -97,3 +97,18 @@ def test_extracted_once_and_cleaned_up(dfjm_fmu):
     assert (folder / "binaries" / "linux64" / "DFJM.so").exists()
     fmu.close()
     assert not folder.exists()
+
+
+def test_the_default_experiment_as_numbers(dfjm_fmu, tmp_path):
+    with FMU(dfjm_fmu) as fmu:  # the attributes as the model description has them
+        e = fmu.experiment()
+    assert (e.start, e.stop, e.step, e.tolerance) == (0.0, 15.0, 0.001, 1e-10)
+    none = _rewrite(dfjm_fmu, tmp_path / "none.fmu", edit_xml=lambda x: re.sub(r"<DefaultExperiment[^>]*/>", "", x))
+    with FMU(none) as fmu:
+        e = fmu.experiment()
+    assert (e.start, e.stop, e.step, e.tolerance) == (None, None, None, None)
+    partial = _rewrite(dfjm_fmu, tmp_path / "partial.fmu",
+                       edit_xml=lambda x: x.replace(' tolerance="1e-10"', "").replace('stepSize="0.001"', 'stepSize=""'))
+    with FMU(partial) as fmu:
+        e = fmu.experiment()
+    assert (e.start, e.stop, e.step, e.tolerance) == (0.0, 15.0, None, None)
