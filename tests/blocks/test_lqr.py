@@ -78,3 +78,30 @@ def test_the_lqr_example_study_runs_at_smoke_budget(tmp_path):
     K = (B.T @ P / knee["r_tau"]).ravel()
     reported = [float(v) for v in re.search(r"- knee: K = \[(.*?)\]", report).group(1).split(",")]
     assert reported == pytest.approx(K.tolist(), rel=1e-5)
+
+
+def _model(D=0.0):
+    """A hand-made linearisation: a damped mass (states x, v; input F; outputs y = x and z = v + D F)
+    at the operating point x = 1, v = 0 held by F = 2 (a spring force of 2 balanced)."""
+    from types import SimpleNamespace
+
+    return SimpleNamespace(states=("x", "v"), inputs=("F",), outputs=("y", "z"),
+                           A=np.array([[0.0, 1.0], [-2.0, -0.5]]), B=np.array([[0.0], [1.0]]),
+                           C=np.eye(2), D=np.array([[0.0], [D]]), x0=np.array([1.0, 0.0]), y0=np.array([1.0, 0.0]),
+                           u0=np.array([2.0]))
+
+
+def test_states_measured_directly_take_their_operating_point_and_the_input_its_offset():
+    q, r = {"x": 3.0, "v": 1.0}, 0.5
+    blk = LQR(_model(), ["x_meas", "v_meas"], ["x", "v"], "F", "F", q, r)
+    A, B = _model().A, _model().B
+    P = solve_continuous_are(A, B, np.diag([3.0, 1.0]), np.array([[r]]))
+    assert blk.gains == pytest.approx((B.T @ P / r).ravel().tolist(), rel=1e-9)
+    assert blk.setpoints == [1.0, 0.0] and blk.offset == 2.0  # x0 of the states, u0 of the input
+
+
+def test_an_output_that_feels_the_input_directly_is_refused():
+    q = {"x": 1.0, "v": 1.0}
+    with pytest.raises(ValueError, match=r"^LQR: the measured output 'z' depends directly on the input \(D != 0\)$"):
+        LQR(_model(D=0.5), ["y", "z"], ["y", "z"], "F", "F", q, 1.0)
+    LQR(_model(D=1e-13), ["y", "z"], ["y", "z"], "F", "F", q, 1.0)  # round-off in a finite-difference D is not

@@ -93,3 +93,14 @@ def test_state_feedback_tracks_its_reference_signal():
     assert sf.outputs_at(0.0, [], [1.0, 2.0, 4.0])[0] == 0.5 - 2 * (1 - 4) - 3 * (2 - 1)
     limited = StateFeedback(["a"], [10.0], output="u", lower=-1.0, upper=1.0)
     assert limited.outputs_at(0.0, [], [5.0]) == [-1.0]
+
+
+def test_the_started_flag_is_one_after_the_first_step_and_stays():
+    # the state a result reports (block_states): 0 before the first step, exactly 1 ever after
+    h = 0.01
+    pid = PID("r", "y", "u", kp=1.0, kd=0.1, step=h)
+    x = [float(v) for v in pid.initial_state()]
+    assert x[2] == 0.0
+    for e in ERRORS:
+        x = [xi + h * d for xi, d in zip(x, pid.derivatives_at(0.0, x, [e, 0.0]))]
+        assert x[2] == 1.0
