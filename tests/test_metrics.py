@@ -79,3 +79,24 @@ def test_a_regulation_measures_overshoot_and_settling_against_the_initial_deviat
     assert m.settling_time == 3.0  # |e| <= 0.002 from t = 3 on
     on = tracking_metrics(t, np.zeros(5), np.zeros(5), np.zeros(5), final=0.0)
     assert math.isnan(on.overshoot) and math.isnan(on.settling_time)
+
+
+def test_overshoot_and_settling_count_the_point_at_the_step_and_the_band_edge():
+    # the largest excursion sits exactly at the step time: it counts (t >= at)
+    t = np.array([0.0, 1.0, 2.0, 3.0])
+    assert overshoot(t, np.array([0.0, 1.5, 1.2, 1.0]), final=1.0, step=1.0, at=1.0) == 0.5
+    # |e| exactly on the band's edge is inside it: band 0.25 of a step of 2 is 0.5
+    e = np.array([1.0, 0.5, 0.5, 0.0])
+    assert settling_time(t, e, step=2.0, band=0.25) == 1.0  # outside only at t = 0; settled from t = 1
+    assert settling_time(t, np.array([1.0, 0.6, 0.5, 0.0]), step=2.0, band=0.25) == 2.0
+
+
+def test_a_failed_run_is_penalised_even_with_data_and_final_is_the_reference_given():
+    t = np.array([0.0, 1.0, 2.0])
+    bad = tracking_metrics(t, np.ones(3), np.zeros(3), np.zeros(3), status="timeout", stop_time=2.0)
+    assert bad.penalised and bad.iae == PENALTY and bad.status == "timeout"
+    # overshoot against final = 2 (given), not the recorded reference's last value 1: y = 1.5 stays below 2
+    m = tracking_metrics(t, np.ones(3), np.array([0.0, 1.5, 1.5]), np.zeros(3), final=2.0, step=1.0)
+    assert m.overshoot == 0.0
+    m_default = tracking_metrics(t, np.ones(3), np.array([0.0, 1.5, 1.5]), np.zeros(3), step=1.0)
+    assert m_default.overshoot == 0.5
