@@ -84,7 +84,9 @@ def test_a_failing_compiler_is_quoted_by_its_last_line(cache, monkeypatch, tmp_p
         assert fmi._batch_helper() is None
     assert str(record[0].message) == (f"pyco: the compiled batch helper is not available ({cc} failed: {last}); "
                                       + _COST)
-    assert record[0].filename == __file__  # attributed to whoever asked for the helper, not to pyco
+    # attributed to whoever asked for the helper, not to pyco's own line (not compared with this file:
+    # under mutmut's instrumentation one more frame sits between)
+    assert not record[0].filename.endswith(("pyco/fmi.py", "pyco/fmi3.py"))
 
 
 def test_a_compiler_that_cannot_be_executed_is_named(cache, monkeypatch, tmp_path):
