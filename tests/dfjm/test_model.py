@@ -47,8 +47,9 @@ def test_nominal_model_is_the_fmus_bit_for_bit(dfjm_fmu):
 def test_unknown_model_parameter_is_refused():
     with pytest.raises(ValueError, match="unknown model parameter"):
         parse_model({"mass": 0.4})
-    with pytest.raises(ValueError, match="cannot measure"):
+    with pytest.raises(ValueError) as err:
         FBLController(1, 1, 1, 1, measured=("B_eq",))
+    assert str(err.value) == f"cannot measure B_eq: a controller measures some of {', '.join(PLANT_PARAMETERS)}"
 
 
 @pytest.mark.parametrize("plant_m, model_m", [(0.5, 0.403), (0.403, 0.3)], ids=["plant-heavier", "model-lighter"])

@@ -17,3 +17,11 @@ def test_the_scalar_and_batched_messages_name_the_time_and_the_call(reference_fm
     for res in batch:
         assert res.status is Status.TERMINATED
         assert res.message.startswith("the FMU ended the simulation at t = 9 (fmi2DoStep)")
+
+
+def test_the_message_adds_the_fmus_last_log_lines_only_when_there_are_some():
+    from pyco.fmi import FMUTerminated
+
+    assert str(FMUTerminated("fmi2DoStep", 2.5)) == "the FMU ended the simulation at t = 2.5 (fmi2DoStep)"
+    assert str(FMUTerminated("fmi2DoStep", 2.5, ["a", "b", "c", "d"])) == \
+        "the FMU ended the simulation at t = 2.5 (fmi2DoStep); FMU log: b | c | d"

@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import fcntl
 import os
+import pathlib
 import pickle
 import stat
 
@@ -230,3 +231,17 @@ def test_interrupted_run_resumes_to_the_same_result(tmp_path, stop):
     again = run_checkpointed(NSGA2(pop_size=8), Quadratics(), 2, path, seed=11)
     ref2 = minimize(Quadratics(), NSGA2(pop_size=8), ("n_gen", 2), seed=11, verbose=False)
     np.testing.assert_array_equal(again.pop.get("X"), ref2.pop.get("X"))
+
+
+def test_the_identity_carries_pycos_version_and_plain_values():
+    from importlib.metadata import version
+
+    ident = identity(x=np.float64(1.5), n=np.int64(3), path=pathlib.PurePosixPath("a/b"), pair=(1, 2))
+    assert ident == {"x": 1.5, "n": 3, "path": "a/b", "pair": [1, 2], "pyco_version": version("pyco")}
+    assert type(ident["x"]) is float and type(ident["n"]) is int
+
+
+def test_resuming_with_more_generations_names_them(tmp_path):
+    run_checkpointed(NSGA2(pop_size=8), Quadratics(), 2, tmp_path / "ck.pkl", seed=3)
+    with pytest.raises(CheckpointMismatch, match="generations 2 there, 3 here"):
+        run_checkpointed(NSGA2(pop_size=8), Quadratics(), 3, tmp_path / "ck.pkl", seed=3, resume=True)
