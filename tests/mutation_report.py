@@ -129,10 +129,13 @@ def main(argv=None) -> int:
         lines.append(_row(module, c))
     lines.append(_row("**all**", total))
     if sample is not None:
-        est, half = stratified_score(by_module, sizes)
-        lines += ["", f"**Estimated score of the whole scope** ({sum(sizes.values())} mutants, {len(sample)} drawn at "
-                      f"random per module and scored above): **{est:.1%}**, 95 % interval {est - half:.1%} to "
-                      f"{min(1.0, est + half):.1%} (stratified by module, each weighted by its number of mutants)."]
+        est, half, covered = stratified_score(by_module, sizes)
+        left = sorted(set(sizes) - set(covered))
+        share = sum(sizes[m] for m in covered)
+        lines += ["", f"**Estimated score** of the {share} mutants of the modules with checked mutants in the sample "
+                      f"(of the scope's {sum(sizes.values())}): **{est:.1%}**, 95 % interval {est - half:.1%} to "
+                      f"{min(1.0, est + half):.1%} (stratified by module, each weighted by its number of mutants)."
+                  + (f" Not covered (no drawn mutant checked): {', '.join(left)}." if left else "")]
     survivors = [(m, n, s) for m, n, s, _ in rows
                  if s not in KILLED and s not in ("skipped", "not checked") and n not in equiv]
     lines += ["", f"## Surviving mutants ({len(survivors)})", ""]
@@ -152,14 +155,15 @@ def main(argv=None) -> int:
     return 0
 
 
-def stratified_score(by_module: dict[str, Counter], sizes: Counter) -> tuple[float, float]:
-    """The whole scope's score estimated from per-module random samples, and the half-width of its 95 % interval.
+def stratified_score(by_module: dict[str, Counter], sizes: Counter) -> tuple[float, float, list[str]]:
+    """The score estimated from per-module random samples, the half-width of its 95 % interval, and the
+    modules it covers (those with at least one checked, non-equivalent drawn mutant).
 
     Module m has ``sizes[m]`` mutants; of its ``n`` checked (drawn) ones ``e`` are equivalent and
     ``k`` killed. Its share of non-equivalent mutants is estimated as ``N (n - e) / n``, its score as
     ``k / (n - e)``; the scope's score is the weighted mean of the module scores.
     """
-    strata = []
+    strata, covered = [], []
     for module, c in by_module.items():
         n = c["mutants"] - c["not checked"] - c["skipped"]
         live = n - c["equivalent"]
@@ -167,13 +171,16 @@ def stratified_score(by_module: dict[str, Counter], sizes: Counter) -> tuple[flo
             continue
         k = c["killed"] + c["segfault"] + c["timeout"]
         strata.append((sizes[module] * live / n, k, live, sizes[module], n))
+        covered.append(module)
+    if not strata:
+        return math.nan, math.nan, []
     weight = sum(w for w, *_ in strata)
     est = sum(w * k / live for w, k, live, _, _ in strata) / weight
     var = 0.0
     for w, k, live, size, n in strata:
         p = k / live if 0 < k < live else (k + 0.5) / (live + 1)
         var += (w / weight) ** 2 * p * (1 - p) / live * max(0.0, 1 - n / size)
-    return est, 1.96 * math.sqrt(var)
+    return est, 1.96 * math.sqrt(var), covered
 
 
 def _row(module: str, c: Counter) -> str:
