@@ -94,7 +94,7 @@ mutation: $(DEV_STAMP)
 	$(BIN)/python tests/mutation_report.py --out results/mutation
 
 # The same over a seeded random sample of every module (MUTATION_SAMPLE, default a tenth): the full
-# scope takes hours here, a tenth under an hour. A first mutmut run of one mutant generates every
+# scope takes hours here (docs/mutation.md). A first mutmut run of one mutant generates every
 # mutant and the map of which tests call what; then the drawn ones run; the report estimates the
 # whole scope's score from them with a 95 % interval (docs/mutation.md).
 MUTATION_SAMPLE ?= 0.10
@@ -104,7 +104,7 @@ mutation-sample: $(DEV_STAMP)
 	test -n "$(MUTATION_KEEP)" || rm -rf mutants
 	mkdir -p results/mutation
 	nice -n 19 $(BIN)/mutmut run --max-children $(MUTATION_CHILDREN) "pyco.metrics.x_trapezoid__mutmut_1" \
-	  > results/mutation/mutmut.log 2>&1
+	  > results/mutation/mutmut.log 2>&1 || { echo "mutmut failed: see results/mutation/mutmut.log" >&2; exit 1; }
 	PYTHONPATH=tests $(BIN)/python tests/mutation_sample.py --fraction $(MUTATION_SAMPLE) --seed $(MUTATION_SEED) \
 	  --out results/mutation
 	start=$$(date +%s); test ! -s results/mutation/sample.txt || nice -n 19 $(BIN)/mutmut run \

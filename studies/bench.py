@@ -21,7 +21,8 @@ drifts. Writes ``bench.json`` (``per_step_us`` and ``per_run_ms``, per instance)
 * ``batched_100_no_fmu``: ``batched_100`` with the FMU's ``fmi2SetReal`` / ``fmi2DoStep`` / ``fmi2GetReal``
   replaced by C functions that do nothing (the plant's outputs stay at their initial values): the
   compiled master's own cost, the controller kernel, the checks, the record and the Python around the
-  loop, without the FMU's. ``batched_100`` is about ``fmu_c_loop_closed`` plus this;
+  loop, without the FMU's: a lower bound of the master's share of ``batched_100`` (with the FMU's memory
+  in the caches too, the two do not simply add up);
 * ``batched_100_study_record``: ``batched_100`` recording only the four signals the DFJM metrics read
   (``METRIC_SIGNALS``), as the studies do; every other ``batched_*`` row records all 24 signals;
 * ``numpy_lockstep``: the same closed loop for 100 instances in pure numpy, plant by classic RK4 with

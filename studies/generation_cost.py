@@ -79,6 +79,12 @@ def main(argv=None) -> int:
     parser.add_argument("--population", type=positive, default=100)
     parser.add_argument("--workers", type=positive, default=2)
     args = parser.parse_args(argv)
+    from pyco.runners.base import DEFAULT_BATCH
+
+    if args.population > DEFAULT_BATCH * args.workers:
+        # then a worker runs several chunks a generation and "the slower worker" is not one chunk
+        parser.error(f"--population {args.population} is more than {DEFAULT_BATCH} runs per worker: "
+                     "the split assumes one chunk per worker")
     parts = measure(args.controller, args.generations, args.population, args.workers)
     gen = parts["generation"]
     print(f"{args.controller}, population {args.population}, {args.workers} workers, {args.generations} generations "

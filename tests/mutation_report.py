@@ -92,8 +92,11 @@ def main(argv=None) -> int:
     sample = None
     if args.sample is not None:
         try:
-            sample = {n for names in json.loads(args.sample.read_text()).values() for n in names}
-        except (OSError, ValueError, AttributeError) as exc:
+            drawn = json.loads(args.sample.read_text())
+            sample = {n for names in drawn.values() for n in names}
+            if not all(isinstance(n, str) for n in sample):
+                raise ValueError("expected module -> list of mutant names")
+        except (OSError, ValueError, AttributeError, TypeError) as exc:
             print(f"mutation report: --sample {args.sample}: {exc}", file=sys.stderr)
             return 2
         missing = sample - {n for _, n, _, _ in rows}
@@ -132,10 +135,15 @@ def main(argv=None) -> int:
         est, half, covered = stratified_score(by_module, sizes)
         left = sorted(set(sizes) - set(covered))
         share = sum(sizes[m] for m in covered)
-        lines += ["", f"**Estimated score** of the {share} mutants of the modules with checked mutants in the sample "
-                      f"(of the scope's {sum(sizes.values())}): **{est:.1%}**, 95 % interval {est - half:.1%} to "
-                      f"{min(1.0, est + half):.1%} (stratified by module, each weighted by its number of mutants)."
-                  + (f" Not covered (no drawn mutant checked): {', '.join(left)}." if left else "")]
+        if covered:
+            estimate = (f"**Estimated score** of the {share} mutants of the modules with checked mutants in the "
+                        f"sample (of the scope's {sum(sizes.values())}): **{est:.1%}**, 95 % interval "
+                        f"{max(0.0, est - half):.1%} to {min(1.0, est + half):.1%} (stratified by module, each "
+                        "weighted by its number of mutants).")
+        else:
+            estimate = "**No estimate**: no drawn mutant has been checked yet."
+        lines += ["", estimate + (f" Not covered (no checked drawn mutant that is not equivalent): {', '.join(left)}."
+                                  if left and covered else "")]
     survivors = [(m, n, s) for m, n, s, _ in rows
                  if s not in KILLED and s not in ("skipped", "not checked") and n not in equiv]
     lines += ["", f"## Surviving mutants ({len(survivors)})", ""]
@@ -151,6 +159,8 @@ def main(argv=None) -> int:
                   + ", ".join(f"`{n}`" for n in stale)]
     (args.out / "report.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines[4: 6 + len(by_module) + 1]))
+    if sample is not None:
+        print(next(ln for ln in lines if ln.startswith(("**Estimated", "**No estimate"))))
     print(f"report: {args.out / 'report.md'}; {len(survivors)} surviving mutants")
     return 0
 

@@ -7,7 +7,7 @@ Writes ``sample.json`` (module -> the drawn mutant names; ``tests/mutation_repor
 scores them and estimates the whole scope's score) and ``sample.txt`` (the drawn mutants mutmut
 has not checked yet, one per line, for ``mutmut run``). A full run of the scope takes hours here;
 a sample of a tenth, drawn per module so that every module is represented in proportion, gives
-the score within a few points in under an hour (docs/mutation.md).
+the score with a 95 % interval of a few points (docs/mutation.md has the measured one).
 """
 
 from __future__ import annotations
@@ -38,7 +38,12 @@ def main(argv=None) -> int:
     rng = random.Random(args.seed)
     sample, to_run = {}, []
     for meta in metas:
-        codes = json.loads(meta.read_text()).get("exit_code_by_key", {})
+        try:
+            codes = json.loads(meta.read_text()).get("exit_code_by_key", {})
+        except (OSError, ValueError, AttributeError) as exc:
+            print(f"mutation sample: {meta} cannot be read ({exc}); regenerate mutants/ with a `mutmut run`",
+                  file=sys.stderr)
+            return 2
         names = sorted(codes)
         if not names:
             continue
@@ -46,9 +51,13 @@ def main(argv=None) -> int:
         sample[str(meta.relative_to("mutants"))[: -len(".meta")]] = drawn
         # not checked yet, or a timeout (re-checked: one measured on a loaded machine may be load, not a hang)
         to_run += [n for n in drawn if codes[n] is None or STATUS.get(codes[n]) == "timeout"]
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "sample.json").write_text(json.dumps(sample, indent=1) + "\n")
-    (args.out / "sample.txt").write_text("".join(f"{n}\n" for n in to_run))
+    try:
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / "sample.json").write_text(json.dumps(sample, indent=1) + "\n")
+        (args.out / "sample.txt").write_text("".join(f"{n}\n" for n in to_run))
+    except OSError as exc:
+        print(f"mutation sample: cannot write to {args.out}: {exc}", file=sys.stderr)
+        return 1
     total = sum(len(v) for v in sample.values())
     print(f"mutation sample: {total} mutants drawn from {len(sample)} modules (seed {args.seed}); {len(to_run)} to run "
           f"({args.out / 'sample.json'}, {args.out / 'sample.txt'})")

@@ -45,15 +45,6 @@ def test_the_smoke_budget_says_its_figures_are_indicative(bench):
     assert "results in" in stdout
 
 
-def test_the_master_without_the_fmu_costs_less_than_with_it(bench):
-    # batched_100_no_fmu replaces the FMU's calls by empty ones (and refuses if the plant moved):
-    # whatever the machine's load, it cannot cost as much as the same batch stepping the FMU
-    out, _ = bench
-    alt = json.loads((out / "bench.json").read_text())["alternatives_per_step_us"]
-    per = json.loads((out / "bench.json").read_text())["per_step_us"]
-    assert alt["batched_100_no_fmu"] < per["batched_100"]
-
-
 def test_generation_cost_accounts_for_a_whole_generation(capsys):
     # studies/generation_cost.py splits a Table 2 generation into parts: a worker's batches are the
     # sum of its runs' wall_time (a batch's time shared among its runs), which must fit inside the

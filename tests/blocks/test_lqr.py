@@ -87,7 +87,7 @@ def _model(D=0.0):
 
     return SimpleNamespace(states=("x", "v"), inputs=("F",), outputs=("y", "z"),
                            A=np.array([[0.0, 1.0], [-2.0, -0.5]]), B=np.array([[0.0], [1.0]]),
-                           C=np.eye(2), D=np.array([[0.0], [D]]), x0=np.array([1.0, 0.0]), y0=np.array([1.0, 0.0]),
+                           C=np.eye(2), D=np.array([[0.0], [D]]), x0=np.array([1.0, 0.0]), y0=np.array([5.0, 7.0]),
                            u0=np.array([2.0]))
 
 
@@ -97,7 +97,9 @@ def test_states_measured_directly_take_their_operating_point_and_the_input_its_o
     A, B = _model().A, _model().B
     P = solve_continuous_are(A, B, np.diag([3.0, 1.0]), np.array([[r]]))
     assert blk.gains == pytest.approx((B.T @ P / r).ravel().tolist(), rel=1e-9)
-    assert blk.setpoints == [1.0, 0.0] and blk.offset == 2.0  # x0 of the states, u0 of the input
+    assert blk.setpoints == [1.0, 0.0] and blk.offset == 2.0  # x0 of the states (not y0), u0 of the input
+    by_outputs = LQR(_model(), ["y_meas", "z_meas"], ["y", "z"], "F", "F", q, r)
+    assert by_outputs.setpoints == [5.0, 7.0]  # measured outputs take y0
 
 
 def test_an_output_that_feels_the_input_directly_is_refused():

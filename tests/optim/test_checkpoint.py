@@ -88,11 +88,12 @@ def test_the_refusal_names_the_holder_exactly(tmp_path):
 
 
 def test_the_lock_file_holds_only_the_holders_pid_and_name(tmp_path):
+    with DirectoryLock(tmp_path / "fresh"):  # the lock creates its file: readable by all, written by us
+        assert stat.S_IMODE((tmp_path / "fresh" / ".pyco.lock").stat().st_mode) == 0o644 & ~_umask()
     lock = tmp_path / ".pyco.lock"
     lock.write_text("99999999 an older and much longer holder's line\n")  # left by a study that ended
     with DirectoryLock(tmp_path):  # the default name
         assert lock.read_text() == f"{os.getpid()} study\n"
-        assert stat.S_IMODE(lock.stat().st_mode) == 0o644 & ~_umask()
 
 
 def test_a_holder_that_wrote_nothing_is_named_generically(tmp_path):

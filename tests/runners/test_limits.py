@@ -55,7 +55,8 @@ def test_batch_stops_runs_past_their_limit(dfjm_fmu):
 def test_process_runner_kills_a_hung_worker_and_goes_on(dfjm_fmu):
     # Only the hanging run has a limit: a fresh worker's first run (imports, loading the plant) took
     # 5-9 s under mutmut's instrumented code, and a limit on the healthy runs killed them too there
-    # (a failure of the environment, not of the runner). The hang is still caught in 0.3 s + grace.
+    # (a failure of the environment, not of the runner). The hang is caught after 0.3 s + grace;
+    # the bound asserted is loose for the same reason.
     free, limited = RunSettings(stop_time=0.1), RunSettings(stop_time=0.1, wall_clock_limit=0.3)
     specs = [RunSpec(str(dfjm_fmu), [Constant("u", 0.0)], free, tag="a"),
              RunSpec(str(dfjm_fmu), [Hang()], limited, tag="hang"),

@@ -1,11 +1,17 @@
 """ProcessRunner's worker loop run in a thread of this process (the runner starts it in a child,
-where a test cannot watch it): jobs in, results and signs of life out, a stop message ends it."""
+where a test cannot watch it): jobs in, results and signs of life out, a stop message ends it.
+
+The loop also starts its parent watch (a daemon thread polling this process, which stays alive
+for the session and only acts if this process's parent goes) and freezes the garbage collector's
+survivors after each job (unfrozen here after each test)."""
 
 from __future__ import annotations
 
+import gc
 import multiprocessing as mp
 import os
 import threading
+import time
 
 from pyco import RunSettings
 from pyco.dfjm import FBLController
@@ -36,10 +42,13 @@ def test_the_worker_loop_answers_jobs_reports_progress_and_stops(dfjm_fmu):
     beats = Beats()
     loop = threading.Thread(target=_worker, args=(theirs, os.getpid(), beats), daemon=True)
     loop.start()
+    before = time.monotonic()
     ours.send(((0, 1, 2), specs))
     index, ok, results = ours.recv()
+    after = time.monotonic()
     ours.send(None)
     loop.join(timeout=30)
+    gc.unfreeze()  # the loop froze what survived its job, as a worker process does
     assert not loop.is_alive()  # the stop message ended it
     assert index == (0, 1, 2) and ok
     expected = execute_many(specs, PlantCache())
@@ -47,9 +56,10 @@ def test_the_worker_loop_answers_jobs_reports_progress_and_stops(dfjm_fmu):
     for got, want in zip(results, expected):
         assert got.status is want.status
         assert got.data.equals(want.data)
-    # a sign of life when the job arrived and during the batch (its steps), on the monotonic clock
+    # a sign of life when the job arrived and during the batch (its steps), on the monotonic clock;
+    # only the compile ahead may be announced as a time in the future (its allowance)
     assert len(beats.values) > 2
-    assert all(b > 0 for b in beats.values)
+    assert before <= beats.values[0] <= after and before <= beats.values[-1] <= after
 
 
 def test_a_failing_job_travels_back_as_an_exception(dfjm_fmu):
@@ -60,5 +70,6 @@ def test_a_failing_job_travels_back_as_an_exception(dfjm_fmu):
     index, ok, (exc, text) = ours.recv()
     ours.send(None)
     loop.join(timeout=30)
+    gc.unfreeze()
     assert index == (0,) and not ok
     assert isinstance(exc, Exception) and "Traceback" in text
