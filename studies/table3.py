@@ -161,9 +161,14 @@ def _estimator_budget(path: Path) -> str | None:
     return json.loads(summary.read_text()).get("budget")
 
 
-def replicate_spread(results: dict, label: str, disturbed: bool, n_replicates: int) -> tuple[float, float, int]:
-    """f3 of ``label``'s runs with each replicate's estimators: (mean, sd, runs that did not finish)."""
-    ms = [metrics(results[(label, disturbed, r)]) for r in range(n_replicates) if (label, disturbed, r) in results]
+def replicate_metrics(results: dict, label: str, disturbed: bool, n_replicates: int) -> dict:
+    """Replicate index -> the metrics of ``label``'s run with that replicate's estimators (where it ran)."""
+    return {r: metrics(results[(label, disturbed, r)]) for r in range(n_replicates) if (label, disturbed, r) in results}
+
+
+def replicate_spread(per_replicate: dict) -> tuple[float, float, int]:
+    """f3 over :func:`replicate_metrics`: (mean, sd, runs that did not finish)."""
+    ms = list(per_replicate.values())
     f3 = [m.f3 for m in ms if not m.penalised]
     mean = float(np.mean(f3)) if f3 else float("nan")
     sd = float(np.std(f3, ddof=1)) if len(f3) > 1 else float("nan")
@@ -184,11 +189,10 @@ def write_condition(out: Path, rows: dict, results: dict, model: str, n_replicat
                 row[f"{c} ({cond})"] = getattr(m, c)
                 row[f"{c} ({cond}, paper)"] = paper[i] if paper else np.nan
             row[f"status ({cond})"] = m.status
-            for r in range(n_replicates):
-                if (label, disturbed, r) in results:
-                    m_r = metrics(results[(label, disturbed, r)])
-                    row[f"f3 replicate {r} ({cond})"] = np.nan if m_r.penalised else m_r.f3
-            mean, sd, failed = replicate_spread(results, label, disturbed, n_replicates)
+            per_replicate = replicate_metrics(results, label, disturbed, n_replicates)
+            for r, m_r in per_replicate.items():
+                row[f"f3 replicate {r} ({cond})"] = np.nan if m_r.penalised else m_r.f3
+            mean, sd, failed = replicate_spread(per_replicate)
             row[f"f3 over replicates, mean ({cond})"], row[f"f3 over replicates, sd ({cond})"] = mean, sd
             row[f"f3 over replicates, did not finish ({cond})"] = failed
         row["replicate fits"] = sum((label, False, r) in results for r in range(n_replicates))
