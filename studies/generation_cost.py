@@ -31,7 +31,7 @@ sys.path.insert(0, str(ROOT / "studies"))
 from pyco.optim import ControllerProblem  # noqa: E402
 from pyco.optim.session import positive  # noqa: E402
 from pyco.runners import ProcessRunner  # noqa: E402
-from pyco.runners.base import worker_chunks  # noqa: E402
+from pyco.runners.base import DEFAULT_BATCH, worker_chunks  # noqa: E402
 from pyco.dfjm.scenario import Scenario, controller_variables  # noqa: E402
 from table2 import BOUNDS  # noqa: E402
 
@@ -42,17 +42,19 @@ def measure(controller: str, generations: int, population: int, workers: int) ->
 
     names = controller_variables(controller)
     lo, hi = zip(*(BOUNDS[n] for n in names))
-    log: list[tuple[float, float, float]] = []  # per generation: runner.run, slower and faster worker's loops
+    # per generation: runner.run, the slower and the faster worker's loops, and this wrapper's own
+    # attribution afterwards (the chunks computed again: not the study's time, taken off below)
+    log: list[tuple[float, float, float, float]] = []
     with ProcessRunner(workers=workers) as runner:
         run = runner.run
 
         def timed(specs, progress=None):
             t0 = time.perf_counter()
             results = run(specs, progress)
-            elapsed = time.perf_counter() - t0
+            t1 = time.perf_counter()
             loops = [sum(results[i].wall_time for i in chunk)
                      for chunk in worker_chunks(specs, runner.batch_size, runner.n_workers)]
-            log.append((elapsed, max(loops), min(loops)))
+            log.append((t1 - t0, max(loops), min(loops), time.perf_counter() - t1))
             return results
 
         runner.run = timed
@@ -64,7 +66,7 @@ def measure(controller: str, generations: int, population: int, workers: int) ->
         t0 = time.perf_counter()
         for _ in range(generations):
             algorithm.next()
-        total = time.perf_counter() - t0
+        total = time.perf_counter() - t0 - sum(g[3] for g in log)
     inside = sum(g[0] for g in log)
     slow, fast = sum(g[1] for g in log), sum(g[2] for g in log)
     return {"generation": total / generations, "main_outside_runner": (total - inside) / generations,
@@ -79,8 +81,6 @@ def main(argv=None) -> int:
     parser.add_argument("--population", type=positive, default=100)
     parser.add_argument("--workers", type=positive, default=2)
     args = parser.parse_args(argv)
-    from pyco.runners.base import DEFAULT_BATCH
-
     if args.population > DEFAULT_BATCH * args.workers:
         # then a worker runs several chunks a generation and "the slower worker" is not one chunk
         parser.error(f"--population {args.population} is more than {DEFAULT_BATCH} runs per worker: "
