@@ -42,8 +42,9 @@ from .fmi import BatchStepper, FMUError
 from .lockstep import AFTER, DONE
 from .lockstep import plan as lockstep_plan
 from .master import (RunSettings, WiringError, _getter, _plain, _ranged, begin_instance, block_value_message,
-                     diverged_message, record_buffer, record_slots, typed_frame, wire)
+                     diverged_message, record_slots, typed_frame, wire)
 from .variables import InexactIntegerError, VariableValueError
+from .record import BatchRecord
 from .plant import Plant
 from .result import Result, Status
 
@@ -97,6 +98,8 @@ class BatchMaster:
         compiled loop takes): a worker's sign of life (:class:`~pyco.runners.ProcessRunner` kills a
         batch that gives none for a run's limit); it is called with :data:`COMPILE_ALLOWANCE`
         seconds before the compiled loop is first compiled in this process.
+        Each result's ``data`` views its own run's record (:mod:`pyco.record`): no copy, and a
+        kept result keeps no other run's record alive.
         """
         # The cyclic garbage collector is paused for the batch (and restored as it was): the run
         # allocates no cycles of its own, and the full collections its results triggered walked the
@@ -236,7 +239,7 @@ class BatchMaster:
         ranged = [] if s0.allow_out_of_range else w.ranged_inputs
         ending = np.zeros(N, bool)  # the FMU ended the run at the next grid point: record it, then stop
         n_rec = n_steps // dec + (1 if n_steps % dec else 0) + 1
-        rec = record_buffer(n_rec, 1 + len(rec_slots), N, dtype=w.record_dtype(rec_slots))  # (N, rows, time + signals)
+        rec = BatchRecord(N, n_rec, 1 + len(rec_slots), dtype=w.record_dtype(rec_slots))  # per run: (rows, time + signals)
         charged = np.zeros(N)  # each instance's share of the wall clock: the limit is per run, not per batch
         last_clock = wall0
         times = np.empty(n_rec)
@@ -355,9 +358,8 @@ class BatchMaster:
                     if not finite[alive].all():
                         stop(alive & ~finite, Status.DIVERGED, t, f"a block output became non-finite at t = {t:.6g}", r)
                 if k % dec == 0 or k == n_steps:
-                    times[r] = rec[:, r, 0] = t
-                    for c, slot in enumerate(rec_slots):
-                        rec[:, r, 1 + c] = sig[slot]
+                    times[r] = t
+                    rec.write(r, t, [sig[slot] for slot in rec_slots])
                     r += 1
                 if ending.any():
                     stop(ending, Status.TERMINATED, t, lambda i: str(stepper.error(i)), r)
@@ -403,20 +405,21 @@ class BatchMaster:
                     break
         if left_initializing or any(st in (Status.TERMINATED, Status.FMU_ERROR) for st in status):
             self.plant.discard_instances()  # a reset may not revive them: the next batch starts from new ones
+        rec.flush(r)
         end_t = t0 + n_steps * h
         wall = time.perf_counter() - wall0
         names = [w.signals[i] for i in rec_slots]
         dtypes = [w.dtypes[j] for j in rec_slots]
         results = []
-        plain = rec.dtype != object and all(d == "float64" for d in dtypes)
+        plain = rec.stage.dtype != object and all(d == "float64" for d in dtypes)
         for i in range(N):
             n_i = r if rows[i] < 0 else int(rows[i])
             if plain:
-                # the record is run-major with time in column 0: one contiguous copy per run (no
-                # transpose, no column insert), and no result keeps the other runs' records alive
-                data = pd.DataFrame(rec[i, :n_i], columns=["time", *names], copy=True)
+                # each run's own record, time in column 0: viewed, not copied (no transpose, no
+                # column insert), and keeping this result keeps no other run's record alive
+                data = pd.DataFrame(rec.run(i, n_i), columns=["time", *names], copy=False)
             else:
-                data = typed_frame(rec[i, :n_i, 1:], names, dtypes)
+                data = typed_frame(rec.run(i, n_i)[:, 1:], names, dtypes)
                 data.insert(0, "time", times[:n_i].copy())
             results.append(Result(status=status[i], stop_time=float(end_t if status[i] is Status.OK else stop_t[i]),
                                   data=data, message=message[i], step=h,

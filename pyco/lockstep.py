@@ -147,6 +147,13 @@ def _fmi_functions(lib) -> tuple:
                  ((set_real, "fmi2SetReal"), (do_step, "fmi2DoStep"), (get_real, "fmi2GetReal")))
 
 
+@functools.cache
+def _memmove() -> Callable:
+    """ctypes' own ``memmove`` (present wherever ctypes is), with the loop's integer pointers."""
+    proto = ctypes.CFUNCTYPE(ctypes.c_int64, ctypes.c_int64, ctypes.c_int64, ctypes.c_size_t)
+    return proto(ctypes.cast(ctypes.memmove, ctypes.c_void_p).value)
+
+
 @functools.cache  # once per process: the lookup is cheap, but a batch is built many times a second
 def _clock() -> tuple | None:
     """libc's ``clock_gettime`` as a ctypes function and the clock id of ``time.perf_counter``, or None."""
@@ -174,12 +181,14 @@ def _source(layout, clocked: bool) -> str:
     args = ", ".join(f"P{b}" for b in range(n_blocks))
     lines = [
         f"def advance(k, r, n_steps, t0, h, bound, dec, timed, Y, S, X, XN, alive, U, status, comps, n_out,",
-        f"            u_base, y_base, in_vr_p, out_vr_p, in_slots, rec_slots, rec, times, charged, limit, ts,",
+        f"            u_base, y_base, in_vr_p, out_vr_p, in_slots, rec_slots, stage, q, stage_base, addr, row_bytes,",
+        f"            times, charged, limit, ts,",
         f"            slice_s, WK{', ' + args if args else ''}):",
         "    N = Y.shape[0]",
         "    n_in = in_slots.shape[0]",
         "    u_stride = U.shape[1] * 8",
         "    y_stride = Y.shape[1] * 8",
+        "    B = stage.shape[1]",
     ]
     if clocked:
         lines += ["    ts_p = ts.ctypes.data",
@@ -203,7 +212,7 @@ def _source(layout, clocked: bool) -> str:
         "                v = Y[i, j]",
         "                S[i, j] = v",
         "                if not (abs(v) <= bound):",
-        "                    return k, r, 0",
+        "                    return k, r, q, 0",
         "        for i in range(N):",
         "            if not alive[i]:",
         "                continue",
@@ -223,7 +232,7 @@ def _source(layout, clocked: bool) -> str:
             lines.append("            acc = 0.0")
             for m in range(nx):
                 lines.append(f"            acc = acc + XN[i, {x0 + m}]")
-            lines += ["            if not np.isfinite(acc):", "                return k, r, 0"]
+            lines += ["            if not np.isfinite(acc):", "                return k, r, q, 0"]
     # every block output finite: the interpreted loop stops a run whose diagnostic (a block output no
     # plant input reads) becomes non-finite, so such a step goes back to it (plant inputs among these
     # are checked again there; handing back more steps than needed only costs time)
@@ -231,28 +240,34 @@ def _source(layout, clocked: bool) -> str:
     if outs_all:
         lines.append("            acc = 0.0")
         lines += [f"            acc = acc + S[i, {s}]" for s in outs_all]
-        lines += ["            if not np.isfinite(acc):", "                return k, r, 0"]
+        lines += ["            if not np.isfinite(acc):", "                return k, r, q, 0"]
     lines += [
         "            if k < n_steps and n_in:",
         "                acc = 0.0",
         "                for c in range(n_in):",
         "                    acc = acc + S[i, in_slots[c]]",
         "                if not np.isfinite(acc):",
-        "                    return k, r, 0",
+        "                    return k, r, q, 0",
         # nothing stops an instance at step k: commit it
         "        for i in range(N):",
         "            if alive[i]:",
         "                for m in range(X.shape[1]):",
         "                    X[i, m] = XN[i, m]",
+        # the record's staging buffer (pyco.record): a full one goes to each run's own array
         "        if k % dec == 0 or k == n_steps:",
         "            times[r] = t",
         "            for i in range(N):",
-        "                rec[i, r, 0] = t",
+        "                stage[i, q, 0] = t",
         "                for c in range(rec_slots.shape[0]):",
-        "                    rec[i, r, 1 + c] = S[i, rec_slots[c]]",
+        "                    stage[i, q, 1 + c] = S[i, rec_slots[c]]",
         "            r += 1",
+        "            q += 1",
+        "            if q == B:",
+        "                for i in range(N):",
+        "                    memmove(addr[i] + (r - B) * row_bytes, stage_base + i * B * row_bytes, B * row_bytes)",
+        "                q = 0",
         "        if k == n_steps:",
-        "            return k, r, 2",
+        "            return k, r, q, 2",
         "        fails = 0",
         "        for i in range(N):",
         "            if not alive[i]:",
@@ -274,7 +289,7 @@ def _source(layout, clocked: bool) -> str:
         # the interpreted loop's charging (batch._charge), every 8 steps: each running instance its share
         lines += [
             "        if fails:",
-            "            return k, r, 1",
+            "            return k, r, q, 1",
             "        if (k & 7) == 0:",
             "            clock_gettime(clk_id, ts_p)",
             "            now = ts[0] + ts[1] * 1e-9",
@@ -292,10 +307,10 @@ def _source(layout, clocked: bool) -> str:
             "                            over = True",
             "            last = now",
             "            if over or now - entry >= slice_s:",
-            "                return k, r, 1",
+            "                return k, r, q, 1",
         ]
     else:
-        lines += ["        if fails or (timed and (k & 7) == 0):", "            return k, r, 1"]
+        lines += ["        if fails or (timed and (k & 7) == 0):", "            return k, r, q, 1"]
     lines += ["        k += 1"]
     return "\n".join(lines) + "\n"
 
@@ -314,7 +329,7 @@ def _compile(layout, kernels: Sequence[Kernel], fns: tuple, clock: tuple | None)
            clock is not None)
     loop = _LOOPS.get(key)
     if loop is None:
-        env = {"np": np, "set_real": fns[0], "do_step": fns[1], "get_real": fns[2]}
+        env = {"np": np, "set_real": fns[0], "do_step": fns[1], "get_real": fns[2], "memmove": _memmove()}
         if clock is not None:
             env["clock_gettime"], env["clk_id"] = clock
         for b, k in enumerate(kernels):
@@ -378,13 +393,15 @@ class CompiledLoop:
         return not self._loop.signatures
 
     def _arguments(self, k, r, alive, rec, times, rec_slots, n_steps, charged) -> tuple:
+        # ``rec``: the batch's :class:`pyco.record.BatchRecord` (its staging buffer and the runs' addresses)
         s0, st = self.settings, self.stepper
         limit = s0.wall_clock_limit
         return (k, r, n_steps, s0.start_time, s0.step, float(s0.bound), s0.decimation,
                 limit is not None, st.y, self.S, self.X, self.XN, alive, st.u, st.status,
                 self.comps, st.n_out, st.u.ctypes.data, st.y.ctypes.data, self.in_vr.ctypes.data,
                 self.out_vr.ctypes.data, self.in_slots,
-                np.asarray(rec_slots, dtype=np.int64), rec, times, charged,
+                np.asarray(rec_slots, dtype=np.int64), rec.stage, rec.staged, rec.stage.ctypes.data, rec.addresses,
+                rec.row_bytes, times, charged,
                 float("inf") if limit is None else float(limit), self._ts, SLICE, self._wk,
                 *[kk.params for kk in self.kernels])
 
@@ -404,12 +421,13 @@ class CompiledLoop:
                 self._loop = _LOOPS[key] = numba.njit(self._loop.py_func)
                 self._loop.compile(sig)
 
-    def advance(self, k: int, r: int, sig: list, states: dict, alive: np.ndarray, rec: np.ndarray, times: np.ndarray,
+    def advance(self, k: int, r: int, sig: list, states: dict, alive: np.ndarray, rec, times: np.ndarray,
                 rec_slots: Sequence[int], n_steps: int, charged: np.ndarray) -> tuple[int, int, int]:
         """Run steps from ``k`` until one of :data:`BEFORE`, :data:`AFTER`, :data:`DONE`; returns (k, r, phase).
 
         ``sig`` (for the plant parameters read), ``states`` (the blocks' state arrays, updated
-        here), ``alive``, ``rec``/``times`` (the record, from row ``r``) and ``charged`` (each
+        here), ``alive``, ``rec``/``times`` (the :class:`pyco.record.BatchRecord` and the times,
+        from row ``r``; its ``staged`` count is updated here) and ``charged`` (each
         instance's share of the wall clock, charged here from the call on when :attr:`clocked`)
         are the batch master's own.
         """
@@ -421,7 +439,7 @@ class CompiledLoop:
                 self.X[:, x0 + m] = x
         self.XN[:] = self.X
         st.active[:] = alive
-        k, r, phase = self._loop(*self._arguments(k, r, alive, rec, times, rec_slots, n_steps, charged))
+        k, r, rec.staged, phase = self._loop(*self._arguments(k, r, alive, rec, times, rec_slots, n_steps, charged))
         for b, x0 in zip(w.order, self._x0):
             if b in states:
                 states[b][:] = [self.X[:, x0 + m].copy() for m in range(len(states[b]))]

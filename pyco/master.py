@@ -323,9 +323,9 @@ def error_message(t: float, exc: BaseException) -> str:
 
 
 def record_buffer(rows: int, columns: int, runs: int | None = None, dtype=float) -> np.ndarray:
-    """The array recording a run, ``(rows, columns)``, or a batch's, ``(runs, rows, columns)``
-    (run-major: each run's record is a contiguous slice its result's DataFrame can view, no copy),
-    or :class:`SettingsError` naming its size when it cannot be had; ``dtype`` is ``object`` when a
+    """The array recording a run, ``(rows, columns)``, or ``(runs, rows, columns)`` for ``runs`` runs,
+    or :class:`SettingsError` naming its size when it cannot be had (a batch's
+    :class:`pyco.record.BatchRecord` raises it for its size); ``dtype`` is ``object`` when a
     recorded signal is text."""
     shape = (rows, columns) if runs is None else (runs, rows, columns)
     try:

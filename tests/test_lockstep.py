@@ -92,6 +92,24 @@ def test_arsmc_readings_agree_with_the_interpreted_paths(dfjm, reading):
     assert max(len(r.data) for r in res) > 5
 
 
+@pytest.mark.parametrize("rows_per_flush", [1, 7])
+def test_a_record_flushed_every_few_rows_is_the_same(dfjm, monkeypatch, rows_per_flush):
+    """The record's staging buffer (pyco.record) flushed from the compiled loop (memmove) and from
+    the interpreted one at rows that do not divide the run, with runs stopping in between."""
+    import pyco.record
+
+    ctrls = _arsmc_population(5, 7)
+    ctrls[1] = ARSMCController(**dict(POINT_B, K0=1e8, phi0=1e-3))  # leaves the bound at once
+    runs = [[c, SineBurst("d", start=0.1, duration=0.05)] for c in ctrls]
+    settings = RunSettings(stop_time=0.2, step=1e-3, bound=50.0, decimation=3)
+    columns = len(Master(dfjm, runs[0]).run(settings).data.columns)
+    monkeypatch.setattr(pyco.record, "STAGE_BYTES", rows_per_flush * len(runs) * columns * 8)
+    assert pyco.record.BatchRecord(len(runs), 68, columns).block == rows_per_flush
+    res = _check(dfjm, runs, settings)
+    assert res[1].status is Status.DIVERGED and sum(r.ok for r in res) >= 3
+    assert len(res[0].data) == 68  # 200 steps every 3rd, and the last
+
+
 def test_a_controller_model_apart_from_the_plant_agrees(dfjm):
     """The kernels take the controller's own model (here not the plant's)."""
     from pyco.dfjm import NOMINAL

@@ -63,6 +63,27 @@ def test_reduce_ships_a_summary_instead_of_the_data(dfjm_fmu, serial_results):
     assert all(len(r.data) == 0 for r in results)
 
 
+def recorded(result):
+    return result.data.to_numpy().copy()
+
+
+def _root(a: np.ndarray) -> np.ndarray:
+    while a.base is not None:
+        a = a.base
+    return a
+
+
+def test_a_reduced_batch_sees_the_same_data_and_keeps_none_of_it(dfjm_fmu, serial_results):
+    # reduced runs of a batch are handed views of its record (no copy); the reduce must see exactly
+    # the data a kept run gets, and the emptied result must not pin the batch's record
+    specs = [RunSpec(s.plant, s.blocks, s.settings, s.tag, reduce=recorded) for s in batch(dfjm_fmu)]
+    results = SerialRunner().run(specs, progress=False)
+    for r, full in zip(results, serial_results):
+        assert np.array_equal(r.summary, full.data.to_numpy())
+        assert len(r.data) == 0 and list(r.data.columns) == list(full.data.columns)
+        assert _root(r.data.to_numpy()).nbytes == 0
+
+
 def test_a_dying_worker_fails_its_run_only(dfjm_fmu):
     specs = batch(dfjm_fmu, 4)
     specs.insert(2, RunSpec(str(dfjm_fmu), [Segfault()], RunSettings(stop_time=0.5), tag="crash"))

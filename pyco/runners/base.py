@@ -89,15 +89,20 @@ def _finish(spec: RunSpec, result: Result) -> Result:
     if spec.reduce is not None:
         result.summary = spec.reduce(result)
         if not spec.keep_data:
-            result.data = result.data.iloc[0:0]
+            # a copy: an empty slice would still pin the whole record it was cut from
+            result.data = result.data.iloc[0:0].copy()
     return result
 
 
-def _batch_key(spec: RunSpec) -> tuple:
+def _batch_key(spec: RunSpec, resolved: dict | None = None) -> tuple:
     from ..blocks.stack import batch_signature
 
     s = spec.settings
-    return (str(Path(spec.plant).resolve()), spec.interface, s.stop_time, s.step, s.start_time,
+    resolved = {} if resolved is None else resolved
+    plant = resolved.get(spec.plant)
+    if plant is None:
+        plant = resolved[spec.plant] = str(Path(spec.plant).resolve())
+    return (plant, spec.interface, s.stop_time, s.step, s.start_time,
             tuple(s.record) if s.record is not None else None, s.decimation, s.bound, s.wall_clock_limit, s.tolerance,
             tuple(batch_signature(b) for b in spec.blocks))
 
@@ -105,8 +110,9 @@ def _batch_key(spec: RunSpec) -> tuple:
 def chunks(specs: Sequence[RunSpec], batch_size: int) -> list[list[int]]:
     """Indices of ``specs`` in groups that can run in lockstep, each at most ``batch_size`` long."""
     groups: dict[tuple, list[int]] = {}
+    resolved: dict = {}  # each plant path resolved once (a resolve is a system call per path component)
     for i, spec in enumerate(specs):
-        groups.setdefault(_batch_key(spec) if batch_size > 1 else (i,), []).append(i)
+        groups.setdefault(_batch_key(spec, resolved) if batch_size > 1 else (i,), []).append(i)
     out = []
     for idx in groups.values():
         out += [idx[j:j + batch_size] for j in range(0, len(idx), batch_size)]
