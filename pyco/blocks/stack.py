@@ -26,6 +26,9 @@ class StackError(ValueError):
 
 
 def _numeric(v) -> bool:
+    t = type(v)
+    if t is float or t is int:  # the common case, without the abstract class's slower check
+        return True
     return isinstance(v, numbers.Real) and not isinstance(v, bool)
 
 

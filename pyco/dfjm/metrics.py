@@ -36,6 +36,18 @@ def _column(data, name: str) -> np.ndarray:
     return np.asarray(data[name])
 
 
+def _arrays(data: pd.DataFrame, names) -> dict[str, np.ndarray]:
+    # each column once, as an array: the same arithmetic as on the DataFrame, a third of the time.
+    # A numeric frame is one array (a batch's record: a view, no copy) and its columns are views of
+    # it, the same values as column by column at a tenth of pandas' cost per column; ints in it
+    # come as floats, which the metrics' float arithmetic gives the same values for.
+    present = [c for c in names if c in data]
+    whole = data.to_numpy() if data.columns.is_unique else None
+    if whole is not None and whole.dtype == np.float64:
+        return {c: whole[:, data.columns.get_loc(c)] for c in present}
+    return {c: data[c].to_numpy() for c in present}
+
+
 def iae(data: pd.DataFrame, signal: str) -> float:
     """Integral of ``|signal|`` dt (trapezoidal)."""
     return trapezoid(np.abs(_column(data, signal)), _column(data, "time"))
@@ -106,8 +118,7 @@ def metrics(result: Result, band: float = DEFAULT_BAND, command: str = "v_cmd", 
     if not result.ok or len(data) == 0:
         nan = float("nan")
         return Metrics(PENALTY, PENALTY, PENALTY, PENALTY, nan, nan, nan, nan, result.status.value, result.stop_time)
-    # each column once, as an array: the same arithmetic as on the DataFrame, a third of the time
-    data = {c: data[c].to_numpy() for c in ("time", "theta", "alpha", command, voltage) if c in data}
+    data = _arrays(data, ("time", "theta", "alpha", command, voltage))
     f1 = iae(data, "theta") + iae(data, "alpha")
     f2 = effort(data, command) if command in data else 0.0
     f2v = effort(data, voltage) if voltage in data else 0.0

@@ -52,6 +52,20 @@ def test_objectives_combine_as_eqs_72_to_74():
     assert m.f3 == pytest.approx(m.f1 + m.f2)
 
 
+def test_a_frame_with_text_or_int_columns_scores_as_its_float_columns_alone():
+    # metrics() reads a numeric frame as one array and any other column by column: both ways must
+    # give the same values, bit for bit
+    rng = np.random.default_rng(5)
+    base = dict(theta=rng.standard_normal(len(T)), alpha=rng.standard_normal(len(T)),
+                u=rng.standard_normal(len(T)), v_cmd=rng.standard_normal(len(T)))
+    plain = metrics(_result(T, **base))
+    assert metrics(_result(T, **base, mode=np.array(["a"] * len(T), dtype=object))) == plain
+    assert metrics(_result(T, **base, count=np.arange(len(T)))) == plain  # an int column: the numeric way
+    ints = dict(base, u=rng.integers(-5, 5, len(T)))
+    as_float = dict(ints, u=ints["u"].astype(float))
+    assert metrics(_result(T, **ints)) == metrics(_result(T, **as_float))
+
+
 def test_unfinished_runs_are_penalised():
     r = _result(T[:10], theta=T[:10], alpha=T[:10])
     r.status = Status.DIVERGED
