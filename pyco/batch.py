@@ -416,8 +416,9 @@ class BatchMaster:
             n_i = r if rows[i] < 0 else int(rows[i])
             if plain:
                 # each run's own record, time in column 0: viewed, not copied (no transpose, no
-                # column insert), and keeping this result keeps no other run's record alive
-                data = pd.DataFrame(rec.run(i, n_i), columns=["time", *names], copy=False)
+                # column insert), and keeping this result keeps no other run's record alive; a run
+                # that stopped early is copied, so that it does not keep its unused rows
+                data = pd.DataFrame(rec.run(i, n_i), columns=["time", *names], copy=n_i < n_rec)
             else:
                 data = typed_frame(rec.run(i, n_i)[:, 1:], names, dtypes)
                 data.insert(0, "time", times[:n_i].copy())

@@ -331,12 +331,17 @@ def record_buffer(rows: int, columns: int, runs: int | None = None, dtype=float)
     try:
         return np.empty(shape, dtype=dtype)
     except (MemoryError, ValueError) as exc:
-        raise SettingsError(
-            f"recording {rows} communication points of {columns} signals"
-            + (f" for {runs} runs" if runs is not None else "")
-            + f" needs {rows * columns * (runs or 1) * 8 / 1e9:.3g} GB ({type(exc).__name__}): use fewer steps, a "
-            "larger step or decimation"
-        ) from None
+        raise record_size_error(rows, columns, runs, exc) from None
+
+
+def record_size_error(rows: int, columns: int, runs: int | None, exc: Exception) -> SettingsError:
+    """The error of a record that cannot be had, naming its size (``exc``: what the allocation raised)."""
+    return SettingsError(
+        f"recording {rows} communication points of {columns} signals"
+        + (f" for {runs} runs" if runs is not None else "")
+        + f" needs {rows * columns * (runs or 1) * 8 / 1e9:.3g} GB ({type(exc).__name__}): use fewer steps, a "
+        "larger step or decimation"
+    )
 
 
 def record_slots(w: _Wiring, settings: RunSettings) -> list[int]:

@@ -44,14 +44,12 @@ class BatchRecord:
     """
 
     def __init__(self, runs: int, rows: int, columns: int, dtype=float, stage_bytes: int | None = None):
-        from .master import record_buffer  # its size check and SettingsError, for the whole batch
+        from .master import record_size_error
 
         try:
             self.runs = [np.empty((rows, columns), dtype=dtype) for _ in range(runs)]
-        except (MemoryError, ValueError):
-            self.runs = []
-            record_buffer(rows, columns, runs, dtype)  # raises the SettingsError that names the size
-            raise
+        except (MemoryError, ValueError) as exc:
+            raise record_size_error(rows, columns, runs, exc) from None
         stage_bytes = STAGE_BYTES if stage_bytes is None else stage_bytes
         width = columns * np.dtype(dtype).itemsize
         self.block = max(1, min(rows, stage_bytes // max(1, runs * width)))

@@ -104,8 +104,21 @@ def test_a_record_flushed_every_few_rows_is_the_same(dfjm, monkeypatch, rows_per
     settings = RunSettings(stop_time=0.2, step=1e-3, bound=50.0, decimation=3)
     columns = len(Master(dfjm, runs[0]).run(settings).data.columns)
     monkeypatch.setattr(pyco.record, "STAGE_BYTES", rows_per_flush * len(runs) * columns * 8)
-    assert pyco.record.BatchRecord(len(runs), 68, columns).block == rows_per_flush
+    made = []
+
+    class Watched(pyco.record.BatchRecord):
+        def __init__(self, *args, **kw):
+            super().__init__(*args, **kw)
+            made.append(self)
+
+    monkeypatch.setattr("pyco.batch.BatchRecord", Watched)
     res = _check(dfjm, runs, settings)
+    assert len(made) == 2 and all(r.block == rows_per_flush for r in made)  # the batches' own records
+    for r in res:  # each result holds its own rows only: a run stopped early does not keep the rest
+        root = r.data.to_numpy()
+        while root.base is not None:
+            root = root.base
+        assert root.size == r.data.size
     assert res[1].status is Status.DIVERGED and sum(r.ok for r in res) >= 3
     assert len(res[0].data) == 68  # 200 steps every 3rd, and the last
 

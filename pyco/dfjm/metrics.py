@@ -38,12 +38,13 @@ def _column(data, name: str) -> np.ndarray:
 
 def _arrays(data: pd.DataFrame, names) -> dict[str, np.ndarray]:
     # each column once, as an array: the same arithmetic as on the DataFrame, a third of the time.
-    # A numeric frame is one array (a batch's record: a view, no copy) and its columns are views of
-    # it, the same values as column by column at a tenth of pandas' cost per column; ints in it
-    # come as floats, which the metrics' float arithmetic gives the same values for.
+    # A frame of float64 columns only is one array (a batch's record: a view, no copy) and its
+    # columns are views of it: the same values as column by column, at a fraction of pandas' cost
+    # per column. Any other frame (an int or float32 column, text) is read column by column, so
+    # that each column keeps its own dtype's arithmetic.
     present = [c for c in names if c in data]
-    whole = data.to_numpy() if data.columns.is_unique else None
-    if whole is not None and whole.dtype == np.float64:
+    if data.columns.is_unique and all(d == np.float64 for d in data.dtypes):
+        whole = data.to_numpy()
         return {c: whole[:, data.columns.get_loc(c)] for c in present}
     return {c: data[c].to_numpy() for c in present}
 

@@ -60,10 +60,14 @@ def test_a_frame_with_text_or_int_columns_scores_as_its_float_columns_alone():
                 u=rng.standard_normal(len(T)), v_cmd=rng.standard_normal(len(T)))
     plain = metrics(_result(T, **base))
     assert metrics(_result(T, **base, mode=np.array(["a"] * len(T), dtype=object))) == plain
-    assert metrics(_result(T, **base, count=np.arange(len(T)))) == plain  # an int column: the numeric way
+    assert metrics(_result(T, **base, count=np.arange(len(T)))) == plain
     ints = dict(base, u=rng.integers(-5, 5, len(T)))
     as_float = dict(ints, u=ints["u"].astype(float))
     assert metrics(_result(T, **ints)) == metrics(_result(T, **as_float))
+    # a float32 column keeps its own arithmetic: its f2 is the float32 computation, not float64's
+    single = dict(base, v_cmd=base["v_cmd"].astype(np.float32))
+    u32 = np.abs(single["v_cmd"])
+    assert metrics(_result(T, **single)).f2 == float(np.sum(u32[:-1] * np.diff(T)) + u32.max())
 
 
 def test_unfinished_runs_are_penalised():
