@@ -96,9 +96,11 @@ mutation: $(DEV_STAMP)
 # The same over a seeded random sample of every module (MUTATION_SAMPLE, default a tenth): the full
 # scope takes hours here (docs/mutation.md). A first mutmut run of one mutant generates every
 # mutant and the map of which tests call what; then the drawn ones run; the report estimates the
-# whole scope's score from them with a 95 % interval (docs/mutation.md).
+# whole scope's score from them with a 95 % interval (docs/mutation.md). MUTATION_CAP=N keeps at most
+# the first N of each module's draw (a random sample still) for the modules whose mutants are slow.
 MUTATION_SAMPLE ?= 0.10
 MUTATION_SEED   ?= 20261215
+MUTATION_CAP    ?=
 
 mutation-sample: $(DEV_STAMP)
 	test -n "$(MUTATION_KEEP)" || rm -rf mutants
@@ -106,7 +108,7 @@ mutation-sample: $(DEV_STAMP)
 	nice -n 19 $(BIN)/mutmut run --max-children $(MUTATION_CHILDREN) "pyco.metrics.x_trapezoid__mutmut_1" \
 	  > results/mutation/mutmut.log 2>&1 || { echo "mutmut failed: see results/mutation/mutmut.log" >&2; exit 1; }
 	PYTHONPATH=tests $(BIN)/python tests/mutation_sample.py --fraction $(MUTATION_SAMPLE) --seed $(MUTATION_SEED) \
-	  --out results/mutation
+	  $(if $(MUTATION_CAP),--cap $(MUTATION_CAP)) --out results/mutation
 	start=$$(date +%s); test ! -s results/mutation/sample.txt || nice -n 19 $(BIN)/mutmut run \
 	  --max-children $(MUTATION_CHILDREN) $$(cat results/mutation/sample.txt) >> results/mutation/mutmut.log 2>&1; \
 	  rc=$$?; echo "mutmut run: exit $$rc after $$(( $$(date +%s) - start )) s (log: results/mutation/mutmut.log)"

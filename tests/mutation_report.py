@@ -144,6 +144,11 @@ def main(argv=None) -> int:
             estimate = "**No estimate**: no drawn mutant has been checked yet."
         lines += ["", estimate + (f" Not covered (no checked drawn mutant that is not equivalent): {', '.join(left)}."
                                   if left and covered else "")]
+        unreached = sum(c["not checked"] for c in by_module.values())
+        if unreached:
+            lines += ["", f"**If every one of the {unreached} drawn mutants not checked had survived**, the same "
+                          f"estimate over every module would be **{worst_case_score(by_module, sizes):.1%}** (a floor "
+                          "for what the unreached can do, not an interval)."]
     survivors = [(m, n, s) for m, n, s, _ in rows
                  if s not in KILLED and s not in ("skipped", "not checked") and n not in equiv]
     lines += ["", f"## Surviving mutants ({len(survivors)})", ""]
@@ -161,6 +166,7 @@ def main(argv=None) -> int:
     print("\n".join(lines[4: 6 + len(by_module) + 1]))
     if sample is not None:
         print(next(ln for ln in lines if ln.startswith(("**Estimated", "**No estimate"))))
+        print(next((ln for ln in lines if ln.startswith("**If every")), ""))
     print(f"report: {args.out / 'report.md'}; {len(survivors)} surviving mutants")
     return 0
 
@@ -191,6 +197,20 @@ def stratified_score(by_module: dict[str, Counter], sizes: Counter) -> tuple[flo
         p = k / live if 0 < k < live else (k + 0.5) / (live + 1)
         var += (w / weight) ** 2 * p * (1 - p) / live * max(0.0, 1 - n / size)
     return est, 1.96 * math.sqrt(var), covered
+
+
+def worst_case_score(by_module: dict[str, Counter], sizes: Counter) -> float:
+    """:func:`stratified_score`'s estimate with every drawn mutant not checked counted as surviving."""
+    num = den = 0.0
+    for module, c in by_module.items():
+        n = c["mutants"] - c["skipped"]
+        live = n - c["equivalent"]
+        if live <= 0:
+            continue
+        w = sizes[module] * live / n
+        num += w * (c["killed"] + c["segfault"] + c["timeout"]) / live
+        den += w
+    return num / den if den else math.nan
 
 
 def _row(module: str, c: Counter) -> str:

@@ -1,6 +1,6 @@
 """Draw a seeded random sample of mutmut's mutants, a fixed share of every module (``make mutation-sample``).
 
-    python tests/mutation_sample.py [--fraction 0.10] [--minimum 8] [--seed 20261215] [--out results/mutation]
+    python tests/mutation_sample.py [--fraction 0.10] [--minimum 8] [--cap N] [--seed 20261215] [--out results/mutation]
 
 Run from the repository root after mutmut has generated ``mutants/`` (any ``mutmut run`` does).
 Writes ``sample.json`` (module -> the drawn mutant names; ``tests/mutation_report.py --sample``
@@ -26,11 +26,16 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--fraction", type=float, default=0.10, help="share of each module's mutants to draw")
     parser.add_argument("--minimum", type=int, default=8, help="at least this many per module (or all it has)")
+    parser.add_argument("--cap", type=int, default=None,
+                        help="at most this many per module: the first of its draw, still a random sample (for the "
+                             "modules whose mutants run most of the suite each)")
     parser.add_argument("--seed", type=int, default=20261215)
     parser.add_argument("--out", type=Path, default=Path("results/mutation"))
     args = parser.parse_args(argv)
     if not 0 < args.fraction <= 1:
         parser.error(f"--fraction must be in (0, 1], got {args.fraction}")
+    if args.cap is not None and args.cap < 1:
+        parser.error(f"--cap must be at least 1, got {args.cap}")
     metas = sorted(Path("mutants").rglob("*.py.meta"))
     if not metas:
         print("mutation sample: no mutants/ here; generate them with a `mutmut run` first", file=sys.stderr)
@@ -48,6 +53,8 @@ def main(argv=None) -> int:
         if not names:
             continue
         drawn = rng.sample(names, min(len(names), max(args.minimum, math.ceil(args.fraction * len(names)))))
+        if args.cap is not None:
+            drawn = drawn[: args.cap]  # rng.sample's order is random: a prefix is a random sample too
         sample[str(meta.relative_to("mutants"))[: -len(".meta")]] = drawn
         # not checked yet, or a timeout (re-checked: one measured on a loaded machine may be load, not a hang)
         to_run += [n for n in drawn if codes[n] is None or STATUS.get(codes[n]) == "timeout"]
