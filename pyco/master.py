@@ -322,16 +322,14 @@ def error_message(t: float, exc: BaseException) -> str:
     return f"at t = {t:.6g}: {type(exc).__name__}: {exc}"
 
 
-def record_buffer(rows: int, columns: int, runs: int | None = None, dtype=float) -> np.ndarray:
-    """The array recording a run, ``(rows, columns)``, or ``(runs, rows, columns)`` for ``runs`` runs,
-    or :class:`SettingsError` naming its size when it cannot be had (a batch's
-    :class:`pyco.record.BatchRecord` raises it for its size); ``dtype`` is ``object`` when a
-    recorded signal is text."""
-    shape = (rows, columns) if runs is None else (runs, rows, columns)
+def record_buffer(rows: int, columns: int, dtype=float) -> np.ndarray:
+    """The array recording a run, ``(rows, columns)``, or :class:`SettingsError` naming its size
+    when it cannot be had (a batch's :class:`pyco.record.BatchRecord` raises the same for its
+    size); ``dtype`` is ``object`` when a recorded signal is text."""
     try:
-        return np.empty(shape, dtype=dtype)
+        return np.empty((rows, columns), dtype=dtype)
     except (MemoryError, ValueError) as exc:
-        raise record_size_error(rows, columns, runs, exc) from None
+        raise record_size_error(rows, columns, None, exc) from None
 
 
 def record_size_error(rows: int, columns: int, runs: int | None, exc: Exception) -> SettingsError:
