@@ -37,6 +37,10 @@ With ``--scaling`` it also measures, in the same run, what a batch costs per ins
 its size N = 1 .. 1000 (``BatchMaster`` directly) and what a fixed set of runs costs through
 ``ProcessRunner`` with 1 .. cores workers and through a Dask ``LocalCluster`` of the same size;
 ``scaling.json``, ``scaling.md`` and ``scaling.png`` hold them.
+
+The bench's process keeps freed memory for reuse as pyco's worker processes do (:mod:`pyco.heap`;
+``meta.freed_memory_retained`` in ``bench.json`` says whether the C library allowed it), so a
+batch's record costs here what it costs in a study's worker.
 """
 
 from __future__ import annotations
@@ -66,6 +70,7 @@ from pyco.blocks.stack import stack_blocks  # noqa: E402
 from pyco.dfjm import PLANT_PARAMETERS, ARSMCController  # noqa: E402
 from pyco.dfjm.metrics import METRIC_SIGNALS  # noqa: E402
 from pyco.floor import FloorUnavailable, c_loop_library  # noqa: E402
+from pyco.heap import retain_freed_memory  # noqa: E402
 
 FMU_PATH = ROOT / "fmus" / "DFJM.fmu"
 H = 1e-3
@@ -345,13 +350,15 @@ def measure(n_steps: int, repeats: int, rk4_fmu: Path | None = None) -> dict[str
     return {k: statistics.median(v) * 1e6 for k, v in times.items()}
 
 
-def write(per_step_us: dict[str, float], n_steps: int, repeats: int, out: Path, rk4_substeps: int | None = None) -> None:
+def write(per_step_us: dict[str, float], n_steps: int, repeats: int, out: Path, rk4_substeps: int | None = None,
+          retained: bool | None = None) -> None:
     out.mkdir(parents=True, exist_ok=True)
     alternatives = {k: per_step_us.pop(k) for k in ALTERNATIVES}
     rk4 = {k: per_step_us.pop(k) for k in RK4_KEYS if k in per_step_us}
     per_run_ms = {k: v * 15000 / 1000 for k, v in per_step_us.items()}  # a 15 s run at 1 ms
     meta = {"steps_per_measurement": n_steps, "repeats": repeats, "step_s": H, "python": platform.python_version(),
-            "numpy": np.__version__, "machine": platform.machine(), "when": time.strftime("%Y-%m-%d %H:%M:%S")}
+            "numpy": np.__version__, "machine": platform.machine(), "when": time.strftime("%Y-%m-%d %H:%M:%S"),
+            "freed_memory_retained": retained}
     solvers = {"dopri5": {"fmu_c_loop": per_step_us["fmu_c_loop"], "batched_100": per_step_us["batched_100"]}}
     if rk4:
         solvers[f"rk4:{rk4_substeps}"] = {"fmu_c_loop": rk4["fmu_c_loop_rk4"], "batched_100": rk4["batched_100_rk4"]}
@@ -488,13 +495,14 @@ def main(argv=None) -> int:
     if args.rk4_substeps < 0:
         parser.error(f"--rk4-substeps must be 0 (no RK4 rows) or a positive integer, got {args.rk4_substeps}")
     n_steps, repeats = (500, 1) if args.budget == "smoke" else (5000, 5)
+    retained = retain_freed_memory()  # as in a study's worker processes (pyco.heap)
     if args.budget == "smoke":
         print("bench: smoke budget (500 steps, 1 repeat): the figures are indicative only; "
               "the README's table comes from the default budget")
     with tempfile.TemporaryDirectory(prefix="pyco-bench-rk4-") as rk4_dir:
         rk4_fmu = build_rk4_fmu(args.rk4_substeps, Path(rk4_dir)) if args.rk4_substeps else None
         per_step = measure(n_steps, repeats, rk4_fmu)
-    write(dict(per_step), n_steps, repeats, args.out, args.rk4_substeps or None)
+    write(dict(per_step), n_steps, repeats, args.out, args.rk4_substeps or None, retained)
     if args.scaling:
         scaling(n_steps if args.budget == "default" else 200, 3 if args.budget == "default" else 1, args.out,
                 per_step["fmu_c_loop"])

@@ -23,6 +23,7 @@ import traceback
 from multiprocessing.connection import wait
 from typing import Sequence
 
+from ..heap import retain_freed_memory
 from ..result import Result, Status
 from .base import DEFAULT_BATCH, PlantCache, Runner, RunSpec, execute_many, failed, progress_bar, worker_chunks
 
@@ -54,6 +55,7 @@ def _worker(conn, parent: int, beat=None) -> None:
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGINT, signal.SIG_IGN)
     threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
+    retain_freed_memory()  # each batch's record reuses the last one's pages (pyco.heap)
     cache = PlantCache()
     last_full = time.monotonic()  # the last full collection of frozen objects (below)
 
