@@ -111,6 +111,32 @@ def test_changing_m_and_h_mid_run_matches_reference(dfjm):
     assert np.abs(second - ref_unchanged).max() > 1e-5
 
 
+def test_every_value_read_reflects_the_latest_step_input_and_parameter(dfjm):
+    """The FMU recomputes its derived values (derivatives, the output ``tip``, N1..N3) lazily, each
+    group on its first read after what it depends on changed: every read, in any order and after
+    any change, must equal the hand-typed model at the FMU's current states, inputs and parameters."""
+    der = [f"der({s})" for s in STATES]
+    p = dict(DFJM_PARAMS)
+    reads = [["tip"], der, ["N1", "N2", "N3"], der + ["tip"], ["N1"] + der]  # one group alone, or several
+    for k in range(40):
+        if k % 3 == 0:
+            dfjm.set(u=0.1 * (k % 7) - 0.3, d=0.01 * (k % 5))
+        if k % 10 == 5:  # a tunable parameter mid-run: N1 and the derivatives change with it
+            p["K_s"] = 1.2485 * (1 + 0.05 * (k // 10))
+            dfjm.set(K_s=p["K_s"])
+        for names in (reads[k % len(reads)], STATES + der + ["tip", "N1", "N2", "N3"]):
+            got = dict(zip(names, dfjm.get(names)))
+            x = dfjm.get(STATES)
+            u, d = dfjm.get(["u", "d"])
+            want = dict(zip(der, dfjm_rhs(x, u, d, p)), tip=x[0] + x[1], **dict(zip(["N1", "N2", "N3"], dfjm_constants(p))))
+            for n in names:
+                if n in want:
+                    assert got[n] == pytest.approx(want[n], rel=1e-12, abs=1e-12), (k, n)
+        dfjm.fmu.doStep(dfjm.t, 1e-3)
+        dfjm.t += 1e-3
+    assert abs(dfjm.get(["theta"])[0]) > 1e-4  # the inputs moved the plant: the derivatives were not all zero
+
+
 def test_disturbance_input_enters_link_acceleration(dfjm):
     got = dfjm.run(1.0, 1e-3, STATES, inputs=lambda t: {"d": 3.0})
     t = np.linspace(0, 1, len(got))

@@ -29,6 +29,11 @@
 
 enum Phase { PH_INSTANTIATED, PH_INIT, PH_RUN, PH_TERMINATED, PH_ERROR };
 
+/* Derived quantities are recomputed on first read, each group on its own: a master that reads the
+   outputs after every step then pays for pyco_out only, not for the derivatives and the derived
+   parameters as well (one more evaluation of the whole model per step, a fifth of RK4's work). */
+enum Stale { STALE_Q = 1, STALE_XDOT = 2, STALE_Y = 4, STALE_ALL = 7 };
+
 /* Everything that defines the FMU's evolution: what get/set FMU state copies. */
 typedef struct {
     double time;
@@ -44,7 +49,7 @@ typedef struct {
     double q[ALLOC(NQ)];
     double xdot[ALLOC(NX)];
     double y[ALLOC(NY)];
-    int dirty; /* q, xdot and y must be recomputed before they are read */
+    int stale; /* which of q, xdot and y must be recomputed before they are read (STALE_*) */
     fmi2Type type;
     char *name;
     fmi2CallbackFunctions cb;
@@ -106,16 +111,17 @@ static void eval_ode(Instance *c, double t, const double *x, double *xdot) {
     call(c, pyco_ode, &t, x, c->s.u, c->s.p, xdot);
 }
 
-static void refresh(Instance *c) {
-    if (!c->dirty) return;
-    if (c->s.phase == PH_INSTANTIATED || c->s.phase == PH_INIT) {
-        /* until initialization ends the states follow their start expressions */
-        call(c, pyco_init, c->s.p, NULL, NULL, NULL, c->s.x);
-    }
-    call(c, pyco_derived, c->s.p, NULL, NULL, NULL, c->q);
-    eval_ode(c, c->s.time, c->s.x, c->xdot);
-    if (NY > 0) call(c, pyco_out, &c->s.time, c->s.x, c->s.u, c->s.p, c->y);
-    c->dirty = 0;
+/* bring the groups in `need` (STALE_*) up to date */
+static void refresh(Instance *c, int need) {
+    int init = c->s.phase == PH_INSTANTIATED || c->s.phase == PH_INIT;
+    if (init) need = STALE_ALL; /* the states follow their start expressions, which every group reads */
+    need &= c->stale;
+    if (!need) return;
+    if (init) call(c, pyco_init, c->s.p, NULL, NULL, NULL, c->s.x);
+    if (need & STALE_Q) call(c, pyco_derived, c->s.p, NULL, NULL, NULL, c->q);
+    if (need & STALE_XDOT) eval_ode(c, c->s.time, c->s.x, c->xdot);
+    if ((need & STALE_Y) && NY > 0) call(c, pyco_out, &c->s.time, c->s.x, c->s.u, c->s.p, c->y);
+    c->stale &= ~need;
 }
 
 static int all_finite(const double *v, int n) {
@@ -218,7 +224,7 @@ static void defaults(Instance *c) {
     if (NP > 0) memcpy(c->s.p, P_START, sizeof(double) * NP);
     c->s.phase = PH_INSTANTIATED;
     c->rtol = c->atol = DEFAULT_TOLERANCE;
-    c->dirty = 1;
+    c->stale = STALE_ALL;
 }
 
 fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, fmi2String location,
@@ -282,7 +288,7 @@ fmi2Status fmi2SetupExperiment(fmi2Component comp, fmi2Boolean toleranceDefined,
         c->rtol = c->atol = tolerance;
     }
     c->s.time = startTime;
-    c->dirty = 1;
+    c->stale = STALE_ALL;
     return fmi2OK;
 }
 
@@ -291,7 +297,7 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component comp) {
     if (!c) return fmi2Error;
     if (c->s.phase != PH_INSTANTIATED) return fail(c, "fmi2EnterInitializationMode", "wrong state");
     c->s.phase = PH_INIT;
-    c->dirty = 1;
+    c->stale = STALE_ALL;
     return fmi2OK;
 }
 
@@ -299,8 +305,8 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component comp) {
     Instance *c = (Instance *)comp;
     if (!c) return fmi2Error;
     if (c->s.phase != PH_INIT) return fail(c, "fmi2ExitInitializationMode", "wrong state");
-    c->dirty = 1;
-    refresh(c); /* fixes x at init(p) */
+    c->stale = STALE_ALL;
+    refresh(c, STALE_ALL); /* fixes x at init(p) */
     if (!all_finite(c->s.x, NX)) return fail(c, "fmi2ExitInitializationMode", "initial state is not finite");
     c->s.phase = PH_RUN;
     c->s.h = 0;
@@ -324,7 +330,8 @@ fmi2Status fmi2Reset(fmi2Component comp) {
 /* ---- variable access ------------------------------------------------------------------------ */
 
 static fmi2Status get_one(Instance *c, fmi2ValueReference vr, double *v) {
-    refresh(c);
+    /* only the group read is recomputed; states, inputs and parameters are stored as they are */
+    refresh(c, vr < VR_DER ? 0 : vr < VR_U ? STALE_XDOT : vr < VR_Y ? 0 : vr < VR_P ? STALE_Y : vr < VR_Q ? 0 : STALE_Q);
     if (vr < VR_DER) *v = c->s.x[vr - VR_X];
     else if (vr < VR_U) *v = c->xdot[vr - VR_DER];
     else if (vr < VR_Y) *v = c->s.u[vr - VR_U];
@@ -360,7 +367,7 @@ fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
             return fail(c, "fmi2SetReal", "%s (value reference %u) cannot be set",
                         r < VR_END ? VAR_NAMES[r] : "an unknown variable", r);
         }
-        c->dirty = 1;
+        c->stale |= r < VR_Y ? STALE_XDOT | STALE_Y : STALE_ALL; /* an input, or a parameter */
     }
     return fmi2OK;
 }
@@ -412,7 +419,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate state) {
     Instance *c = (Instance *)comp;
     if (!c || !state) return fmi2Error;
     c->s = *(Core *)state;
-    c->dirty = 1;
+    c->stale = STALE_ALL;
     return fmi2OK;
 }
 
@@ -486,7 +493,7 @@ fmi2Status fmi2SetTime(fmi2Component comp, fmi2Real time) {
     Instance *c = (Instance *)comp;
     if (!c) return fmi2Error;
     c->s.time = time;
-    c->dirty = 1;
+    c->stale |= STALE_XDOT | STALE_Y; /* q depends on p alone */
     return fmi2OK;
 }
 
@@ -495,7 +502,7 @@ fmi2Status fmi2SetContinuousStates(fmi2Component comp, const fmi2Real x[], size_
     if (!c) return fmi2Error;
     if (nx != NX) return fail(c, "fmi2SetContinuousStates", "expected %d states, got %zu", NX, nx);
     if (NX > 0) memcpy(c->s.x, x, sizeof(double) * NX);
-    c->dirty = 1;
+    c->stale |= STALE_XDOT | STALE_Y;
     return fmi2OK;
 }
 
@@ -503,7 +510,7 @@ fmi2Status fmi2GetDerivatives(fmi2Component comp, fmi2Real derivatives[], size_t
     Instance *c = (Instance *)comp;
     if (!c) return fmi2Error;
     if (nx != NX) return fail(c, "fmi2GetDerivatives", "expected %d states, got %zu", NX, nx);
-    refresh(c);
+    refresh(c, STALE_XDOT);
     if (NX > 0) memcpy(derivatives, c->xdot, sizeof(double) * NX);
     return fmi2OK;
 }
@@ -517,7 +524,7 @@ fmi2Status fmi2GetContinuousStates(fmi2Component comp, fmi2Real x[], size_t nx) 
     Instance *c = (Instance *)comp;
     if (!c) return fmi2Error;
     if (nx != NX) return fail(c, "fmi2GetContinuousStates", "expected %d states, got %zu", NX, nx);
-    refresh(c);
+    refresh(c, 0); /* during initialization the states follow p */
     if (NX > 0) memcpy(x, c->s.x, sizeof(double) * NX);
     return fmi2OK;
 }
@@ -552,9 +559,9 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real h, fmi2Boolean no
     if (!(h > 0)) return fail(c, "fmi2DoStep", "communication step size must be positive, got %g", h);
     if (fabs(t - c->s.time) > 1e-9 * fmax(1.0, fabs(t)))
         return fail(c, "fmi2DoStep", "communication point %.17g does not match the FMU's time %.17g", t, c->s.time);
-    refresh(c); /* the derived parameters must reflect any parameter set since the last step */
+    /* no refresh before the step: the right-hand side reads t, x, u and p, never q, xdot or y */
     st = integrate(c, c->s.time, t + h);
-    c->dirty = 1;
+    c->stale |= STALE_XDOT | STALE_Y;
     if (st != fmi2OK) c->s.phase = PH_ERROR;
     return st;
 }

@@ -74,11 +74,16 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real h, fmi2Boolean no
     if (!(h > 0)) return fail(c, "fmi2DoStep", "communication step size must be positive, got %g", h);
     if (fabs(t - c->s.time) > 1e-9 * fmax(1.0, fabs(t)))
         return fail(c, "fmi2DoStep", "communication point %.17g does not match the FMU's time %.17g", t, c->s.time);
-    /* no refresh() before the step (fmu.c's DoStep has one): the right-hand side reads only t, x, u
-       and p, and q, xdot and y are recomputed on the next read since the step leaves them dirty; it
-       would cost one more evaluation of the model per step, a fifth of RK4's work at one substep */
+    /* no refresh() before the step (fmu_hybrid.c's DoStep has one): the right-hand side reads only
+       t, x, u and p, and q, xdot and y are recomputed on their next read since the step marks them
+       stale; it would cost one more evaluation of the model per step, a fifth of RK4's work at one
+       substep */
     st = integrate_rk4(c, c->s.time, t + h);
-    c->dirty = 1;
+#ifdef NC
+    c->dirty = 1; /* fmu_hybrid.c recomputes everything at once */
+#else
+    c->stale |= STALE_XDOT | STALE_Y; /* fmu.c recomputes each group on its first read */
+#endif
     if (st != fmi2OK) c->s.phase = PH_ERROR;
     return st;
 }
