@@ -45,7 +45,7 @@ PENALTY = 1e9  # objective value of a run that did not finish: an optimiser rank
 SETTLING_BAND = 0.02  # settling band, as a fraction of the step size
 
 
-def trapezoid(y: np.ndarray, t: np.ndarray) -> float:
+def trapezoid(y: np.ndarray, t: np.ndarray, dt: np.ndarray | None = None) -> float:
     """Integral of ``y`` over ``t`` by the trapezoid rule (0 for fewer than two points).
 
     Parameters
@@ -54,10 +54,13 @@ def trapezoid(y: np.ndarray, t: np.ndarray) -> float:
         Samples of the integrand.
     t:
         Their times, increasing.
+    dt:
+        ``np.diff(t)``, when the caller integrates several signals over the same times and has
+        it already (the same result, one difference fewer per integral).
     """
     if len(t) < 2:
         return 0.0
-    return float(np.sum((y[1:] + y[:-1]) * np.diff(t)) / 2)
+    return float(np.sum((y[1:] + y[:-1]) * (np.diff(t) if dt is None else dt)) / 2)
 
 
 def iae(t: np.ndarray, e: np.ndarray) -> float:

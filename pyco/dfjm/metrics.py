@@ -49,6 +49,17 @@ def _arrays(data: pd.DataFrame, names) -> dict[str, np.ndarray]:
     return {c: data[c].to_numpy() for c in present}
 
 
+def _effort(s: np.ndarray, dt: np.ndarray) -> float:
+    u = np.abs(s)
+    if len(u) == 0:
+        return 0.0
+    return float(np.sum(u[:-1] * dt) + u.max())
+
+
+def _steps(t: np.ndarray) -> np.ndarray:
+    return np.diff(t) if len(t) > 1 else np.array([])
+
+
 def iae(data: pd.DataFrame, signal: str) -> float:
     """Integral of ``|signal|`` dt (trapezoidal)."""
     return trapezoid(np.abs(_column(data, signal)), _column(data, "time"))
@@ -56,12 +67,7 @@ def iae(data: pd.DataFrame, signal: str) -> float:
 
 def effort(data: pd.DataFrame, signal: str) -> float:
     """Eq. 73 on one signal: integral of ``|signal|`` (held over each step) plus its peak."""
-    u = np.abs(_column(data, signal))
-    t = _column(data, "time")
-    if len(u) == 0:
-        return 0.0
-    widths = np.diff(t) if len(t) > 1 else np.array([])
-    return float(np.sum(u[:-1] * widths) + u.max())
+    return _effort(_column(data, signal), _steps(_column(data, "time")))
 
 
 def settling_time(data: pd.DataFrame, signal: str, band: float = DEFAULT_BAND) -> float:
@@ -120,9 +126,11 @@ def metrics(result: Result, band: float = DEFAULT_BAND, command: str = "v_cmd", 
         nan = float("nan")
         return Metrics(PENALTY, PENALTY, PENALTY, PENALTY, nan, nan, nan, nan, result.status.value, result.stop_time)
     data = _arrays(data, ("time", "theta", "alpha", command, voltage))
-    f1 = iae(data, "theta") + iae(data, "alpha")
-    f2 = effort(data, command) if command in data else 0.0
-    f2v = effort(data, voltage) if voltage in data else 0.0
+    dt = _steps(data["time"])  # once for the four integrals
+    t = data["time"]
+    f1 = trapezoid(np.abs(data["theta"]), t, dt) + trapezoid(np.abs(data["alpha"]), t, dt)
+    f2 = _effort(data[command], dt) if command in data else 0.0
+    f2v = _effort(data[voltage], dt) if voltage in data else 0.0
     return Metrics(
         f1=f1, f2=f2, f2_volts=f2v, f3=f1 + f2,
         settling_time_theta=settling_time(data, "theta", band),
