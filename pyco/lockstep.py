@@ -28,8 +28,9 @@ returns every :data:`SLICE` seconds, so a watching runner sees progress and Ctrl
 Python charges the time, which costs about a fifth more per step at N = 100.)
 
 The loop is generated per block layout and compiled on first use in each process (one to three
-seconds; docs/lockstep.md has the measurements); compiled loops are kept for the process, keyed by layout, kernels and the
-FMU's function addresses (which are baked into the machine code).
+seconds; docs/lockstep.md has the measurements); compiled loops are kept for the process, keyed by layout and kernels. The
+FMU's functions (and ``memmove``, the clock) are arguments of the loop, not constants in its
+machine code, so one compiled loop serves every plant with that layout.
 """
 
 from __future__ import annotations
@@ -183,7 +184,8 @@ def _source(layout, clocked: bool) -> str:
         f"def advance(k, r, n_steps, t0, h, bound, dec, timed, Y, S, X, XN, alive, U, status, comps, n_out,",
         f"            u_base, y_base, in_vr_p, out_vr_p, in_slots, rec_slots, stage, q, stage_base, addr, row_bytes,",
         f"            times, charged, limit, ts,",
-        f"            slice_s, WK{', ' + args if args else ''}):",
+        f"            slice_s, WK, FN_SET, FN_STEP, FN_GET, FN_MOVE{', FN_CLOCK, clk_id' if clocked else ''}"
+        f"{', ' + args if args else ''}):",
         "    N = Y.shape[0]",
         "    n_in = in_slots.shape[0]",
         "    u_stride = U.shape[1] * 8",
@@ -192,7 +194,7 @@ def _source(layout, clocked: bool) -> str:
     ]
     if clocked:
         lines += ["    ts_p = ts.ctypes.data",
-                  "    clock_gettime(clk_id, ts_p)",
+                  "    FN_CLOCK(clk_id, ts_p)",
                   "    entry = ts[0] + ts[1] * 1e-9",
                   "    last = entry"]
     # the blocks' work vectors, views of one scratch array made once per call (the loop is compiled
@@ -264,7 +266,7 @@ def _source(layout, clocked: bool) -> str:
         "            q += 1",
         "            if q == B:",
         "                for i in range(N):",
-        "                    memmove(addr[i] + (r - B) * row_bytes, stage_base + i * B * row_bytes, B * row_bytes)",
+        "                    FN_MOVE(addr[i] + (r - B) * row_bytes, stage_base + i * B * row_bytes, B * row_bytes)",
         "                q = 0",
         "        if k == n_steps:",
         "            return k, r, q, 2",
@@ -276,11 +278,11 @@ def _source(layout, clocked: bool) -> str:
         "                U[i, c] = S[i, in_slots[c]]",
         "            st = 0",
         "            if n_in:",
-        "                st = set_real(comps[i], in_vr_p, n_in, u_base + i * u_stride)",
+        "                st = FN_SET(comps[i], in_vr_p, n_in, u_base + i * u_stride)",
         "            if st <= 1:",
-        "                st = do_step(comps[i], t, h, 1)",
+        "                st = FN_STEP(comps[i], t, h, 1)",
         "            if st <= 1:",
-        "                st = get_real(comps[i], out_vr_p, n_out, y_base + i * y_stride)",
+        "                st = FN_GET(comps[i], out_vr_p, n_out, y_base + i * y_stride)",
         "            status[i] = st",
         "            if st > 1:",
         "                fails += 1",
@@ -291,7 +293,7 @@ def _source(layout, clocked: bool) -> str:
             "        if fails:",
             "            return k, r, q, 1",
             "        if (k & 7) == 0:",
-            "            clock_gettime(clk_id, ts_p)",
+            "            FN_CLOCK(clk_id, ts_p)",
             "            now = ts[0] + ts[1] * 1e-9",
             "            n_alive = 0",
             "            for i in range(N):",
@@ -322,22 +324,21 @@ def _inlined(fn: Callable) -> Callable:
     return numba.njit(inline="always")(py)
 
 
-def _compile(layout, kernels: Sequence[Kernel], fns: tuple, clock: tuple | None) -> Callable:
+def _compile(layout, kernels: Sequence[Kernel], clocked: bool) -> Callable:
     import numba
 
-    key = (layout, tuple((k.step, k.constrain) for k in kernels), tuple(ctypes.cast(f, ctypes.c_void_p).value for f in fns),
-           clock is not None)
+    key = (layout, tuple((k.step, k.constrain) for k in kernels), clocked)
     loop = _LOOPS.get(key)
     if loop is None:
-        env = {"np": np, "set_real": fns[0], "do_step": fns[1], "get_real": fns[2], "memmove": _memmove()}
-        if clock is not None:
-            env["clock_gettime"], env["clk_id"] = clock
+        # the FMU's functions, memmove and the clock are arguments (their addresses differ between
+        # FMUs and processes), so one loop serves every plant of this layout
+        env = {"np": np}
         for b, k in enumerate(kernels):
             # inlined into the loop (numba IR inlining): a call per instance and step otherwise costs
             # about a third of the ARSMC-FBL kernel's own work (array arguments, reference counts)
             env[f"step{b}"] = _inlined(k.step)
             env[f"constrain{b}"] = _inlined(k.constrain) if k.constrain is not None else None
-        exec(compile(_source(layout, clock is not None), f"<pyco.lockstep loop {len(_LOOPS)}>", "exec"), env)
+        exec(compile(_source(layout, clocked), f"<pyco.lockstep loop {len(_LOOPS)}>", "exec"), env)
         # without NRT: the per-instance array views (a block's states, its parameter row) otherwise
         # take an atomic reference-count increment and decrement each, which measured 40 % of a
         # worker's time at N = 100 (perf: NRT_incref/NRT_decref); the loop allocates nothing
@@ -371,7 +372,8 @@ class CompiledLoop:
         self.layout = tuple(layout)
         clock = _clock()
         self.clocked = clock is not None  # the loop charges the wall clock itself (else Python, every 8 steps)
-        self._loop = _compile(self.layout, self.kernels, _fmi_functions(st.instances[0]._lib), clock)
+        self._fns = (*_fmi_functions(st.instances[0]._lib), _memmove(), *(clock or ()))
+        self._loop = _compile(self.layout, self.kernels, self.clocked)
         self._ts = np.zeros(2, dtype=np.int64)  # struct timespec {time_t tv_sec; long tv_nsec;} on LP64
         self._wk = np.zeros(sum(max(a, 1) + max(b, 1) + 2 * max(nx, 1) for a, b, _, nx, *_ in self.layout))
         n = st.n
@@ -402,7 +404,7 @@ class CompiledLoop:
                 self.out_vr.ctypes.data, self.in_slots,
                 np.asarray(rec_slots, dtype=np.int64), rec.stage, rec.staged, rec.stage.ctypes.data, rec.addresses,
                 rec.row_bytes, times, charged,
-                float("inf") if limit is None else float(limit), self._ts, SLICE, self._wk,
+                float("inf") if limit is None else float(limit), self._ts, SLICE, self._wk, *self._fns,
                 *[kk.params for kk in self.kernels])
 
     def compile(self, alive, rec, times, rec_slots, n_steps, charged) -> None:

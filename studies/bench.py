@@ -249,7 +249,7 @@ class Bench:
 
         null = {"fmi2SetReal": self._c_loop.pyco_null_set_real, "fmi2DoStep": self._c_loop.pyco_null_do_step,
                 "fmi2GetReal": self._c_loop.pyco_null_get_real}
-        real = lockstep._fmi_functions  # the loop takes the FMU's function pointers from here (and bakes them in)
+        real = lockstep._fmi_functions  # a batch's loop takes the FMU's function pointers from here
         lockstep._fmi_functions = lambda _lib: real(null)
         try:
             n = steps or self.n
