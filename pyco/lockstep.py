@@ -37,7 +37,14 @@ from __future__ import annotations
 
 import ctypes
 import functools
+import hashlib
+import inspect
+import os
+import sys
+import tempfile
+import types
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Callable, Sequence
 
 import numpy as np
@@ -324,6 +331,86 @@ def _inlined(fn: Callable) -> Callable:
     return numba.njit(inline="always")(py)
 
 
+def cache_dir() -> Path | None:
+    """Where compiled loops are kept between processes: ``lockstep/`` in pyco's private cache
+    (:func:`pyco.fmi.private_cache_dir`: ``$PYCO_CACHE_DIR``, else ``~/.cache/pyco``), or None
+    when there is none to use (not creatable, or someone else's: then loops compile in memory)."""
+    from .fmi import private_cache_dir
+
+    try:
+        return private_cache_dir("lockstep")
+    except OSError:  # PermissionError included: never load machine code from a directory others control
+        return None
+
+
+def _fingerprint(fn) -> str | None:
+    """What decides the machine code a kernel function puts into the loop, or None if that cannot
+    be told from files (then its loops are compiled in memory only, as before).
+
+    Only pyco's own kernels qualify: their source files (hashed whole, so a change anywhere in
+    the file, a helper included, gives another loop) and their closures (other kernels, by the same
+    rule, or plain numbers and strings, which numba freezes into the code). A user's kernel could
+    read a global that changes between processes, which no file records.
+    """
+    py = getattr(fn, "py_func", fn)
+    module = getattr(py, "__module__", None) or ""
+    if module != "pyco" and not module.startswith("pyco."):
+        return None
+    try:
+        path = inspect.getsourcefile(py)
+        text = Path(path).read_bytes() if path else None
+    except (TypeError, OSError):
+        return None
+    if text is None:
+        return None
+    parts = [module, py.__qualname__, hashlib.sha256(text).hexdigest()]
+    for cell in py.__closure__ or ():
+        value = cell.cell_contents
+        if hasattr(value, "py_func"):
+            sub = _fingerprint(value)
+            if sub is None:
+                return None
+            parts.append(sub)
+        elif value is None or type(value) in (bool, int, float, str):
+            parts.append(repr(value))
+        else:
+            return None
+    return hashlib.sha256("\0".join(parts).encode()).hexdigest()
+
+
+def _cached_source(source: str, kernels: Sequence[Kernel]) -> Path | None:
+    """The file the loop's source is kept in for numba's on-disk cache, written if new; None: no cache.
+
+    The file's name is a hash of everything the compiled loop depends on beyond its own text
+    (this module, the kernels' files, numba, numpy and Python), since numba's cache notices a
+    change of the cached function's own file only. The file is never rewritten: numba's cache
+    entry holds its modification time.
+    """
+    import numba
+
+    root = cache_dir()
+    if root is None:
+        return None
+    parts = [source, Path(__file__).read_text(), numba.__version__, np.__version__, sys.version]
+    for k in kernels:
+        for fn in (k.step, k.constrain):
+            if fn is not None:
+                fp = _fingerprint(fn)
+                if fp is None:
+                    return None
+                parts.append(fp)
+    path = root / f"loop_{hashlib.sha256(chr(0).join(parts).encode()).hexdigest()[:40]}.py"
+    try:
+        if not path.exists():
+            fd, tmp = tempfile.mkstemp(dir=root, prefix=".loop-", suffix=".part")
+            with os.fdopen(fd, "w") as f:
+                f.write(source)
+            os.replace(tmp, path)  # whole or not at all, whoever else writes the same file now
+        return path
+    except OSError:  # a read-only or full disk: compiled in memory, as without a cache
+        return None
+
+
 def _compile(layout, kernels: Sequence[Kernel], clocked: bool) -> Callable:
     import numba
 
@@ -338,11 +425,21 @@ def _compile(layout, kernels: Sequence[Kernel], clocked: bool) -> Callable:
             # about a third of the ARSMC-FBL kernel's own work (array arguments, reference counts)
             env[f"step{b}"] = _inlined(k.step)
             env[f"constrain{b}"] = _inlined(k.constrain) if k.constrain is not None else None
-        exec(compile(_source(layout, clocked), f"<pyco.lockstep loop {len(_LOOPS)}>", "exec"), env)
+        source = _source(layout, clocked)
+        path = _cached_source(source, kernels)
+        if path is not None:
+            # a module numba can find again by name: its cache records where the loop's globals live
+            module = types.ModuleType(f"pyco_lockstep_{path.stem}")
+            module.__file__ = str(path)
+            module.__dict__.update(env)
+            sys.modules[module.__name__] = module
+            env = module.__dict__
+        exec(compile(source, str(path) if path is not None else f"<pyco.lockstep loop {len(_LOOPS)}>", "exec"), env)
         # without NRT: the per-instance array views (a block's states, its parameter row) otherwise
         # take an atomic reference-count increment and decrement each, which measured 40 % of a
-        # worker's time at N = 100 (perf: NRT_incref/NRT_decref); the loop allocates nothing
-        loop = numba.njit(_nrt=False)(env["advance"])
+        # worker's time at N = 100 (perf: NRT_incref/NRT_decref); the loop allocates nothing.
+        # cache: a later process loads the machine code (about 0.1 s) instead of compiling it (2 s)
+        loop = numba.njit(_nrt=False, cache=path is not None)(env["advance"])
         _LOOPS[key] = loop
     return loop
 

@@ -346,7 +346,7 @@ def measure(n_steps: int, repeats: int, rk4_fmu: Path | None = None) -> dict[str
         for key in keys:
             times[key].append(methods[key]())
     bench.close()
-    print(f"bench: lockstep loop {bench.lockstep}; first batch of 100 (with its compile) {bench.first_batch_s:.2f} s")
+    print(f"bench: lockstep loop {bench.lockstep}; first batch of 100 (with its compile, or its load from the cache) {bench.first_batch_s:.2f} s")
     return {k: statistics.median(v) * 1e6 for k, v in times.items()}
 
 

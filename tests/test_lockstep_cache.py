@@ -1,0 +1,110 @@
+"""pyco.lockstep's on-disk cache: a later process loads the compiled loop, with the same results;
+only loops whose every kernel can be told from pyco's own files are cached."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+pytest.importorskip("numba")
+
+from pyco.lockstep import _fingerprint  # noqa: E402
+
+# A batch of PID runs on the pendulum (generic blocks: kernels in pyco.blocks.kernels), its data
+# saved, and whether the loop came from numba's cache.
+_SCRIPT = textwrap.dedent("""
+    import sys
+    import numpy as np
+    from pyco import Plant, RunSettings, SineBurst
+    from pyco.blocks import PID
+    from pyco.batch import BatchMaster
+    import pyco.lockstep as lockstep
+    runs = [[PID("r", "phi", "tau", kp=10.0 + k, ki=2.0, kd=0.5, step=1e-3, lower=-1.5, upper=1.5),
+             SineBurst("r", amplitude=0.5, start=0.05, half_period=0.2, duration=0.4)] for k in range(3)]
+    master = BatchMaster(Plant(sys.argv[1]), runs)
+    results = master.run([RunSettings(stop_time=0.5, step=1e-3)] * 3)
+    assert master.lockstep_reason == "", master.lockstep_reason
+    loop = next(iter(lockstep._LOOPS.values()))
+    np.save(sys.argv[2], np.stack([r.data.to_numpy() for r in results]))
+    print(sum(loop.stats.cache_hits.values()), sum(loop.stats.cache_misses.values()))
+""")
+
+
+def _run(fmu, out, cache_dir) -> tuple[int, int]:
+    env = dict(os.environ, PYCO_CACHE_DIR=str(cache_dir))
+    proc = subprocess.run([sys.executable, "-c", _SCRIPT, str(fmu), str(out)], capture_output=True, text=True,
+                          env=env, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    hits, misses = map(int, proc.stdout.split())
+    return hits, misses
+
+
+def test_a_later_process_loads_the_loop_and_gets_the_same_results(pendulum_fmu, tmp_path):
+    first = _run(pendulum_fmu, tmp_path / "a.npy", tmp_path / "cache")
+    second = _run(pendulum_fmu, tmp_path / "b.npy", tmp_path / "cache")
+    elsewhere = _run(pendulum_fmu, tmp_path / "c.npy", tmp_path / "other")  # compiled afresh
+    assert first == (0, 1) and second == (1, 0) and elsewhere == (0, 1)
+    a, b, c = (np.load(tmp_path / f"{n}.npy") for n in "abc")
+    assert np.array_equal(a, b) and np.array_equal(a, c)
+    assert len(list((tmp_path / "cache" / "lockstep").glob("loop_*.py"))) == 1
+
+
+# Gain(-3) and StateFeedback(phi, K = 5) wire alike (phi in, tau out, no state): the same loop text,
+# told apart only by their kernels. Each is checked against its own interpreted run.
+_SAME_LAYOUT = textwrap.dedent("""
+    import sys
+    import numpy as np
+    from pyco import Plant, RunSettings, StateFeedback
+    from pyco.blocks import Gain
+    from pyco.batch import BatchMaster
+    import pyco.lockstep as lockstep
+    block = Gain("phi", "tau", -3.0) if sys.argv[2] == "gain" else StateFeedback(["phi"], [5.0], output="tau")
+    master = BatchMaster(Plant(sys.argv[1]), [[block], [block]])
+    settings = [RunSettings(stop_time=0.5, step=1e-3)] * 2
+    compiled = master.run(settings)
+    assert master.lockstep_reason == "", master.lockstep_reason
+    interpreted = master.run(settings, kernels=False)
+    np.testing.assert_allclose(compiled[0].data.to_numpy(), interpreted[0].data.to_numpy(), rtol=1e-12, atol=1e-12)
+    loop = next(iter(lockstep._LOOPS.values()))
+    print(sum(loop.stats.cache_hits.values()))
+""")
+
+
+def test_loops_of_the_same_layout_with_other_kernels_are_not_shared(pendulum_fmu, tmp_path):
+    env = dict(os.environ, PYCO_CACHE_DIR=str(tmp_path / "cache"))
+    for which, hits in (("gain", "0"), ("feedback", "0"), ("gain", "1")):
+        proc = subprocess.run([sys.executable, "-c", _SAME_LAYOUT, str(pendulum_fmu), which], capture_output=True,
+                              text=True, env=env, timeout=300)
+        assert proc.returncode == 0, proc.stderr
+        assert proc.stdout.split() == [hits], (which, proc.stdout)
+    assert len(list((tmp_path / "cache" / "lockstep").glob("loop_*.py"))) == 2
+
+
+def _kernel_factory(tmp_path, module: str):
+    # a kernel factory in a real file, as if it were module ``module``
+    src = tmp_path / f"{module.replace('.', '_')}.py"
+    src.write_text("def make(c):\n    def step(t, h, x, u, p, y, dx):\n        y[0] = c * u[0]\n    return step\n")
+    namespace = {"__name__": module}
+    exec(compile(src.read_text(), str(src), "exec"), namespace)
+    return namespace["make"], src
+
+
+def test_a_kernel_is_fingerprinted_by_its_file_and_its_frozen_constants(tmp_path):
+    make, src = _kernel_factory(tmp_path, "pyco.sample_kernels")
+    one, two = _fingerprint(make(1.0)), _fingerprint(make(2.0))
+    assert one is not None and two is not None and one != two  # numba freezes c into the code
+    assert _fingerprint(make(1.0)) == one
+    src.write_text(src.read_text() + "# another version of the file\n")
+    assert _fingerprint(make(1.0)) != one
+
+
+def test_what_cannot_be_told_from_files_is_not_cached(tmp_path):
+    make, _ = _kernel_factory(tmp_path, "user_kernels")
+    assert _fingerprint(make(1.0)) is None  # not pyco's: could read a global no file records
+    make, _ = _kernel_factory(tmp_path, "pyco.sample_kernels")
+    assert _fingerprint(make(np.array([1.0]))) is None  # an array constant: not a plain value
