@@ -412,8 +412,9 @@ class BatchMaster:
         dtypes = [w.dtypes[j] for j in rec_slots]
         results = []
         plain = rec.stage.dtype != object and all(d == "float64" for d in dtypes)
-        # one column index for every result (an Index is immutable): built from a list per result,
-        # pandas infers the names' dtype each time, five times the cost of the frame itself
+        # the column index built once and copied per result: built from a list per result, pandas
+        # infers the names' dtype each time, five times the cost of the frame itself; copied, since
+        # an Index's name can be set, and one result's must not rename another's
         columns = pd.Index(["time", *names])
         for i in range(N):
             n_i = r if rows[i] < 0 else int(rows[i])
@@ -421,7 +422,7 @@ class BatchMaster:
                 # each run's own record, time in column 0: viewed, not copied (no transpose, no
                 # column insert), and keeping this result keeps no other run's record alive; a run
                 # that stopped early is copied, so that it does not keep its unused rows
-                data = pd.DataFrame(rec.run(i, n_i), columns=columns, copy=n_i < n_rec)
+                data = pd.DataFrame(rec.run(i, n_i), columns=columns.copy(), copy=n_i < n_rec)
             else:
                 data = typed_frame(rec.run(i, n_i)[:, 1:], names, dtypes)
                 data.insert(0, "time", times[:n_i].copy())

@@ -27,8 +27,8 @@ __all__ = ["retain_freed_memory"]
 # glibc's malloc.h
 _M_TRIM_THRESHOLD = -1
 _M_MMAP_THRESHOLD = -3
-# glibc caps the mmap threshold at HEAP_MAX_SIZE / 2: 32 MiB on 64-bit (a larger value is refused);
-# a block above it (a run recording more than 32 MiB) is still mapped and unmapped on its own
+# 32 MiB, the largest threshold glibc's own dynamic adjustment uses on 64-bit: a run's record up
+# to that comes from the heap and is reused; a larger one is still mapped and unmapped on its own
 _MMAP_MAX = 32 << 20
 _TRIM = 1 << 30  # keep up to 1 GiB of free heap top
 
@@ -36,8 +36,9 @@ _TRIM = 1 << 30  # keep up to 1 GiB of free heap top
 def retain_freed_memory() -> bool:
     """Make this process's malloc keep freed blocks for reuse (glibc); True if applied.
 
-    Returns False, changing nothing, where the C library has no ``mallopt`` or refuses the values
-    (musl, macOS): there batches simply keep paying the page faults.
+    Returns False where the C library has no ``mallopt`` (musl, macOS) or refuses a value (then
+    the one it took, if any, stays): there batches keep paying the page faults. An allocator
+    preloaded in glibc's place (tcmalloc, jemalloc) may accept the call and ignore it.
     """
     try:
         mallopt = ctypes.CDLL(None).mallopt

@@ -27,10 +27,12 @@ returns every :data:`SLICE` seconds, so a watching runner sees progress and Ctrl
 (Where libc's ``clock_gettime`` cannot be loaded, a timed loop returns every 8 steps instead and
 Python charges the time, which costs about a fifth more per step at N = 100.)
 
-The loop is generated per block layout and compiled on first use in each process (one to three
-seconds; docs/lockstep.md has the measurements); compiled loops are kept for the process, keyed by layout and kernels. The
-FMU's functions (and ``memmove``, the clock) are arguments of the loop, not constants in its
-machine code, so one compiled loop serves every plant with that layout.
+The loop is generated per block layout and compiled on first use (one to three seconds;
+docs/lockstep.md has the measurements), then kept on disk (:func:`cache_dir`, numba's cache) and
+loaded by later processes, when every kernel can be fingerprinted (:func:`_fingerprint`). In a
+process, compiled loops are kept keyed by layout and kernels. The FMU's functions (and
+``memmove``, the clock) are arguments of the loop, not constants in its machine code, so one
+compiled loop serves every plant with that layout.
 """
 
 from __future__ import annotations
@@ -41,6 +43,7 @@ import hashlib
 import inspect
 import os
 import sys
+import shutil
 import tempfile
 import types
 from dataclasses import dataclass, field
@@ -56,6 +59,9 @@ BEFORE = 0  # step k not taken: something at k stops an instance; the interprete
 AFTER = 1  # step k taken through doStep; the interpreted loop runs its post-step checks for k
 DONE = 2  # the last step (k = n_steps) taken and recorded
 SLICE = 0.25  # s: the longest the compiled loop runs before handing back (progress, Ctrl-C)
+# how _compile turns a loop's source into machine code (flags, inlining): part of the disk cache's
+# key (with the source itself); change it when that changes
+_LOOP_FORMAT = "njit(_nrt=False), kernels njit(inline='always'), 2026-12-20"
 
 
 @dataclass
@@ -334,47 +340,85 @@ def _inlined(fn: Callable) -> Callable:
 def cache_dir() -> Path | None:
     """Where compiled loops are kept between processes: ``lockstep/`` in pyco's private cache
     (:func:`pyco.fmi.private_cache_dir`: ``$PYCO_CACHE_DIR``, else ``~/.cache/pyco``), or None
-    when there is none to use (not creatable, or someone else's: then loops compile in memory)."""
+    when there is none to use (then loops compile in memory, as without a cache).
+
+    None when it cannot be created or written, or belongs to someone else; a ``lockstep/`` that
+    others could write into is emptied first (what sits in it could have been planted, and numba's
+    cache files are pickles with machine code).
+    """
     from .fmi import private_cache_dir
 
     try:
-        return private_cache_dir("lockstep")
+        root = private_cache_dir()
+        own = root / "lockstep"
+        for d in (own, own / "__pycache__"):
+            if d.exists() and (d.is_symlink() or d.stat().st_uid != os.getuid() or d.stat().st_mode & 0o022):
+                shutil.rmtree(own) if not own.is_symlink() else own.unlink()
+                break
+        path = private_cache_dir("lockstep", "__pycache__").parent  # numba writes into __pycache__, made 0700 here
+        return path if os.access(path / "__pycache__", os.W_OK) else None
     except OSError:  # PermissionError included: never load machine code from a directory others control
         return None
 
 
-def _fingerprint(fn) -> str | None:
-    """What decides the machine code a kernel function puts into the loop, or None if that cannot
-    be told from files (then its loops are compiled in memory only, as before).
+_PLAIN = (bool, int, float, complex, str, bytes, type(None))
 
-    Only pyco's own kernels qualify: their source files (hashed whole, so a change anywhere in
-    the file, a helper included, gives another loop) and their closures (other kernels, by the same
-    rule, or plain numbers and strings, which numba freezes into the code). A user's kernel could
-    read a global that changes between processes, which no file records.
+
+def _code_parts(code: types.CodeType, names: set) -> list:
+    """A code object as text that is the same in every process for the same code (not ``marshal``,
+    whose reference flags follow reference counts); collects the global names it reads."""
+    parts = [code.co_code.hex(), repr(code.co_varnames), repr(code.co_freevars), repr(code.co_cellvars), repr(code.co_names)]
+    names.update(code.co_names)
+    for c in code.co_consts:
+        if isinstance(c, types.CodeType):
+            parts += _code_parts(c, names)
+        elif isinstance(c, frozenset):  # its repr's order follows string hashing, which varies per process
+            parts.append(repr(sorted(map(repr, c))))
+        else:
+            parts.append(repr(c))
+    return parts
+
+
+def _fingerprint(fn, _seen: frozenset = frozenset()) -> str | None:
+    """What decides the machine code a kernel function puts into the loop, taken from the function
+    this process actually compiles (its code, its closure, the globals it reads), not from files on
+    disk, which may have changed since they were imported; or None when that cannot be told (then
+    its loops are compiled in memory only, as without a cache).
+
+    numba freezes a kernel's globals and closure values into the code, so they are part of it:
+    plain values by value, other compiled functions by their own fingerprint, numpy and math by
+    name (numba implements their functions itself; their versions are in the loop's key). Anything
+    else (an array, another module, an object) makes the kernel uncacheable.
     """
     py = getattr(fn, "py_func", fn)
-    module = getattr(py, "__module__", None) or ""
-    if module != "pyco" and not module.startswith("pyco."):
+    code = getattr(py, "__code__", None)
+    if code is None or id(py) in _seen:
+        return None  # not a Python function, or a recursion numba would refuse anyway
+    seen = _seen | {id(py)}
+    names: set = set()
+    parts = [getattr(py, "__module__", None) or "", py.__qualname__, *_code_parts(code, names)]
+
+    def value(v) -> str | None:
+        if type(v) in _PLAIN:
+            return repr(v)
+        if isinstance(v, types.ModuleType):
+            return v.__name__ if v.__name__ in ("numpy", "math") else None
+        if hasattr(v, "py_func"):  # a numba dispatcher
+            return _fingerprint(v, seen)
         return None
-    try:
-        path = inspect.getsourcefile(py)
-        text = Path(path).read_bytes() if path else None
-    except (TypeError, OSError):
-        return None
-    if text is None:
-        return None
-    parts = [module, py.__qualname__, hashlib.sha256(text).hexdigest()]
-    for cell in py.__closure__ or ():
-        value = cell.cell_contents
-        if hasattr(value, "py_func"):
-            sub = _fingerprint(value)
-            if sub is None:
-                return None
-            parts.append(sub)
-        elif value is None or type(value) in (bool, int, float, str):
-            parts.append(repr(value))
-        else:
+
+    for cell, name in zip(py.__closure__ or (), code.co_freevars):
+        v = value(cell.cell_contents)
+        if v is None:
             return None
+        parts.append(f"{name}={v}")
+    env = getattr(py, "__globals__", {})
+    for name in sorted(names):
+        if name in env:  # a global it reads (names it reads as attributes, np.sin's sin, are not globals)
+            v = value(env[name])
+            if v is None:
+                return None
+            parts.append(f"{name}={v}")
     return hashlib.sha256("\0".join(parts).encode()).hexdigest()
 
 
@@ -382,16 +426,18 @@ def _cached_source(source: str, kernels: Sequence[Kernel]) -> Path | None:
     """The file the loop's source is kept in for numba's on-disk cache, written if new; None: no cache.
 
     The file's name is a hash of everything the compiled loop depends on beyond its own text
-    (this module, the kernels' files, numba, numpy and Python), since numba's cache notices a
-    change of the cached function's own file only. The file is never rewritten: numba's cache
-    entry holds its modification time.
+    (the kernels' fingerprints, how this module compiles, numba, llvmlite, numpy, Python and the
+    ``NUMBA_*`` settings), since numba's cache notices a change of the cached function's own file
+    only. The file is never rewritten on purpose: numba's cache entry holds its modification time.
     """
+    import llvmlite
     import numba
 
     root = cache_dir()
     if root is None:
         return None
-    parts = [source, Path(__file__).read_text(), numba.__version__, np.__version__, sys.version]
+    parts = [source, _LOOP_FORMAT, numba.__version__, llvmlite.__version__, np.__version__, sys.version,
+             repr(sorted((k, v) for k, v in os.environ.items() if k.startswith("NUMBA_")))]
     for k in kernels:
         for fn in (k.step, k.constrain):
             if fn is not None:
@@ -400,14 +446,18 @@ def _cached_source(source: str, kernels: Sequence[Kernel]) -> Path | None:
                     return None
                 parts.append(fp)
     path = root / f"loop_{hashlib.sha256(chr(0).join(parts).encode()).hexdigest()[:40]}.py"
-    try:
-        if not path.exists():
-            fd, tmp = tempfile.mkstemp(dir=root, prefix=".loop-", suffix=".part")
-            with os.fdopen(fd, "w") as f:
-                f.write(source)
-            os.replace(tmp, path)  # whole or not at all, whoever else writes the same file now
+    if path.exists():
         return path
-    except OSError:  # a read-only or full disk: compiled in memory, as without a cache
+    tmp = None
+    try:
+        fd, tmp = tempfile.mkstemp(dir=root, prefix=".loop-", suffix=".part")
+        with os.fdopen(fd, "w") as f:
+            f.write(source)
+        os.replace(tmp, path)  # whole or not at all, whoever else writes the same file now
+        return path
+    except OSError:  # a full disk: compiled in memory, as without a cache
+        if tmp is not None:
+            Path(tmp).unlink(missing_ok=True)
         return None
 
 
@@ -440,8 +490,20 @@ def _compile(layout, kernels: Sequence[Kernel], clocked: bool) -> Callable:
         # worker's time at N = 100 (perf: NRT_incref/NRT_decref); the loop allocates nothing.
         # cache: a later process loads the machine code (about 0.1 s) instead of compiling it (2 s)
         loop = numba.njit(_nrt=False, cache=path is not None)(env["advance"])
+        if path is not None and not _caches_in(loop, path.parent / "__pycache__"):
+            # numba chose another place ($NUMBA_CACHE_DIR, or a fallback for an unwritable one):
+            # not one pyco checked, so no cache rather than machine code from there
+            loop = numba.njit(_nrt=False)(env["advance"])
         _LOOPS[key] = loop
     return loop
+
+
+def _caches_in(loop, where: Path) -> bool:
+    """Whether numba keeps ``loop``'s cache in ``where`` (False if it cannot be told)."""
+    try:
+        return Path(loop._cache._cache_path).resolve() == where.resolve()
+    except (AttributeError, TypeError, OSError):  # numba's internals moved: no cache, to be safe
+        return False
 
 
 @dataclass
@@ -511,14 +573,19 @@ class CompiledLoop:
 
         if self.needs_compile:
             sig = tuple(numba.typeof(a) for a in self._arguments(0, 0, alive, rec, times, rec_slots, n_steps, charged))
+            key = next(k for k, v in _LOOPS.items() if v is self._loop)
             try:
                 self._loop.compile(sig)
             except numba.core.errors.NumbaError:
                 # a kernel that allocates (np.empty, a temporary array) needs numba's reference
                 # counting: the same loop with it, slower per step but the same results
-                key = next(k for k, v in _LOOPS.items() if v is self._loop)
                 self._loop = _LOOPS[key] = numba.njit(self._loop.py_func)
                 self._loop.compile(sig)
+            except Exception:  # noqa: BLE001 -- the disk cache failed (a full disk, a corrupt entry)
+                if self._loop._cache.__class__.__name__ == "NullCache":
+                    raise  # not the cache: a real error
+                self._loop = _LOOPS[key] = numba.njit(_nrt=False)(self._loop.py_func)
+                self.compile(alive, rec, times, rec_slots, n_steps, charged)
 
     def advance(self, k: int, r: int, sig: list, states: dict, alive: np.ndarray, rec, times: np.ndarray,
                 rec_slots: Sequence[int], n_steps: int, charged: np.ndarray) -> tuple[int, int, int]:

@@ -11,6 +11,22 @@ FMUS = ROOT / "fmus"
 MODELICA = ROOT / "modelica"
 
 
+def pytest_configure(config) -> None:
+    """The suite's own cache for the C helper and the compiled loops (subprocesses inherit it): a
+    developer's ~/.cache/pyco, with other checkouts' loops in it, never takes part in a test."""
+    import os
+    import tempfile
+
+    config._pyco_cache = tempfile.TemporaryDirectory(prefix="pyco-test-cache-")
+    os.environ["PYCO_CACHE_DIR"] = config._pyco_cache.name
+
+
+def pytest_unconfigure(config) -> None:
+    cache = getattr(config, "_pyco_cache", None)
+    if cache is not None:
+        cache.cleanup()
+
+
 def interruptible() -> None:
     """``preexec_fn`` for a child that a test interrupts with SIGINT: a process started in the
     background of a non-interactive shell inherits SIGINT ignored, and Python then installs no

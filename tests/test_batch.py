@@ -82,3 +82,9 @@ def test_run_many_batches_by_default_and_matches_one_by_one(dfjm_fmu):
              for i, r in enumerate(_population(5, seed=3))]
     with SerialRunner() as batched, SerialRunner(batch_size=1) as single:
         _assert_same(single.run(specs, progress=False), batched.run(specs, progress=False))
+
+
+def test_results_of_one_batch_do_not_share_a_mutable_column_index(plant):
+    results = BatchMaster(plant, [[Constant("u", 0.0)], [Constant("u", 0.1)]]).run([RunSettings(stop_time=0.01)] * 2)
+    results[0].data.columns.name = "renamed"
+    assert results[1].data.columns.name is None

@@ -52,6 +52,10 @@ def test_a_later_process_loads_the_loop_and_gets_the_same_results(pendulum_fmu, 
     a, b, c = (np.load(tmp_path / f"{n}.npy") for n in "abc")
     assert np.array_equal(a, b) and np.array_equal(a, c)
     assert len(list((tmp_path / "cache" / "lockstep").glob("loop_*.py"))) == 1
+    for entry in (tmp_path / "cache" / "lockstep" / "__pycache__").glob("*.nbc"):
+        entry.write_bytes(entry.read_bytes()[:100])  # a corrupt entry (a full disk, a crash mid-write)
+    _run(pendulum_fmu, tmp_path / "d.npy", tmp_path / "cache")  # compiles in memory instead of failing
+    assert np.array_equal(a, np.load(tmp_path / "d.npy"))
 
 
 # Gain(-3) and StateFeedback(phi, K = 5) wire alike (phi in, tau out, no state): the same loop text,
@@ -85,26 +89,35 @@ def test_loops_of_the_same_layout_with_other_kernels_are_not_shared(pendulum_fmu
     assert len(list((tmp_path / "cache" / "lockstep").glob("loop_*.py"))) == 2
 
 
-def _kernel_factory(tmp_path, module: str):
-    # a kernel factory in a real file, as if it were module ``module``
-    src = tmp_path / f"{module.replace('.', '_')}.py"
-    src.write_text("def make(c):\n    def step(t, h, x, u, p, y, dx):\n        y[0] = c * u[0]\n    return step\n")
-    namespace = {"__name__": module}
+def _kernel_factory(tmp_path, body: str = "y[0] = c * u[0]", **globals_):
+    # a kernel factory in a real file, with module-level globals ``globals_``
+    src = tmp_path / "sample_kernels.py"
+    src.write_text(f"def make(c):\n    def step(t, h, x, u, p, y, dx):\n        {body}\n    return step\n")
+    namespace = {"__name__": "sample_kernels", **globals_}
     exec(compile(src.read_text(), str(src), "exec"), namespace)
     return namespace["make"], src
 
 
-def test_a_kernel_is_fingerprinted_by_its_file_and_its_frozen_constants(tmp_path):
-    make, src = _kernel_factory(tmp_path, "pyco.sample_kernels")
+def test_a_kernel_is_fingerprinted_by_the_code_this_process_runs_and_its_frozen_values(tmp_path):
+    make, src = _kernel_factory(tmp_path)
     one, two = _fingerprint(make(1.0)), _fingerprint(make(2.0))
     assert one is not None and two is not None and one != two  # numba freezes c into the code
     assert _fingerprint(make(1.0)) == one
-    src.write_text(src.read_text() + "# another version of the file\n")
-    assert _fingerprint(make(1.0)) != one
+    kernel = make(1.0)
+    src.write_text(src.read_text().replace("c * u[0]", "c * u[0] + 1.0"))  # the file changes after import:
+    assert _fingerprint(kernel) == one  # what this process compiles has not
+    edited, _ = _kernel_factory(tmp_path, "y[0] = c * u[0] + 1.0")
+    assert _fingerprint(edited(1.0)) != one
+    scaled, _ = _kernel_factory(tmp_path, "y[0] = K * c * u[0]", K=2.0)  # a global, frozen by value
+    other, _ = _kernel_factory(tmp_path, "y[0] = K * c * u[0]", K=3.0)
+    assert None not in (_fingerprint(scaled(1.0)), _fingerprint(other(1.0)))
+    assert _fingerprint(scaled(1.0)) != _fingerprint(other(1.0))
 
 
-def test_what_cannot_be_told_from_files_is_not_cached(tmp_path):
-    make, _ = _kernel_factory(tmp_path, "user_kernels")
-    assert _fingerprint(make(1.0)) is None  # not pyco's: could read a global no file records
-    make, _ = _kernel_factory(tmp_path, "pyco.sample_kernels")
-    assert _fingerprint(make(np.array([1.0]))) is None  # an array constant: not a plain value
+def test_what_cannot_be_told_from_the_code_is_not_cached(tmp_path):
+    make, _ = _kernel_factory(tmp_path)
+    assert _fingerprint(make(np.array([1.0]))) is None  # an array in the closure: not a plain value
+    import json
+
+    reads_module, _ = _kernel_factory(tmp_path, "y[0] = json.foo * u[0]", json=json)
+    assert _fingerprint(reads_module(1.0)) is None  # another module's attribute: no version says what it is

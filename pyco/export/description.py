@@ -11,7 +11,8 @@ __all__ = ["SOURCE_FILES", "HYBRID_SOURCE_FILES", "RK4_SOURCE_FILES", "source_fi
 # compiled in this order by `make fmu` and by fmpy's compile_platform_binary
 SOURCE_FILES = ("fmu.c", "model_functions.c")
 # models read by rumoca: the wrapper with events and settable state start values (fmu.c, for
-# the pymoca route, is kept unchanged because its text is inside the committed FMUs)
+# the pymoca route, has no events; the committed FMUs carry its text, so a change to it means
+# rebuilding them with `make fmu`, which a test checks)
 HYBRID_SOURCE_FILES = ("fmu_hybrid.c", "model_functions.c")
 # --solver rk4: fmu_rk4.c includes fmu.c or fmu_hybrid.c (shipped in sources/ too) and replaces
 # its fmi2DoStep

@@ -330,7 +330,8 @@ fmi2Status fmi2Reset(fmi2Component comp) {
 /* ---- variable access ------------------------------------------------------------------------ */
 
 static fmi2Status get_one(Instance *c, fmi2ValueReference vr, double *v) {
-    /* only the group read is recomputed; states, inputs and parameters are stored as they are */
+    /* only the group read is recomputed (during initialization every read recomputes all, the
+       states included); states, inputs and parameters are stored as they are */
     refresh(c, vr < VR_DER ? 0 : vr < VR_U ? STALE_XDOT : vr < VR_Y ? 0 : vr < VR_P ? STALE_Y : vr < VR_Q ? 0 : STALE_Q);
     if (vr < VR_DER) *v = c->s.x[vr - VR_X];
     else if (vr < VR_U) *v = c->xdot[vr - VR_DER];

@@ -1,6 +1,6 @@
 /*
  * Generic FMI 2.0 wrapper (Model Exchange and Co-Simulation in one binary) around an ODE with
- * events (fmu.c without them is kept unchanged: its text is inside the committed FMUs)
+ * events (fmu.c is the same without them; the committed FMUs, flat models, are built from fmu.c)
  *
  *     der(x) = ode(t, x, u, p, c),   y = out(t, x, u, p, c),   q = derived(p),   x(0) = init(p)
  *     g = ind(t, x, u, p, c),   x+ = jump(t, x, u, p, c_old, c)

@@ -2,9 +2,9 @@
  * fmu.c (or fmu_hybrid.c) with fixed-step RK4 in fmi2DoStep instead of adaptive DOPRI5
  * (pyco.export --solver rk4:N).
  *
- * The wrapper is included unchanged (fmu.c's text is inside the committed DOPRI5 FMUs and must not
- * change): its own fmi2DoStep is renamed to an unused internal function and the one below is
- * exported.  Everything else (Model Exchange, variable access, FMU state) is the wrapper's.
+ * The wrapper is included as it is (one text of fmu.c for DOPRI5 and RK4 builds; the committed
+ * DOPRI5 FMUs carry it in sources/): its own fmi2DoStep is renamed to an unused internal function
+ * and the one below is exported.  Everything else (Model Exchange, variable access, FMU state) is the wrapper's.
  * model.h defines NC (the number of relations) only for models read by rumoca: those use
  * fmu_hybrid.c, and only without events (NC == 0), since fixed substeps do not locate events.
  *
