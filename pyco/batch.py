@@ -247,10 +247,11 @@ class BatchMaster:
         fast, self.lockstep_reason = (None, "not asked for") if kernels is False else lockstep_plan(self.blocks, w, s0, stepper)
         if kernels and fast is None:
             raise RuntimeError(f"the compiled lockstep loop is not available: {self.lockstep_reason}")
-        if fast is not None and fast.needs_compile:  # once per layout and process: seconds, not the runs' time
+        loop_types = fast.signature(alive, rec, times, rec_slots, n_steps, charged) if fast is not None else None
+        if fast is not None and fast.needs_compile(loop_types):  # once per layout and process: seconds, not the runs' time
             if progress is not None:
                 progress(COMPILE_ALLOWANCE)  # compiling ahead, with no step to report: not a hang
-            fast.compile(alive, rec, times, rec_slots, n_steps, charged)
+            fast.compile(loop_types)
             last_clock = time.perf_counter()
         resume, blocked = 0, -1  # the compiled loop has taken the steps before resume; step blocked is interpreted
 

@@ -367,7 +367,9 @@ _PLAIN = (bool, int, float, complex, str, bytes, type(None))
 def _code_parts(code: types.CodeType, names: set) -> list:
     """A code object as text that is the same in every process for the same code (not ``marshal``,
     whose reference flags follow reference counts); collects the global names it reads."""
-    parts = [code.co_code.hex(), repr(code.co_varnames), repr(code.co_freevars), repr(code.co_cellvars), repr(code.co_names)]
+    parts = [code.co_code.hex(), repr(code.co_varnames), repr(code.co_freevars), repr(code.co_cellvars), repr(code.co_names),
+             repr((code.co_argcount, code.co_posonlyargcount, code.co_kwonlyargcount, code.co_flags)),
+             getattr(code, "co_exceptiontable", b"").hex()]
     names.update(code.co_names)
     for c in code.co_consts:
         if isinstance(c, types.CodeType):
@@ -385,18 +387,29 @@ def _fingerprint(fn, _seen: frozenset = frozenset()) -> str | None:
     disk, which may have changed since they were imported; or None when that cannot be told (then
     its loops are compiled in memory only, as without a cache).
 
-    numba freezes a kernel's globals and closure values into the code, so they are part of it:
-    plain values by value, other compiled functions by their own fingerprint, numpy and math by
-    name (numba implements their functions itself; their versions are in the loop's key). Anything
-    else (an array, another module, an object) makes the kernel uncacheable.
+    numba freezes a kernel's globals, closure values and defaults into the code, so they are part
+    of it: plain values by value, other compiled functions by their own fingerprint (with their
+    options), numpy and math by name (numba implements their functions itself; their versions are
+    in the loop's key). Anything else (an array, another module, an object, a fixed signature,
+    fastmath) makes the kernel uncacheable. Only pyco's own kernels are fingerprinted: numba
+    freezes a global when it compiles the function that reads it, which for a helper compiled
+    earlier, or a second signature compiled later, is not when the loop is fingerprinted; a user's
+    kernel that changes a global at run time would be cached under the wrong value. pyco's kernels
+    read no global but numpy.
     """
     py = getattr(fn, "py_func", fn)
     code = getattr(py, "__code__", None)
-    if code is None or id(py) in _seen:
-        return None  # not a Python function, or a recursion numba would refuse anyway
+    module = getattr(py, "__module__", None) or ""
+    if code is None or id(py) in _seen or not (module == "pyco" or module.startswith("pyco.")):
+        return None  # not a Python function, a recursion numba would refuse anyway, or not pyco's
+    options = getattr(fn, "targetoptions", {})
+    plain = set(options) <= {"inline", "nopython", "boundscheck"} and options.get("boundscheck") is None \
+        and options.get("nopython", True) is True
+    if hasattr(fn, "py_func") and (not getattr(fn, "_can_compile", True) or not plain):
+        return None  # a signature fixed at decoration, or options (fastmath, error model) that change the code
     seen = _seen | {id(py)}
     names: set = set()
-    parts = [getattr(py, "__module__", None) or "", py.__qualname__, *_code_parts(code, names)]
+    parts = [module, py.__qualname__, repr(sorted(options.items())), *_code_parts(code, names)]
 
     def value(v) -> str | None:
         if type(v) in _PLAIN:
@@ -407,6 +420,13 @@ def _fingerprint(fn, _seen: frozenset = frozenset()) -> str | None:
             return _fingerprint(v, seen)
         return None
 
+    kwdefaults = sorted((py.__kwdefaults__ or {}).items())
+    parts.append(repr([k for k, _ in kwdefaults]))
+    for default in (*(py.__defaults__ or ()), *(v for _, v in kwdefaults)):  # frozen like globals
+        v = value(default)
+        if v is None:
+            return None
+        parts.append(f"default={v}")
     for cell, name in zip(py.__closure__ or (), code.co_freevars):
         v = value(cell.cell_contents)
         if v is None:
@@ -437,7 +457,9 @@ def _cached_source(source: str, kernels: Sequence[Kernel]) -> Path | None:
     if root is None:
         return None
     parts = [source, _LOOP_FORMAT, numba.__version__, llvmlite.__version__, np.__version__, sys.version,
-             repr(sorted((k, v) for k, v in os.environ.items() if k.startswith("NUMBA_")))]
+             repr(sorted((k, v) for k, v in os.environ.items() if k.startswith("NUMBA_"))),
+             # numba's settings however they were made (environment, .numba_config.yaml, code)
+             repr(sorted((k, v) for k, v in vars(numba.config).items() if k.isupper() and type(v) in _PLAIN))]
     for k in kernels:
         for fn in (k.step, k.constrain):
             if fn is not None:
@@ -461,7 +483,8 @@ def _cached_source(source: str, kernels: Sequence[Kernel]) -> Path | None:
         return None
 
 
-def _compile(layout, kernels: Sequence[Kernel], clocked: bool) -> Callable:
+def _compile(layout, kernels: Sequence[Kernel], clocked: bool) -> tuple[Callable, tuple]:
+    """The loop for this layout and these kernels (compiled lazily by numba) and its key in ``_LOOPS``."""
     import numba
 
     key = (layout, tuple((k.step, k.constrain) for k in kernels), clocked)
@@ -495,7 +518,7 @@ def _compile(layout, kernels: Sequence[Kernel], clocked: bool) -> Callable:
             # not one pyco checked, so no cache rather than machine code from there
             loop = numba.njit(_nrt=False)(env["advance"])
         _LOOPS[key] = loop
-    return loop
+    return loop, key
 
 
 def _caches_in(loop, where: Path) -> bool:
@@ -532,7 +555,7 @@ class CompiledLoop:
         clock = _clock()
         self.clocked = clock is not None  # the loop charges the wall clock itself (else Python, every 8 steps)
         self._fns = (*_fmi_functions(st.instances[0]._lib), _memmove(), *(clock or ()))
-        self._loop = _compile(self.layout, self.kernels, self.clocked)
+        self._loop, self._key = _compile(self.layout, self.kernels, self.clocked)
         self._ts = np.zeros(2, dtype=np.int64)  # struct timespec {time_t tv_sec; long tv_nsec;} on LP64
         self._wk = np.zeros(sum(max(a, 1) + max(b, 1) + 2 * max(nx, 1) for a, b, _, nx, *_ in self.layout))
         n = st.n
@@ -548,10 +571,16 @@ class CompiledLoop:
         """The compiled loop's last clock reading (s, the clock of ``time.perf_counter``)."""
         return float(self._ts[0]) + float(self._ts[1]) * 1e-9
 
-    @property
-    def needs_compile(self) -> bool:
-        """Whether the next :meth:`advance` compiles the loop first (once per layout and process)."""
-        return not self._loop.signatures
+    def signature(self, alive, rec, times, rec_slots, n_steps, charged) -> tuple:
+        """The numba types of the loop's arguments for this batch."""
+        import numba
+
+        return tuple(numba.typeof(a) for a in self._arguments(0, 0, alive, rec, times, rec_slots, n_steps, charged))
+
+    def needs_compile(self, sig: tuple) -> bool:
+        """Whether the loop has no machine code for ``sig`` yet (the first batch of a layout in a
+        process, or new argument types: an int start time, say)."""
+        return sig not in self._loop.overloads
 
     def _arguments(self, k, r, alive, rec, times, rec_slots, n_steps, charged) -> tuple:
         # ``rec``: the batch's :class:`pyco.record.BatchRecord` (its staging buffer and the runs' addresses)
@@ -566,26 +595,24 @@ class CompiledLoop:
                 float("inf") if limit is None else float(limit), self._ts, SLICE, self._wk, *self._fns,
                 *[kk.params for kk in self.kernels])
 
-    def compile(self, alive, rec, times, rec_slots, n_steps, charged) -> None:
-        """Compile the loop for these argument types now, without running it (numba compiles on the
-        first call otherwise: inside a run, where a wall-clock limit would count it)."""
+    def compile(self, sig: tuple) -> None:
+        """Compile (or load from the disk cache) the loop for ``sig`` now, without running it (numba
+        compiles on the first call otherwise: inside a run, where a wall-clock limit would count it,
+        and where a failing cache would fail the batch)."""
         import numba
 
-        if self.needs_compile:
-            sig = tuple(numba.typeof(a) for a in self._arguments(0, 0, alive, rec, times, rec_slots, n_steps, charged))
-            key = next(k for k, v in _LOOPS.items() if v is self._loop)
-            try:
-                self._loop.compile(sig)
-            except numba.core.errors.NumbaError:
-                # a kernel that allocates (np.empty, a temporary array) needs numba's reference
-                # counting: the same loop with it, slower per step but the same results
-                self._loop = _LOOPS[key] = numba.njit(self._loop.py_func)
-                self._loop.compile(sig)
-            except Exception:  # noqa: BLE001 -- the disk cache failed (a full disk, a corrupt entry)
-                if self._loop._cache.__class__.__name__ == "NullCache":
-                    raise  # not the cache: a real error
-                self._loop = _LOOPS[key] = numba.njit(_nrt=False)(self._loop.py_func)
-                self.compile(alive, rec, times, rec_slots, n_steps, charged)
+        try:
+            self._loop.compile(sig)
+        except numba.core.errors.NumbaError:
+            # a kernel that allocates (np.empty, a temporary array) needs numba's reference
+            # counting: the same loop with it, slower per step but the same results
+            self._loop = _LOOPS[self._key] = numba.njit(self._loop.py_func)
+            self._loop.compile(sig)
+        except Exception:  # noqa: BLE001 -- the disk cache failed (a full disk, a corrupt entry)
+            if self._loop._cache.__class__.__name__ == "NullCache":
+                raise  # not the cache: a real error
+            self._loop = _LOOPS[self._key] = numba.njit(_nrt=False)(self._loop.py_func)
+            self.compile(sig)
 
     def advance(self, k: int, r: int, sig: list, states: dict, alive: np.ndarray, rec, times: np.ndarray,
                 rec_slots: Sequence[int], n_steps: int, charged: np.ndarray) -> tuple[int, int, int]:

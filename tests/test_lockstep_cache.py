@@ -89,11 +89,12 @@ def test_loops_of_the_same_layout_with_other_kernels_are_not_shared(pendulum_fmu
     assert len(list((tmp_path / "cache" / "lockstep").glob("loop_*.py"))) == 2
 
 
-def _kernel_factory(tmp_path, body: str = "y[0] = c * u[0]", **globals_):
-    # a kernel factory in a real file, with module-level globals ``globals_``
+def _kernel_factory(tmp_path, body: str = "y[0] = c * u[0]", module: str = "pyco.sample_kernels",
+                    signature: str = "t, h, x, u, p, y, dx", **globals_):
+    # a kernel factory in a real file, as module ``module``, with module-level globals ``globals_``
     src = tmp_path / "sample_kernels.py"
-    src.write_text(f"def make(c):\n    def step(t, h, x, u, p, y, dx):\n        {body}\n    return step\n")
-    namespace = {"__name__": "sample_kernels", **globals_}
+    src.write_text(f"def make(c):\n    def step({signature}):\n        {body}\n    return step\n")
+    namespace = {"__name__": module, **globals_}
     exec(compile(src.read_text(), str(src), "exec"), namespace)
     return namespace["make"], src
 
@@ -114,9 +115,20 @@ def test_a_kernel_is_fingerprinted_by_the_code_this_process_runs_and_its_frozen_
     assert _fingerprint(scaled(1.0)) != _fingerprint(other(1.0))
 
 
+def test_a_default_argument_is_frozen_like_a_global(tmp_path):
+    make, _ = _kernel_factory(tmp_path, "y[0] = k * u[0]", signature="t, h, x, u, p, y, dx, k=c")
+    assert None not in (_fingerprint(make(1.0)), _fingerprint(make(2.0)))
+    assert _fingerprint(make(1.0)) != _fingerprint(make(2.0))
+
+
 def test_what_cannot_be_told_from_the_code_is_not_cached(tmp_path):
+    import numba
+
     make, _ = _kernel_factory(tmp_path)
     assert _fingerprint(make(np.array([1.0]))) is None  # an array in the closure: not a plain value
+    users, _ = _kernel_factory(tmp_path, module="user_kernels")
+    assert _fingerprint(users(1.0)) is None  # not pyco's: its globals may change after numba froze them
+    assert _fingerprint(numba.njit(fastmath=True)(make(1.0))) is None  # options that change the code
     import json
 
     reads_module, _ = _kernel_factory(tmp_path, "y[0] = json.foo * u[0]", json=json)
