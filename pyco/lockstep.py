@@ -352,8 +352,15 @@ def cache_dir() -> Path | None:
         root = private_cache_dir()
         own = root / "lockstep"
         for d in (own, own / "__pycache__"):
-            if d.exists() and (d.is_symlink() or d.stat().st_uid != os.getuid() or d.stat().st_mode & 0o022):
-                shutil.rmtree(own) if not own.is_symlink() else own.unlink()
+            if not d.exists():
+                continue
+            if d.stat().st_uid != os.getuid():
+                return None  # someone else's: neither used nor deleted (private_cache_dir refuses it too)
+            if d.is_symlink() or d.stat().st_mode & 0o022:  # ours, but not only ours to write into
+                if own.is_symlink():
+                    own.unlink()
+                else:
+                    shutil.rmtree(own)
                 break
         path = private_cache_dir("lockstep", "__pycache__").parent  # numba writes into __pycache__, made 0700 here
         return path if os.access(path / "__pycache__", os.W_OK) else None

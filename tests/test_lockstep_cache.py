@@ -133,3 +133,21 @@ def test_what_cannot_be_told_from_the_code_is_not_cached(tmp_path):
 
     reads_module, _ = _kernel_factory(tmp_path, "y[0] = json.foo * u[0]", json=json)
     assert _fingerprint(reads_module(1.0)) is None  # another module's attribute: no version says what it is
+
+
+def test_a_cache_directory_of_someone_else_is_neither_used_nor_deleted(tmp_path, monkeypatch):
+    from pyco.lockstep import cache_dir
+
+    monkeypatch.setenv("PYCO_CACHE_DIR", str(tmp_path))
+    own = cache_dir()
+    assert own == tmp_path / "lockstep"
+    (own / "theirs").write_text("not ours to delete")
+    try:
+        os.chown(own, os.getuid() + 1, os.getgid())
+    except PermissionError:
+        pytest.skip("giving a directory to another user needs root")
+    assert cache_dir() is None
+    assert (own / "theirs").read_text() == "not ours to delete"
+    os.chown(own, os.getuid(), os.getgid())
+    os.chmod(own, 0o777)  # ours but open to others: emptied, then used
+    assert cache_dir() == own and not (own / "theirs").exists()
