@@ -126,8 +126,8 @@ def metrics(result: Result, band: float = DEFAULT_BAND, command: str = "v_cmd", 
         nan = float("nan")
         return Metrics(PENALTY, PENALTY, PENALTY, PENALTY, nan, nan, nan, nan, result.status.value, result.stop_time)
     data = _arrays(data, ("time", "theta", "alpha", command, voltage))
-    dt = _steps(data["time"])  # once for the four integrals
     t = data["time"]
+    dt = _steps(t)  # once for the four integrals
     f1 = trapezoid(np.abs(data["theta"]), t, dt) + trapezoid(np.abs(data["alpha"]), t, dt)
     f2 = _effort(data[command], dt) if command in data else 0.0
     f2v = _effort(data[voltage], dt) if voltage in data else 0.0
