@@ -2,25 +2,16 @@
 
 from __future__ import annotations
 
-import ctypes
 
 import numpy as np
 import pytest
 
-from pyco import Block, RunSettings, StateFeedback, Status
+from pyco import RunSettings, StateFeedback, Status
 from pyco.runners import ProcessRunner, RunSpec, SerialRunner, run_many
 
+from runners.blocks import Segfault
+
 STATES = ["theta", "alpha", "theta_dot", "alpha_dot"]
-
-
-class Segfault(Block):
-    """A block that crashes its process, as a broken FMU would."""
-
-    outputs = ("u",)
-
-    def _outputs(self, t, x, u):
-        ctypes.string_at(0)
-        return (0.0,)
 
 
 def final_theta(result):

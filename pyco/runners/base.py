@@ -18,8 +18,8 @@ from ..master import Master, RunSettings
 from ..plant import Plant
 from ..result import Result, Status
 
-__all__ = ["RunSpec", "PlantCache", "execute", "execute_many", "chunks", "worker_chunks", "failed", "Runner", "progress_bar",
-           "DEFAULT_BATCH"]
+__all__ = ["RunSpec", "PlantCache", "execute", "execute_many", "chunks", "worker_chunks", "failed", "Runner",
+           "RunnerClosed", "progress_bar", "DEFAULT_BATCH"]
 
 DEFAULT_BATCH = 100  # instances stepped in lockstep per batch (see pyco.batch)
 
@@ -188,15 +188,31 @@ def progress_bar(total: int, enabled: bool | None, desc: str):
     return tqdm(total=total, disable=not show, desc=desc, unit="run", leave=False, dynamic_ncols=True)
 
 
+class RunnerClosed(RuntimeError):
+    """A ``run`` call that was still waiting when its runner was closed (from another thread): its
+    runs were not all executed, so it has no results to give (not even failed ones)."""
+
+
 class Runner(abc.ABC):
-    """Evaluates a batch of :class:`RunSpec`; results in the order of the specifications."""
+    """Evaluates a batch of :class:`RunSpec`; results in the order of the specifications.
+
+    ``concurrent`` says whether ``run`` may be called from several threads at once, the calls
+    sharing the runner's workers (so one caller's Python work overlaps another's runs: see
+    :func:`pyco.optim.together.run_together`); a runner without it takes one call at a time.
+    """
+
+    concurrent: bool = False
 
     @abc.abstractmethod
     def run(self, specs: Sequence[RunSpec], progress: bool | None = None) -> list[Result]:
         """Run every specification; a failing simulation gives a failed result, never an exception."""
 
+    def cancel(self) -> None:
+        """Make ``run`` calls waiting in other threads raise :class:`RunnerClosed` soon (here: nothing to
+        cancel, a call runs in its caller's thread); the runner stays usable."""
+
     def close(self) -> None:
-        """Release workers and plants."""
+        """Release workers and plants (a ``run`` still waiting in another thread raises :class:`RunnerClosed`)."""
 
     def __enter__(self):
         return self

@@ -91,6 +91,8 @@ class DaskRunner(Runner):
         Largest lockstep chunk sent to one worker as one task.
     """
 
+    concurrent = True  # a distributed.Client may be used from several threads
+
     def __init__(self, address: str | None = None, client=None, retry_timeout: float = 300.0,
                  batch_size: int = DEFAULT_BATCH):
         self.retry_timeout = retry_timeout

@@ -25,7 +25,8 @@ from typing import Sequence
 
 from ..heap import retain_freed_memory
 from ..result import Result, Status
-from .base import DEFAULT_BATCH, PlantCache, Runner, RunSpec, execute_many, failed, progress_bar, worker_chunks
+from .base import (DEFAULT_BATCH, PlantCache, Runner, RunnerClosed, RunSpec, execute_many, failed, progress_bar,
+                   worker_chunks)
 
 __all__ = ["ProcessRunner"]
 
@@ -100,6 +101,7 @@ class _Worker:
         self.process.start()
         child.close()
         self.job: tuple[int, ...] | None = None
+        self.call: _Call | None = None  # whose job it is
         self.started = 0.0  # time.monotonic() when the job was sent
         self.limit: float | None = None  # the job's wall-clock limit per run (None: never counts as hung)
 
@@ -113,6 +115,22 @@ class _Worker:
         self.process.kill()
         self.process.join()
         self.conn.close()
+
+
+class _Call:
+    """One ``run`` call's share of the pool: its specifications, results, and chunks not yet sent."""
+
+    def __init__(self, specs: Sequence[RunSpec], pending: list[tuple[int, ...]], bar):
+        self.specs = specs
+        self.results: list[Result | None] = [None] * len(specs)
+        self.pending = pending  # a stack: the next chunk to send is the last
+        self.in_flight = 0  # chunks on workers now
+        self.error: tuple[Exception, str] | None = None  # the first exception raised in a worker
+        self.closed = False  # the runner was closed under it
+        self.bar = bar
+
+    def done(self) -> bool:
+        return self.closed or (self.in_flight == 0 and (not self.pending or self.error is not None))
 
 
 def _job_limit(specs: Sequence[RunSpec]) -> float | None:
@@ -160,7 +178,13 @@ class ProcessRunner(Runner):
     grace:
         Seconds beyond the runs' wall-clock limits before a silent worker is killed (it covers
         loading the plant and the master's own last step).
+
+    ``run`` may be called from several threads at once (``concurrent``): the calls share the
+    workers, each call's chunks sent in the order the calls came, so while one caller works on
+    its results (an optimiser choosing its next generation) the workers run another's.
     """
+
+    concurrent = True
 
     def __init__(self, workers: int | None = None, start_method: str = "forkserver", batch_size: int = DEFAULT_BATCH,
                  grace: float = 10.0):
@@ -169,100 +193,196 @@ class ProcessRunner(Runner):
         self.grace = grace
         self._ctx = mp.get_context(start_method)
         self._workers: list[_Worker] = []
+        # Calls from several threads share the workers (Runner.concurrent): their state is guarded
+        # by one lock; one thread at a time pumps for all, and a pipe wakes it when a call arrives.
+        self._cond = threading.Condition()
+        self._calls: list[_Call] = []
+        self._pumping = False
+        self._wake: tuple[int, int] | None = None
+
+    def run(self, specs: Sequence[RunSpec], progress: bool | None = None) -> list[Result]:
+        # Alone, a call is cut into a chunk per worker at least; beside other callers' calls, into
+        # its share of the workers: the others keep the rest busy, and a larger batch costs less per
+        # run (a run's result does not depend on its batch-mates). Cut outside the lock: a look at
+        # the calls in flight is enough for a share.
+        share = max(1, self.n_workers // (1 + len(self._calls)))
+        pending = [tuple(c) for c in worker_chunks(specs, self.batch_size, share)][::-1]
+        with progress_bar(len(specs), progress, f"runs ({self.n_workers} processes)") as bar, self._cond:
+            call = _Call(specs, pending, bar)
+            self._calls.append(call)
+            self._poke()  # a pump waiting on busy workers dispatches this call's chunks to idle ones
+            try:
+                while not call.done():
+                    if self._pumping:  # another caller's thread pumps for every call
+                        self._cond.wait()
+                    else:
+                        self._pump(call)
+            finally:
+                self._calls.remove(call)
+        if call.closed:
+            raise RunnerClosed("the ProcessRunner was closed or cancelled while this run() call waited: "
+                               "its runs have no results")
+        if call.error is not None:
+            exc, tb = call.error
+            raise RuntimeError(f"a run failed with an exception in its worker:\n{tb}") from exc
+        return call.results  # type: ignore[return-value]
 
     def _ensure(self) -> None:
-        self._workers = [w for w in self._workers if w.process.is_alive()]
+        # a worker with a job is left to the pump, which learns from its sentinel how it died
+        self._workers = [w for w in self._workers if w.job is not None or w.process.is_alive()]
         while len(self._workers) < self.n_workers:
             self._workers.append(_Worker(self._ctx))
 
-    def run(self, specs: Sequence[RunSpec], progress: bool | None = None) -> list[Result]:
-        self._ensure()
-        results: list[Result | None] = [None] * len(specs)
-        pending = [tuple(c) for c in worker_chunks(specs, self.batch_size, self.n_workers)][::-1]
-        error: tuple[Exception, str] | None = None
-        with progress_bar(len(specs), progress, f"runs ({self.n_workers} processes)") as bar:
-            def dispatch(w: _Worker) -> None:
-                if pending and error is None:
-                    w.job = pending.pop()
-                    job_specs = [specs[i] for i in w.job]
-                    w.limit = _job_limit(job_specs)
-                    w.started = time.monotonic()
-                    w.conn.send((w.job, job_specs))
+    def _poke(self) -> None:
+        if self._wake is not None:
+            try:
+                os.write(self._wake[1], b"x")
+            except BlockingIOError:  # full: the pump wakes anyway
+                pass
 
-            def replace_worker(w: _Worker) -> None:
-                self._workers.remove(w)
-                fresh = _Worker(self._ctx)
-                self._workers.append(fresh)
-                dispatch(fresh)
+    def _dispatch(self, w: _Worker) -> None:
+        # the oldest call with chunks left first (so a generation's chunks go out before the next's)
+        for call in self._calls:
+            if call.pending and call.error is None and not call.closed:
+                chunk = call.pending.pop()
+                job_specs = [call.specs[i] for i in chunk]
+                w.job, w.call = chunk, call
+                w.limit = _job_limit(job_specs)
+                w.started = time.monotonic()
+                call.in_flight += 1
+                w.conn.send((chunk, job_specs))
+                return
 
-            for w in self._workers:
-                dispatch(w)
-            while any(w.job is not None for w in self._workers):
+    def _replace(self, w: _Worker) -> None:
+        self._workers.remove(w)
+        self._workers.append(_Worker(self._ctx))
+
+    def _finish(self, w: _Worker) -> _Call:
+        call = w.call
+        w.job, w.call = None, None
+        call.in_flight -= 1
+        if call.done():
+            self._cond.notify_all()  # its caller may be waiting while this thread pumps
+        return call
+
+    def _pump(self, mine: _Call) -> None:
+        """Drive every call's chunks through the workers until ``mine`` is done (called with the lock held).
+
+        One thread at a time pumps: it sends any call's chunks to idle workers and takes in any
+        worker's results, and the lock is released only while it waits for the workers, so other
+        threads can add their calls (and poke it awake) meanwhile. When its own call is done it
+        stops, and a thread whose call is not done yet takes over.
+        """
+        self._pumping = True
+        try:
+            if self._wake is None:
+                self._wake = os.pipe()
+                os.set_blocking(self._wake[1], False)  # a full pipe already wakes the pump: never block on it
+            while not mine.done():
+                self._ensure()
+                for w in self._workers:
+                    if w.job is None:
+                        self._dispatch(w)
                 busy = [w for w in self._workers if w.job is not None]
                 deadlines = [d for d in (w.deadline(self.grace) for w in busy) if d is not None]
                 timeout = max(0.0, min(deadlines) - time.monotonic()) if deadlines else None
-                ready = wait([w.conn for w in busy] + [w.process.sentinel for w in busy], timeout)
+                self._cond.release()
+                try:
+                    ready = wait([w.conn for w in busy] + [w.process.sentinel for w in busy] + [self._wake[0]], timeout)
+                finally:
+                    self._cond.acquire()
+                if self._wake[0] in ready:
+                    os.read(self._wake[0], 4096)
+                if mine.closed:
+                    return
                 now = time.monotonic()
                 for w in busy:
+                    if w.job is None:
+                        continue
+                    call, job = w.call, w.job
                     deadline = w.deadline(self.grace)
                     if w.conn not in ready and w.process.sentinel not in ready and deadline is not None \
                             and now >= deadline:
                         w.kill()  # stuck where no check runs (native code): the limit holds anyway
-                        job = w.job
                         if len(job) > 1:  # which run hung? run them one by one
-                            pending.extend((i,) for i in reversed(job))
+                            call.pending.extend((i,) for i in reversed(job))
                         else:
-                            lim = specs[job[0]].settings.wall_clock_limit
-                            results[job[0]] = failed(
-                                specs[job[0]], f"wall-clock limit of {lim} s reached: the worker made no progress for "
-                                               f"{lim + self.grace:g} s and was killed", Status.TIMEOUT)
-                            bar.update()
-                        replace_worker(w)
+                            lim = call.specs[job[0]].settings.wall_clock_limit
+                            call.results[job[0]] = failed(
+                                call.specs[job[0]], f"wall-clock limit of {lim} s reached: the worker made no progress "
+                                                    f"for {lim + self.grace:g} s and was killed", Status.TIMEOUT)
+                            call.bar.update()
+                        self._finish(w)
+                        self._replace(w)
                         continue
                     if w.conn in ready:
                         try:
-                            job, ok, payload = w.conn.recv()
+                            _, ok, payload = w.conn.recv()
                         except (EOFError, OSError):  # the worker is gone: its sentinel says how
                             ready.append(w.process.sentinel)
                         else:
-                            w.job = None
                             if ok:
                                 for i, res in zip(job, payload):
-                                    results[i] = res
-                            elif error is None:
-                                error = payload
-                            bar.update(len(job))
-                            dispatch(w)
+                                    call.results[i] = res
+                            elif call.error is None:
+                                call.error = payload
+                            call.bar.update(len(job))
+                            self._finish(w)
                             continue
-                    if w.process.sentinel in ready and w.job is not None:
+                    if w.process.sentinel in ready:
                         w.process.join()
-                        job = w.job
                         if len(job) > 1:  # which run killed it? run them one by one
-                            pending.extend((i,) for i in reversed(job))
+                            call.pending.extend((i,) for i in reversed(job))
                         else:
-                            results[job[0]] = failed(
-                                specs[job[0]], f"the worker process running this run died ({_death(w.process.exitcode)})"
-                            )
-                            bar.update()
-                        replace_worker(w)
-        if error is not None:
-            exc, tb = error
-            raise RuntimeError(f"a run failed with an exception in its worker:\n{tb}") from exc
-        return results  # type: ignore[return-value]
+                            call.results[job[0]] = failed(
+                                call.specs[job[0]],
+                                f"the worker process running this run died ({_death(w.process.exitcode)})")
+                            call.bar.update()
+                        self._finish(w)
+                        self._replace(w)
+            for w in self._workers:  # before handing over: no worker idles while another call waits
+                if w.job is None and w.process.is_alive():
+                    self._dispatch(w)
+        finally:
+            self._pumping = False
+            self._cond.notify_all()  # another caller may take over the pumping
+
+    def cancel(self) -> None:
+        """Make every ``run`` call now waiting (in other threads) raise :class:`RunnerClosed` at once.
+
+        Their chunks already on workers finish there and are dropped; the runner stays usable.
+        """
+        with self._cond:
+            for call in self._calls:
+                call.closed = True
+            self._poke()
+            self._cond.notify_all()
 
     def close(self) -> None:
-        """Stop the workers: idle ones are asked to exit, busy ones (an interrupted batch) killed."""
-        for w in self._workers:
-            if w.job is not None:
-                w.process.kill()
-                continue
-            try:
-                w.conn.send(None)
-            except (BrokenPipeError, OSError):
-                pass
-        for w in self._workers:
-            w.process.join(timeout=5)
-            if w.process.is_alive():
-                w.process.kill()
-                w.process.join()
-        self._workers = []
+        """Stop the workers: idle ones are asked to exit, busy ones (an interrupted batch) killed.
+
+        A ``run`` call still waiting in another thread raises :class:`RunnerClosed` (its runs are
+        not reported as failed: they were not run). The runner can be used again afterwards.
+        """
+        self.cancel()
+        with self._cond:
+            while self._pumping:  # the pumping thread lets go of the workers before they are killed
+                self._cond.wait()
+            for w in self._workers:
+                if w.job is not None:
+                    w.process.kill()
+                    continue
+                try:
+                    w.conn.send(None)
+                except (BrokenPipeError, OSError):
+                    pass
+            for w in self._workers:
+                w.process.join(timeout=5)
+                if w.process.is_alive():
+                    w.process.kill()
+                    w.process.join()
+            self._workers = []
+            if self._wake is not None:
+                for fd in self._wake:
+                    os.close(fd)
+                self._wake = None

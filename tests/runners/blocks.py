@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ctypes
 import math
 import time
 
@@ -92,4 +93,14 @@ class HangAt(Block):
     def _outputs(self, t, x, u):
         if np.any(t >= self.at):
             time.sleep(3600)
+        return (0.0,)
+
+
+class Segfault(Block):
+    """A block that crashes its process, as a broken FMU would."""
+
+    outputs = ("u",)
+
+    def _outputs(self, t, x, u):
+        ctypes.string_at(0)
         return (0.0,)

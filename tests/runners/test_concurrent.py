@@ -1,0 +1,110 @@
+"""One ProcessRunner, several threads calling it at once: each call gets its own runs' results,
+a crash stays in its run, and a call cut short by close() or cancel() raises instead of reporting
+runs that never ran as failed."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from pyco import RunSettings, StateFeedback, Status
+from pyco.runners import ProcessRunner, RunSpec, SerialRunner
+from pyco.runners.base import RunnerClosed
+
+from .blocks import Segfault, Sleepy
+
+STATES = ["theta", "alpha", "theta_dot", "alpha_dot"]
+
+
+def feedback_specs(fmu, gains0: float, n: int = 6) -> list[RunSpec]:
+    return [RunSpec(str(fmu), [StateFeedback(STATES, [gains0 + k, 2.0, 0.1, 0.05])], RunSettings(stop_time=0.4),
+                    tag=k) for k in range(n)]
+
+
+def _same(a, b):
+    assert [r.tag for r in a] == [r.tag for r in b]
+    for x, y in zip(a, b):
+        assert (x.status, x.stop_time) == (y.status, y.stop_time), x.tag
+        assert np.array_equal(x.data.to_numpy(), y.data.to_numpy()), x.tag
+
+
+def _in_threads(*calls):
+    """Each callable in its own thread, started together; their results (or exceptions) in order."""
+    out: list = [None] * len(calls)
+    go = threading.Barrier(len(calls))
+
+    def work(i):
+        go.wait()
+        try:
+            out[i] = calls[i]()
+        except BaseException as exc:  # noqa: BLE001 - the test looks at it
+            out[i] = exc
+
+    threads = [threading.Thread(target=work, args=(i,)) for i in range(len(calls))]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=120)
+    assert not any(t.is_alive() for t in threads), "a call never returned"
+    return out
+
+
+def test_calls_from_three_threads_each_get_their_own_results(dfjm_fmu):
+    batches = [feedback_specs(dfjm_fmu, g) for g in (0.5, 3.0, 7.0)]
+    with SerialRunner() as serial:
+        expected = [serial.run(b, progress=False) for b in batches]
+    with ProcessRunner(workers=2) as runner:
+        got = _in_threads(*[lambda b=b: runner.run(b, progress=False) for b in batches])
+        assert not runner._calls and not runner._pumping  # nothing left behind
+        again = runner.run(batches[0], progress=False)  # and the pool still works alone
+    for e, g in zip(expected, got):
+        _same(e, g)
+    _same(expected[0], again)
+
+
+def test_a_crash_in_one_call_fails_its_run_alone_and_not_the_other_calls(dfjm_fmu):
+    good = feedback_specs(dfjm_fmu, 0.5)
+    crashing = feedback_specs(dfjm_fmu, 3.0, 3)
+    crashing.insert(1, RunSpec(str(dfjm_fmu), [Segfault()], RunSettings(stop_time=0.4), tag="crash"))
+    with SerialRunner() as serial:
+        expected_good = serial.run(good, progress=False)
+        expected_rest = serial.run([s for s in crashing if s.tag != "crash"], progress=False)
+    with ProcessRunner(workers=2) as runner:
+        got_good, got_crashing = _in_threads(lambda: runner.run(good, progress=False),
+                                             lambda: runner.run(crashing, progress=False))
+    _same(expected_good, got_good)
+    crash = got_crashing[1]
+    assert crash.status is Status.FMU_ERROR and "died (killed by SIGSEGV)" in crash.message
+    _same(expected_rest, [r for r in got_crashing if r.tag != "crash"])
+
+
+@pytest.mark.parametrize("how", ["cancel", "close"])
+def test_a_call_cut_short_raises_and_reports_no_run_as_failed(dfjm_fmu, how):
+    # runs of ~3 s each (300 steps of 10 ms) on both workers; stopped after 0.5 s
+    slow = [RunSpec(str(dfjm_fmu), [Sleepy(0.01)], RunSettings(stop_time=0.3), tag=k) for k in range(2)]
+    with ProcessRunner(workers=2) as runner:
+        runner.run(feedback_specs(dfjm_fmu, 0.5, 2), progress=False)  # workers up, plant loaded
+        done: dict = {}
+
+        def call():
+            t0 = time.monotonic()
+            try:
+                done["value"] = runner.run(slow, progress=False)
+            except BaseException as exc:  # noqa: BLE001 - the test looks at it
+                done["value"] = exc
+            done["seconds"] = time.monotonic() - t0
+
+        t = threading.Thread(target=call)
+        t.start()
+        time.sleep(0.5)
+        getattr(runner, how)()
+        t.join(timeout=60)
+        assert isinstance(done["value"], RunnerClosed), done["value"]
+        assert done["seconds"] < 2.5  # raised when stopped, not after the runs
+        # the runner is usable afterwards, with the right results
+        after = runner.run(feedback_specs(dfjm_fmu, 0.5, 2), progress=False)
+    with SerialRunner() as serial:
+        _same(serial.run(feedback_specs(dfjm_fmu, 0.5, 2), progress=False), after)
