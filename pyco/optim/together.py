@@ -1,0 +1,104 @@
+"""Independent searches at once on one runner, so that one's Python work overlaps another's runs.
+
+A search through a :class:`~pyco.runners.ProcessRunner` alternates two phases: the workers run a
+generation while the main process waits, then the main process ranks the results and builds the
+next generation while the workers wait (on Table 2 about a sixth of each generation, with the
+wait for the slower worker). Two independent searches (Table 2's two controllers) fill each
+other's gaps: each runs in its own thread and calls the shared runner, whose workers take the
+calls' chunks in the order they come (:attr:`~pyco.runners.base.Runner.concurrent`). Each search
+keeps its own random state (pymoo's per-algorithm generator), so its results do not depend on
+the other's timing: they are those of running it alone.
+
+    from pyco.optim.together import run_together
+    front_a, front_b = run_together([lambda r: search_a(r), lambda r: search_b(r)], runner)
+"""
+
+from __future__ import annotations
+
+import threading
+from typing import Callable, Sequence, TypeVar
+
+from ..runners.base import Runner, RunnerClosed
+
+__all__ = ["run_together"]
+
+T = TypeVar("T")
+
+
+class _Shared(Runner):
+    """One search's door to the shared runner: refuses new calls once a sibling search has stopped."""
+
+    def __init__(self, runner: Runner, stopped: threading.Event):
+        self._runner = runner
+        self._stopped = stopped
+
+    def run(self, specs, progress=None):
+        if self._stopped.is_set():
+            raise RunnerClosed("another search of this study stopped, so this one stops too")
+        return self._runner.run(specs, progress)
+
+    def close(self) -> None:
+        pass  # the runner is its owner's to close
+
+    def __getattr__(self, name: str):  # batch_size, n_workers, ...: the shared runner's
+        return getattr(self._runner, name)
+
+
+def run_together(tasks: Sequence[Callable[[Runner], T]], runner: Runner,
+                 finish_on: tuple[type[BaseException], ...] = ()) -> list[T]:
+    """Each ``task(runner_view)`` in its own thread, all sharing ``runner``; their return values in order.
+
+    Parameters
+    ----------
+    tasks:
+        Callables taking the runner to use (a view of ``runner`` that is not to be closed).
+    runner:
+        The runner they share. If it takes one call at a time (``runner.concurrent`` false), or
+        there is only one task, the tasks run one after the other in this thread instead (an
+        exception then ends them at once, as any loop would).
+    finish_on:
+        Exceptions that end only the task raising them (a search's ``--stop-after``): the others
+        go on to their own end or exception, and the first such exception is raised here after
+        them, unless another one was raised meanwhile.
+
+    Any other exception raised in a task, or in this thread while it waits (Ctrl-C, or
+    SIGTERM's :class:`~pyco.optim.session.StopStudy`), stops the others: their waiting ``run``
+    call and any later one raise :class:`~pyco.runners.base.RunnerClosed`, so a generation cut
+    short is never taken for a finished one (a checkpoint holds only finished generations). Once
+    every thread has ended, the first such exception is raised here.
+    """
+    if len(tasks) < 2 or not getattr(runner, "concurrent", False):
+        return [task(runner) for task in tasks]
+    stopped = threading.Event()
+    view = _Shared(runner, stopped)
+    results: list = [None] * len(tasks)
+    errors: list[BaseException] = []  # in the order they happened: the first is the cause
+
+    def stop() -> None:
+        stopped.set()
+        runner.cancel()
+
+    def work(i: int) -> None:
+        try:
+            results[i] = tasks[i](view)
+        except BaseException as exc:  # kept for the caller's thread (a thread's own would print a traceback)
+            errors.append(exc)
+            if not isinstance(exc, finish_on):
+                stop()
+
+    threads = [threading.Thread(target=work, args=(i,), name=f"pyco-search-{i}", daemon=True)
+               for i in range(len(tasks))]
+    for t in threads:
+        t.start()
+    try:
+        for t in threads:
+            while t.is_alive():  # in slices: a signal is handled within one, whichever thread received it
+                t.join(0.25)
+    except BaseException:  # this thread interrupted: stop the searches, wait for them, then go on up
+        stop()
+        for t in threads:
+            t.join()
+        raise
+    for exc in sorted(errors, key=lambda e: isinstance(e, finish_on)):  # a stopping one first, if any
+        raise exc
+    return results
