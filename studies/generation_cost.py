@@ -2,6 +2,7 @@
 
     python studies/generation_cost.py [--controller arsmc-fbl|fbl] [--generations 30] [--population 100]
                                       [--workers 2]
+    python studies/generation_cost.py --together [--rounds 3] [--generations 20] [--population 100]
 
 NSGA-II on the Table 2 scenario through a ``ProcessRunner``, exactly as ``studies/table2.py``
 evaluates it (one ``runner.run`` per generation, chunks from ``worker_chunks``), after one warm-up
@@ -13,6 +14,11 @@ generation (workers started, loops compiled). Per generation it separates:
 * the rest of ``runner.run`` beyond the slower worker's batches: stacking the blocks, building each
   result's DataFrame, the metrics, pickling both ways, the main process cutting the population
   into chunks, and waiting for the slower worker at the end of the generation.
+
+With ``--together``: ARSMC-FBL's and FBL's searches, ``--generations`` each on one runner, one after
+the other and then at once (:func:`pyco.optim.together.run_together`, as ``studies/table2.py`` runs
+them unless ``--in-turn``), alternating for ``--rounds``; ms per generation of each way, and whether
+both ways found the same populations (they must).
 
 Printed, not written: it explains the speed line of ``make study-table2``, it is not a result.
 """
@@ -74,13 +80,62 @@ def measure(controller: str, generations: int, population: int, workers: int) ->
             "runner_beyond_loops": (inside - slow) / generations}
 
 
+def _search(controller: str, runner, generations: int, population: int):
+    from pymoo.algorithms.moo.nsga2 import NSGA2
+
+    names = controller_variables(controller)
+    lo, hi = zip(*(BOUNDS[n] for n in names))
+    problem = ControllerProblem(Scenario(controller=controller), names, lo, hi, ("f1", "f2"), runner=runner)
+    algorithm = NSGA2(pop_size=population)
+    algorithm.setup(problem, termination=("n_gen", generations), seed=1, verbose=False)
+    while algorithm.has_next():
+        algorithm.next()
+    return algorithm.pop.get("F")
+
+
+def compare_together(rounds: int, generations: int, population: int, workers: int) -> int:
+    """ms per generation of the two searches in turn and at once, alternating; 1 if they disagree."""
+    import numpy as np
+
+    from pyco.optim.together import run_together
+
+    controllers = ("arsmc-fbl", "fbl")
+    times: dict[str, list[float]] = {"in turn": [], "together": []}
+    found: dict[str, list] = {}
+    with ProcessRunner(workers=workers) as runner:
+        for c in controllers:  # warm-up: workers started, both loops compiled or loaded
+            _search(c, runner, 1, 2 * workers)
+        for _ in range(rounds):
+            for way in times:
+                t0 = time.perf_counter()
+                if way == "in turn":
+                    pops = [_search(c, runner, generations, population) for c in controllers]
+                else:
+                    pops = run_together([lambda r, c=c: _search(c, r, generations, population) for c in controllers],
+                                        runner)
+                times[way].append((time.perf_counter() - t0) / (len(controllers) * generations))
+                found.setdefault(way, pops)
+    same = all(np.array_equal(a, b) for a, b in zip(found["in turn"], found["together"]))
+    print(f"ARSMC-FBL and FBL, population {population}, {generations} generations each, {workers} workers, "
+          f"{rounds} alternating rounds: ms per generation")
+    for way, ts in times.items():
+        print(f"  {way:<9} " + "  ".join(f"{t * 1e3:6.1f}" for t in ts) + f"   median {np.median(ts) * 1e3:6.1f}")
+    print(f"  the same populations both ways: {'yes' if same else 'NO'}")
+    return 0 if same else 1
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--controller", choices=["arsmc-fbl", "fbl"], default="arsmc-fbl")
     parser.add_argument("--generations", type=positive, default=30)
     parser.add_argument("--population", type=positive, default=100)
     parser.add_argument("--workers", type=positive, default=2)
+    parser.add_argument("--together", action="store_true",
+                        help="compare both controllers' searches one after the other and at once")
+    parser.add_argument("--rounds", type=positive, default=3, help="with --together: alternating repeats")
     args = parser.parse_args(argv)
+    if args.together:
+        return compare_together(args.rounds, args.generations, args.population, args.workers)
     if args.population > DEFAULT_BATCH * args.workers:
         # then a worker runs several chunks a generation and "the slower worker" is not one chunk
         parser.error(f"--population {args.population} is more than {DEFAULT_BATCH} runs per worker: "

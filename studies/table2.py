@@ -42,7 +42,7 @@ import argparse
 import json
 import sys
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -58,6 +58,7 @@ from pyco.dfjm.fronts import bounds_of, coverage, normalised_hypervolume, strict
 from pyco.optim import ControllerProblem, run_checkpointed  # noqa: E402
 from pyco.optim.checkpoint import identity, plant_identity  # noqa: E402
 from pyco.optim.session import StopStudy, positive, run_session  # noqa: E402
+from pyco.optim.together import run_together  # noqa: E402
 from pyco.runners import make_runner, run_many  # noqa: E402
 from pyco.dfjm.scenario import DEFAULT_PLANT, Scenario, controller_variables  # noqa: E402
 from manifest import write_manifest  # noqa: E402
@@ -115,11 +116,13 @@ BUDGETS = {
 
 @dataclass
 class Progress:
-    """Where the study is, for the one line an interruption prints."""
+    """Where the study is, for the one line an interruption prints: each search's generations done
+    of its total (the searches of a seed run at once)."""
 
-    controller: str = ""
-    done: int = 0
-    total: int = 0
+    searches: dict[str, tuple[int, int]] = field(default_factory=dict)
+
+    def where(self) -> str:
+        return ", ".join(f"generation {done} of {total} ({label})" for label, (done, total) in self.searches.items())
 
 
 def checkpoint_identity(study: str, controller: str, budget_name: str, budget: Budget, scenario: Scenario) -> dict:
@@ -132,8 +135,9 @@ def checkpoint_identity(study: str, controller: str, budget_name: str, budget: B
 
 def optimise(controller: str, budget: Budget, runner, out: Path, seed: int, resume: bool,
              scenario: Scenario | None = None, label: str | None = None, budget_name: str = "",
-             progress: Progress | None = None, stop_after: int | None = None) -> ControllerProblem:
-    """NSGA-II on one controller; ``label`` names its checkpoint (default: the controller)."""
+             progress: Progress | None = None, stop_after: int | None = None, position: int = 0) -> ControllerProblem:
+    """NSGA-II on one controller; ``label`` names its checkpoint (default: the controller); ``position``
+    is its progress bar's line (searches running at once each have their own)."""
     from pymoo.algorithms.moo.nsga2 import NSGA2
     from tqdm.auto import tqdm
 
@@ -144,13 +148,15 @@ def optimise(controller: str, budget: Budget, runner, out: Path, seed: int, resu
     problem = ControllerProblem(scenario, names, lo, hi, ("f1", "f2"), runner=runner)
     ident = checkpoint_identity("table2", controller, budget_name, budget, scenario)
     progress = progress or Progress()
-    progress.controller, progress.done, progress.total = label, 0, budget.gens
+    progress.searches[label] = (0, budget.gens)
     # the bar is opened by the first generation (or the resume): a refused checkpoint leaves no bar behind
-    bar = tqdm(total=budget.gens, desc=f"NSGA-II {label} (seed {seed})", unit="gen", dynamic_ncols=True, delay=1e9)
+    bar = tqdm(total=budget.gens, desc=f"NSGA-II {label} (seed {seed})", unit="gen", dynamic_ncols=True, delay=1e9,
+               position=position)
     t0 = time.time()
 
     def show(done):
-        progress.done = bar.n = done
+        bar.n = done
+        progress.searches[label] = (done, budget.gens)
         if bar.delay:
             bar.delay = 0
             bar.refresh()
@@ -220,14 +226,24 @@ def base_scenario(controller: str, reading: str, g: float | None, plant: Path = 
 
 def tune(budget: Budget, runner, out: Path, seed: int, resume: bool, readings: list[str], g: float | None,
          budget_name: str = "", progress: Progress | None = None, stop_after: int | None = None,
-         plant: Path = DEFAULT_PLANT):
-    """NSGA-II fronts of ARSMC-FBL under each reading and of FBL, for one seed."""
+         plant: Path = DEFAULT_PLANT, in_turn: bool = False):
+    """NSGA-II fronts of ARSMC-FBL under each reading and of FBL, for one seed.
+
+    The searches run at once, sharing the runner's workers (:func:`pyco.optim.together.run_together`:
+    one's pymoo work overlaps the others' runs), unless ``in_turn``; each finds the same either way.
+    """
+    progress = progress or Progress()
+    searches = {arsmc_label(r): ("arsmc-fbl", base_scenario("arsmc-fbl", r, g, plant)) for r in readings}
+    searches["fbl"] = ("fbl", base_scenario("fbl", "errata", g, plant))
+    for label in searches:  # the interruption line lists them in this order
+        progress.searches[label] = (0, budget.gens)
     extra = dict(budget_name=budget_name, progress=progress, stop_after=stop_after)
-    problems = {arsmc_label(r): optimise("arsmc-fbl", budget, runner, out, seed, resume,
-                                         base_scenario("arsmc-fbl", r, g, plant), arsmc_label(r), **extra)
-                for r in readings}
-    problems["fbl"] = optimise("fbl", budget, runner, out, seed, resume, base_scenario("fbl", "errata", g, plant),
-                               **extra)
+    tasks = [lambda shared, c=c, sc=sc, label=label, i=i: optimise(c, budget, shared, out, seed, resume, sc, label,
+                                                                 position=0 if in_turn else i, **extra)
+             for i, (label, (c, sc)) in enumerate(searches.items())]
+    # --stop-after: each search stops after its own generation N (a stop does not cut the others short)
+    done = [task(runner) for task in tasks] if in_turn else run_together(tasks, runner, finish_on=(StopStudy,))
+    problems = dict(zip(searches, done))
     fronts = {}
     for c, p in problems.items():
         X, F = p.front()
@@ -323,6 +339,9 @@ def main(argv=None) -> int:
     parser.add_argument("--plant", type=Path, default=DEFAULT_PLANT,
                         help="the DFJM plant FMU (roles from the .toml beside it), e.g. an RK4 build from "
                              "`make fmu SOLVER=rk4:1` (docs/solver.md)")
+    parser.add_argument("--in-turn", action="store_true",
+                        help="run a seed's searches one after the other, not at once (the same fronts, slower: "
+                             "for comparing)")
     args = parser.parse_args(argv)
     if args.workers < 1:
         parser.error(f"--workers must be at least 1, got {args.workers}")
@@ -342,7 +361,7 @@ def main(argv=None) -> int:
     return run_session(lambda: run_study(args, budget, out, progress, seeds, readings), script="studies/table2.py",
                        argv=argv, label="table2", what="Table 2 study", out=out, resume=args.resume,
                        checkpoints="checkpoint_*.pkl",
-                       where=lambda: f"generation {progress.done} of {progress.total} ({progress.controller})")
+                       where=progress.where)
 
 
 def run_study(args, budget: Budget, out: Path, progress: Progress, seeds: list[int], readings: list[str]) -> int:
@@ -358,7 +377,7 @@ def run_study(args, budget: Budget, out: Path, progress: Progress, seeds: list[i
             where = out if k == 0 else out / f"seed_{seed}"
             where.mkdir(parents=True, exist_ok=True)
             p, fr = tune(budget, runner, where, seed, args.resume, readings, args.g, args.budget, progress,
-                         args.stop_after, args.plant)
+                         args.stop_after, args.plant, in_turn=args.in_turn)
             per_seed[seed] = fr
             problems = problems or p
             searched += p.values()

@@ -4,6 +4,7 @@ and with references computed here independently of the study."""
 from __future__ import annotations
 
 import json
+import pickle
 import signal
 import subprocess
 import sys
@@ -171,6 +172,26 @@ def test_an_interrupted_study_resumes_to_the_same_result(study, tmp_path):
     assert "arsmc-fbl: resumed at generation " in resumed.stdout
     assert json.loads((tmp_path / "hypervolume.json").read_text())["evaluations"]["arsmc-fbl"] == 36
     _fronts_equal(study, tmp_path)
+
+
+def test_the_searches_in_turn_find_the_same_fronts(study, tmp_path):
+    """The study runs a seed's searches at once (threads sharing the workers); one after the other
+    (--in-turn, as before) each must find exactly the same, since each keeps its own random state."""
+    _run(tmp_path, "--in-turn")
+    _fronts_equal(study, tmp_path)
+    assert (study / "table2.csv").read_bytes() == (tmp_path / "table2.csv").read_bytes()
+
+
+def test_stop_after_stops_every_search_after_its_own_generation(tmp_path):
+    """--stop-after N: each search (not only the first to get there) stops after generation N."""
+    proc = subprocess.run([sys.executable, str(ROOT / "studies" / "table2.py"), "--budget", "smoke", "--out",
+                           str(tmp_path), "--population", "4", "--generations", "3", "--stop-after", "2"],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    last = proc.stderr.strip().splitlines()[-1]
+    assert last.startswith("stopped after generation 2 of 3 (arsmc-fbl), generation 2 of 3 (fbl) as asked"), last
+    for label in ("arsmc-fbl", "fbl"):  # each checkpoint holds its search's generation 2
+        assert pickle.loads((tmp_path / f"checkpoint_{label}.pkl").read_bytes())["state"]["generations_done"] == 2
 
 
 @pytest.fixture(scope="module")
