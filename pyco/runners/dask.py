@@ -91,7 +91,10 @@ class DaskRunner(Runner):
         Largest lockstep chunk sent to one worker as one task.
     """
 
-    concurrent = True  # a distributed.Client may be used from several threads
+    # A distributed.Client may be used from several threads, but a run() here cannot yet be cut
+    # short from another thread (cancel() would have to wake as_completed): until it can, searches
+    # take turns on Dask (run_together) so that Ctrl-C stops a study at once.
+    concurrent = False
 
     def __init__(self, address: str | None = None, client=None, retry_timeout: float = 300.0,
                  batch_size: int = DEFAULT_BATCH):

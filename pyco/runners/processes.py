@@ -126,11 +126,13 @@ class _Call:
         self.pending = pending  # a stack: the next chunk to send is the last
         self.in_flight = 0  # chunks on workers now
         self.error: tuple[Exception, str] | None = None  # the first exception raised in a worker
+        self.failure: BaseException | None = None  # one raised here on its behalf (a spec not picklable)
         self.closed = False  # the runner was closed under it
         self.bar = bar
 
     def done(self) -> bool:
-        return self.closed or (self.in_flight == 0 and (not self.pending or self.error is not None))
+        return self.closed or (self.in_flight == 0 and (not self.pending or self.error is not None
+                                                        or self.failure is not None))
 
 
 def _job_limit(specs: Sequence[RunSpec]) -> float | None:
@@ -219,6 +221,8 @@ class ProcessRunner(Runner):
                         self._pump(call)
             finally:
                 self._calls.remove(call)
+        if call.failure is not None and not call.closed:
+            raise call.failure
         if call.closed:
             raise RunnerClosed("the ProcessRunner was closed or cancelled while this run() call waited: "
                                "its runs have no results")
@@ -240,18 +244,34 @@ class ProcessRunner(Runner):
             except BlockingIOError:  # full: the pump wakes anyway
                 pass
 
-    def _dispatch(self, w: _Worker) -> None:
-        # the oldest call with chunks left first (so a generation's chunks go out before the next's)
+    def _dispatch(self, w: _Worker) -> bool:
+        """Send ``w`` the next chunk of the oldest call with chunks left; False if ``w`` turned out dead.
+
+        The worker is marked busy only once the chunk is sent: a chunk that cannot be pickled is
+        its call's failure (raised in that caller's thread, the call's other chunks dropped), and
+        a pipe broken by a worker that died idle leaves the chunk to the next worker.
+        """
         for call in self._calls:
-            if call.pending and call.error is None and not call.closed:
-                chunk = call.pending.pop()
+            if call.pending and call.error is None and call.failure is None and not call.closed:
+                chunk = call.pending[-1]
                 job_specs = [call.specs[i] for i in chunk]
+                try:
+                    w.conn.send((chunk, job_specs))
+                except OSError:  # BrokenPipeError: the worker died while idle
+                    w.kill()
+                    return False
+                except Exception as exc:  # noqa: BLE001 - not picklable, say: that call's own error
+                    call.failure = exc
+                    call.pending.clear()
+                    self._cond.notify_all()
+                    continue
+                call.pending.pop()
                 w.job, w.call = chunk, call
                 w.limit = _job_limit(job_specs)
                 w.started = time.monotonic()
                 call.in_flight += 1
-                w.conn.send((chunk, job_specs))
-                return
+                return True
+        return True
 
     def _replace(self, w: _Worker) -> None:
         self._workers.remove(w)
@@ -278,19 +298,33 @@ class ProcessRunner(Runner):
             if self._wake is None:
                 self._wake = os.pipe()
                 os.set_blocking(self._wake[1], False)  # a full pipe already wakes the pump: never block on it
+            refused = 0  # chunks bounced off dead idle workers in a row
             while not mine.done():
                 self._ensure()
-                for w in self._workers:
-                    if w.job is None:
-                        self._dispatch(w)
+                if not all([self._dispatch(w) for w in list(self._workers) if w.job is None]):
+                    refused += 1
+                    if refused > 2 * self.n_workers:  # fresh workers die before taking work: say so
+                        for call in self._calls:
+                            if call.failure is None and not call.done():
+                                call.failure = RuntimeError("ProcessRunner: its worker processes die before they "
+                                                            "take any work")
+                        self._cond.notify_all()
+                    continue  # replace the dead one and send again before waiting
+                refused = 0
+                if mine.done():  # its last chunk could not be sent (its failure): nothing to wait for
+                    continue
                 busy = [w for w in self._workers if w.job is not None]
+                if not busy:  # a call not done has chunks out or to send: waiting now would never end
+                    raise RuntimeError("ProcessRunner: a call has runs left but no worker is running any (a bug)")
                 deadlines = [d for d in (w.deadline(self.grace) for w in busy) if d is not None]
                 timeout = max(0.0, min(deadlines) - time.monotonic()) if deadlines else None
-                self._cond.release()
                 try:
+                    self._cond.release()
                     ready = wait([w.conn for w in busy] + [w.process.sentinel for w in busy] + [self._wake[0]], timeout)
                 finally:
-                    self._cond.acquire()
+                    # (re)acquired whatever happened, and only once: Ctrl-C may land on either side of release()
+                    if not self._cond._is_owned():
+                        self._cond.acquire()
                 if self._wake[0] in ready:
                     os.read(self._wake[0], 4096)
                 if mine.closed:
@@ -317,9 +351,19 @@ class ProcessRunner(Runner):
                         continue
                     if w.conn in ready:
                         try:
-                            _, ok, payload = w.conn.recv()
+                            index, ok, payload = w.conn.recv()
+                            if index != job:
+                                raise RuntimeError(f"a worker answered for runs {index}, not for its job {job}")
                         except (EOFError, OSError):  # the worker is gone: its sentinel says how
                             ready.append(w.process.sentinel)
+                        except Exception as exc:  # noqa: BLE001 - unreadable results: that call's failure
+                            w.kill()
+                            call.failure = RuntimeError(f"the results of runs {list(job)} could not be read from "
+                                                        f"their worker: {exc!r}")
+                            call.pending.clear()
+                            self._finish(w)
+                            self._replace(w)
+                            continue
                         else:
                             if ok:
                                 for i, res in zip(job, payload):
@@ -368,6 +412,9 @@ class ProcessRunner(Runner):
         with self._cond:
             while self._pumping:  # the pumping thread lets go of the workers before they are killed
                 self._cond.wait()
+            for call in self._calls:  # and calls that came meanwhile are cut short too
+                call.closed = True
+            self._cond.notify_all()
             for w in self._workers:
                 if w.job is not None:
                     w.process.kill()

@@ -108,3 +108,22 @@ def test_a_call_cut_short_raises_and_reports_no_run_as_failed(dfjm_fmu, how):
         after = runner.run(feedback_specs(dfjm_fmu, 0.5, 2), progress=False)
     with SerialRunner() as serial:
         _same(serial.run(feedback_specs(dfjm_fmu, 0.5, 2), progress=False), after)
+
+
+def test_a_call_that_cannot_be_sent_raises_in_its_own_thread_and_the_pool_goes_on(dfjm_fmu):
+    """A chunk that cannot be pickled (a lambda as reduce) is its own call's error: raised in that
+    caller's thread, never in a sibling's, and no worker is left marked busy with it (the next
+    call, with one worker, must not wait for a job that was never sent)."""
+    bad = [RunSpec(str(dfjm_fmu), [StateFeedback(STATES, [0.5, 2.0, 0.1, 0.05])], RunSettings(stop_time=0.2),
+                   reduce=lambda r: r.status)]
+    good = feedback_specs(dfjm_fmu, 0.5, 3)
+    with SerialRunner() as serial:
+        expected = serial.run(good, progress=False)
+    with ProcessRunner(workers=1) as runner:
+        with pytest.raises(Exception, match="pickle"):
+            runner.run(bad, progress=False)
+        got_bad, got_good = _in_threads(lambda: runner.run(bad, progress=False),
+                                        lambda: runner.run(good, progress=False))
+        assert "pickle" in str(got_bad) and not isinstance(got_bad, list)
+        _same(expected, got_good)
+        _same(expected, runner.run(good, progress=False))
