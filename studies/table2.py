@@ -150,8 +150,10 @@ def optimise(controller: str, budget: Budget, runner, out: Path, seed: int, resu
     progress = progress or Progress()
     progress.searches[label] = (0, budget.gens)
     # the bar is opened by the first generation (or the resume): a refused checkpoint leaves no bar behind
+    # searches at once each have a line; only the first bar stays (the others would overwrite it at
+    # their end), and each search's totals are printed after them
     bar = tqdm(total=budget.gens, desc=f"NSGA-II {label} (seed {seed})", unit="gen", dynamic_ncols=True, delay=1e9,
-               position=position)
+               position=position, leave=position == 0)
     t0 = time.time()
 
     def show(done):
@@ -242,7 +244,7 @@ def tune(budget: Budget, runner, out: Path, seed: int, resume: bool, readings: l
                                                                  position=0 if in_turn else i, **extra)
              for i, (label, (c, sc)) in enumerate(searches.items())]
     # --stop-after: each search stops after its own generation N (a stop does not cut the others short)
-    done = [task(runner) for task in tasks] if in_turn else run_together(tasks, runner, finish_on=(StopStudy,))
+    done = _in_turn(tasks, runner) if in_turn else run_together(tasks, runner, finish_on=(StopStudy,))
     problems = dict(zip(searches, done))
     fronts = {}
     for c, p in problems.items():
@@ -254,6 +256,19 @@ def tune(budget: Budget, runner, out: Path, seed: int, resume: bool, readings: l
         fronts[c] = df
         print(f"seed {seed}, {c}: {p.n_evaluated} runs, {p.n_failed} did not finish, front of {len(df)} points")
     return problems, fronts
+
+
+def _in_turn(tasks, runner) -> list:
+    """The searches one after the other; a --stop-after stop ends its own search only, as together."""
+    done, stopped = [], None
+    for task in tasks:
+        try:
+            done.append(task(runner))
+        except StopStudy as exc:
+            stopped = stopped or exc
+    if stopped is not None:
+        raise stopped
+    return done
 
 
 def our_points(fronts: dict, readings: list[str]) -> dict[str, tuple[str, str, dict]]:

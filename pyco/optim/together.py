@@ -33,14 +33,21 @@ class _Shared(Runner):
         self._stopped = stopped
 
     def run(self, specs, progress=None):
+        self._check()
+        results = self._runner.run(specs, progress)
+        self._check()  # a sibling stopped while these ran: no generation beyond that point
+        return results
+
+    def _check(self) -> None:
         if self._stopped.is_set():
             raise RunnerClosed("another search of this study stopped, so this one stops too")
-        return self._runner.run(specs, progress)
 
     def close(self) -> None:
         pass  # the runner is its owner's to close
 
     def __getattr__(self, name: str):  # batch_size, n_workers, ...: the shared runner's
+        if name.startswith("_"):  # not during copy/unpickling, before _runner exists
+            raise AttributeError(name)
         return getattr(self._runner, name)
 
 
@@ -61,8 +68,8 @@ def run_together(tasks: Sequence[Callable[[Runner], T]], runner: Runner,
         go on to their own end or exception, and the first such exception is raised here after
         them, unless another one was raised meanwhile.
 
-    Any other exception raised in a task, or in this thread while it waits (Ctrl-C, or
-    SIGTERM's :class:`~pyco.optim.session.StopStudy`), stops the others: their waiting ``run``
+    Any other exception raised in a task, or in this thread while it waits (Ctrl-C, or SIGTERM,
+    which :func:`~pyco.optim.session.interrupt_on_sigterm` turns into KeyboardInterrupt), stops the others: their waiting ``run``
     call and any later one raise :class:`~pyco.runners.base.RunnerClosed`, so a generation cut
     short is never taken for a finished one (a checkpoint holds only finished generations). Once
     every thread has ended, the first such exception is raised here.
@@ -88,15 +95,17 @@ def run_together(tasks: Sequence[Callable[[Runner], T]], runner: Runner,
 
     threads = [threading.Thread(target=work, args=(i,), name=f"pyco-search-{i}", daemon=True)
                for i in range(len(tasks))]
-    for t in threads:
-        t.start()
+    started: list[threading.Thread] = []
     try:
+        for t in threads:
+            t.start()
+            started.append(t)
         for t in threads:
             while t.is_alive():  # in slices: a signal is handled within one, whichever thread received it
                 t.join(0.25)
     except BaseException:  # this thread interrupted: stop the searches, wait for them, then go on up
         stop()
-        for t in threads:
+        for t in started:
             t.join()
         raise
     for exc in sorted(errors, key=lambda e: isinstance(e, finish_on)):  # a stopping one first, if any

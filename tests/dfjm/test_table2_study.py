@@ -182,10 +182,11 @@ def test_the_searches_in_turn_find_the_same_fronts(study, tmp_path):
     assert (study / "table2.csv").read_bytes() == (tmp_path / "table2.csv").read_bytes()
 
 
-def test_stop_after_stops_every_search_after_its_own_generation(tmp_path):
+@pytest.mark.parametrize("way", [[], ["--in-turn"]], ids=["together", "in-turn"])
+def test_stop_after_stops_every_search_after_its_own_generation(tmp_path, way):
     """--stop-after N: each search (not only the first to get there) stops after generation N."""
     proc = subprocess.run([sys.executable, str(ROOT / "studies" / "table2.py"), "--budget", "smoke", "--out",
-                           str(tmp_path), "--population", "4", "--generations", "3", "--stop-after", "2"],
+                           str(tmp_path), "--population", "4", "--generations", "3", "--stop-after", "2", *way],
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     last = proc.stderr.strip().splitlines()[-1]
