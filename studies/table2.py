@@ -41,6 +41,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import threading
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -133,13 +134,47 @@ def checkpoint_identity(study: str, controller: str, budget_name: str, budget: B
                     bounds={n: BOUNDS[n] for n in names}, scenario=fields, **plant_identity(scenario.plant))
 
 
+class SearchBar:
+    """One progress bar for a seed's searches (one line, whether they run at once or in turn: bars on
+    several lines overwrite each other, and their cursor moves litter a log), each search's
+    generations and failed runs in its postfix.
+
+    It opens at the first generation (or resume): a refused checkpoint leaves no bar behind.
+    """
+
+    def __init__(self, labels, generations: int, seed: int):
+        from tqdm.auto import tqdm
+
+        self.write = tqdm.write
+        self._lock = threading.Lock()  # searches at once report from their own threads
+        self._done = dict.fromkeys(labels, 0)
+        self._failed = dict.fromkeys(labels, 0)
+        self._t0 = time.time()
+        self._bar = tqdm(total=generations * len(self._done), desc=f"NSGA-II (seed {seed})", unit="gen",
+                         dynamic_ncols=True, delay=1e9)
+
+    def show(self, label: str, done: int, failed: int | None = None) -> None:
+        with self._lock:
+            self._done[label] = done
+            if failed is not None:
+                self._failed[label] = failed
+            self._bar.n = sum(self._done.values())
+            self._bar.delay = 0
+            self._bar.set_postfix_str(", ".join(f"{k} {d} ({self._failed[k]} failed)" for k, d in self._done.items())
+                                      + f", {time.time() - self._t0:.0f} s", refresh=False)
+            self._bar.refresh()
+
+    def close(self) -> None:
+        self._bar.close()
+
+
 def optimise(controller: str, budget: Budget, runner, out: Path, seed: int, resume: bool,
              scenario: Scenario | None = None, label: str | None = None, budget_name: str = "",
-             progress: Progress | None = None, stop_after: int | None = None, position: int = 0) -> ControllerProblem:
-    """NSGA-II on one controller; ``label`` names its checkpoint (default: the controller); ``position``
-    is its progress bar's line (searches running at once each have their own)."""
+             progress: Progress | None = None, stop_after: int | None = None,
+             bar: SearchBar | None = None) -> ControllerProblem:
+    """NSGA-II on one controller; ``label`` names its checkpoint (default: the controller); ``bar``
+    is the progress bar it shares with the seed's other searches (default: its own)."""
     from pymoo.algorithms.moo.nsga2 import NSGA2
-    from tqdm.auto import tqdm
 
     label = label or controller
     names = controller_variables(controller)
@@ -149,30 +184,17 @@ def optimise(controller: str, budget: Budget, runner, out: Path, seed: int, resu
     ident = checkpoint_identity("table2", controller, budget_name, budget, scenario)
     progress = progress or Progress()
     progress.searches[label] = (0, budget.gens)
-    # the bar is opened by the first generation (or the resume): a refused checkpoint leaves no bar behind
-    # searches at once each have a line; only the first bar stays (the others would overwrite it at
-    # their end), and each search's totals are printed after them
-    bar = tqdm(total=budget.gens, desc=f"NSGA-II {label} (seed {seed})", unit="gen", dynamic_ncols=True, delay=1e9,
-               position=position, leave=position == 0)
-    t0 = time.time()
-
-    def show(done):
-        bar.n = done
-        progress.searches[label] = (done, budget.gens)
-        if bar.delay:
-            bar.delay = 0
-            bar.refresh()
+    own = bar is None
+    bar = bar or SearchBar([label], budget.gens, seed)
 
     def resumed(done):
-        show(done)
-        tqdm.write(f"{label}: resumed at generation {done} of {budget.gens}")
-        bar.refresh()
+        progress.searches[label] = (done, budget.gens)
+        bar.show(label, done)
+        bar.write(f"{label}: resumed at generation {done} of {budget.gens}")
 
     def report(alg, done):
-        p = alg.problem
-        show(done)
-        bar.set_postfix(evals=p.n_evaluated, failed=p.n_failed, s=f"{time.time() - t0:.0f}")
-        bar.refresh()
+        progress.searches[label] = (done, budget.gens)
+        bar.show(label, done, alg.problem.n_failed)
         if stop_after is not None and done >= stop_after and done < budget.gens:
             raise StopStudy
 
@@ -182,9 +204,9 @@ def optimise(controller: str, budget: Budget, runner, out: Path, seed: int, resu
     try:
         alg = run_checkpointed(NSGA2(pop_size=budget.pop), problem, budget.gens, checkpoint,
                                seed=seed, resume=resume, on_generation=report, ident=ident, on_resume=resumed)
-        bar.n = budget.gens
     finally:
-        bar.close()
+        if own:
+            bar.close()
     return alg.problem
 
 
@@ -239,12 +261,15 @@ def tune(budget: Budget, runner, out: Path, seed: int, resume: bool, readings: l
     searches["fbl"] = ("fbl", base_scenario("fbl", "errata", g, plant))
     for label in searches:  # the interruption line lists them in this order
         progress.searches[label] = (0, budget.gens)
-    extra = dict(budget_name=budget_name, progress=progress, stop_after=stop_after)
-    tasks = [lambda shared, c=c, sc=sc, label=label, i=i: optimise(c, budget, shared, out, seed, resume, sc, label,
-                                                                 position=0 if in_turn else i, **extra)
-             for i, (label, (c, sc)) in enumerate(searches.items())]
-    # --stop-after: each search stops after its own generation N (a stop does not cut the others short)
-    done = _in_turn(tasks, runner) if in_turn else run_together(tasks, runner, finish_on=(StopStudy,))
+    bar = SearchBar(searches, budget.gens, seed)
+    extra = dict(budget_name=budget_name, progress=progress, stop_after=stop_after, bar=bar)
+    tasks = [lambda shared, c=c, sc=sc, label=label: optimise(c, budget, shared, out, seed, resume, sc, label, **extra)
+             for label, (c, sc) in searches.items()]
+    try:
+        # --stop-after: each search stops after its own generation N (a stop does not cut the others short)
+        done = _in_turn(tasks, runner) if in_turn else run_together(tasks, runner, finish_on=(StopStudy,))
+    finally:
+        bar.close()
     problems = dict(zip(searches, done))
     fronts = {}
     for c, p in problems.items():
