@@ -6,7 +6,9 @@ before use), so workers need no shared filesystem and trust nothing already on t
 Each worker opens each plant once and keeps it for later batches.  A run whose worker dies is
 retried by Dask on another worker up to ``distributed.scheduler.allowed-failures`` times, then
 once more alone (Dask also blames the runs that were queued on the dying worker); if it kills its
-worker again it fails alone (``fmu_error``) and the batch goes on.
+worker again it fails alone (``fmu_error``) and the batch goes on. ``run`` may be called from
+several threads at once (one client serves them all); ``cancel()`` from another thread makes a
+waiting call cancel its tasks and raise ``RunnerClosed`` within a poll (0.25 s).
 """
 
 from __future__ import annotations
@@ -14,12 +16,15 @@ from __future__ import annotations
 import hashlib
 import os
 import tempfile
+import threading
+import time
 from dataclasses import replace
 from pathlib import Path
 from typing import Sequence
 
 from ..result import Result
-from .base import DEFAULT_BATCH, PlantCache, Runner, RunSpec, execute_many, failed, progress_bar, worker_chunks
+from .base import (DEFAULT_BATCH, PlantCache, Runner, RunnerClosed, RunSpec, execute_many, failed, progress_bar,
+                   worker_chunks)
 
 __all__ = ["DaskRunner"]
 
@@ -91,10 +96,9 @@ class DaskRunner(Runner):
         Largest lockstep chunk sent to one worker as one task.
     """
 
-    # A distributed.Client may be used from several threads, but a run() here cannot yet be cut
-    # short from another thread (cancel() would have to wake as_completed): until it can, searches
-    # take turns on Dask (run_together) so that Ctrl-C stops a study at once.
-    concurrent = False
+    concurrent = True  # a distributed.Client may be used from several threads; cancel() cuts calls short
+
+    _POLL = 0.25  # s between looks at cancel() while waiting for the cluster
 
     def __init__(self, address: str | None = None, client=None, retry_timeout: float = 300.0,
                  batch_size: int = DEFAULT_BATCH):
@@ -106,10 +110,44 @@ class DaskRunner(Runner):
             raise ValueError("DaskRunner needs a scheduler address or a client")
         self._own = client is None
         self.client = client if client is not None else Client(address)
+        self._lock = threading.Lock()
+        self._stops: set[threading.Event] = set()  # one per run() call in progress
+
+    def cancel(self) -> None:
+        """Make every ``run`` call now waiting (in other threads) raise :class:`RunnerClosed` within
+        a fraction of a second, its tasks cancelled on the cluster."""
+        with self._lock:
+            for stop in self._stops:
+                stop.set()
+
+    def _wait(self, stop: threading.Event, futures: set, deadline: float | None = None):
+        """The futures done so far (at least one, unless ``deadline`` passed) and those still
+        pending; RunnerClosed on cancel()."""
+        from distributed import wait
+
+        while deadline is None or time.monotonic() < deadline:
+            if stop.is_set():
+                self.client.cancel(list(futures))
+                raise RunnerClosed("the DaskRunner was cancelled while this run() call waited: its runs have no "
+                                   "results")
+            try:
+                return wait(futures, timeout=self._POLL, return_when="FIRST_COMPLETED")
+            except Exception as exc:  # noqa: BLE001 - distributed's timeout (its class moved between versions)
+                if "Timeout" not in type(exc).__name__:
+                    raise
+        return set(), futures
 
     def run(self, specs: Sequence[RunSpec], progress: bool | None = None) -> list[Result]:
-        from distributed import as_completed
+        stop = threading.Event()
+        with self._lock:
+            self._stops.add(stop)
+        try:
+            return self._run(specs, progress, stop)
+        finally:
+            with self._lock:
+                self._stops.discard(stop)
 
+    def _run(self, specs: Sequence[RunSpec], progress: bool | None, stop: threading.Event) -> list[Result]:
         blobs = {}
         for spec in specs:
             key = str(Path(spec.plant).resolve())
@@ -132,22 +170,32 @@ class DaskRunner(Runner):
         results: list[Result | None] = [None] * len(specs)
         lost: list[int] = []
         with progress_bar(len(specs), progress, "runs (dask)") as bar:
-            for fut in as_completed(list(futures.values())):
-                idx = jobs[fut.key]
-                try:
-                    for i, res in zip(idx, fut.result()):
-                        results[i] = res
-                    bar.update(len(idx))
-                except Exception as exc:
-                    if type(exc).__name__ not in _LOST:
-                        raise
-                    lost.extend(idx)
+            pending = set(futures.values())
+            while pending:
+                done, pending = self._wait(stop, pending)
+                for fut in done:
+                    idx = jobs[fut.key]
+                    try:
+                        for i, res in zip(idx, fut.result()):
+                            results[i] = res
+                        bar.update(len(idx))
+                    except Exception as exc:
+                        if type(exc).__name__ not in _LOST:
+                            raise
+                        lost.extend(idx)
             # Dask counts a worker's death against every task it held, so innocent runs can be
             # lost beside the culprit: run each of them again, alone; a run that kills its worker
             # again is the one that fails.
             for i in sorted(lost):
+                fut = submit([i])
                 try:
-                    results[i] = submit([i]).result(timeout=self.retry_timeout)[0]
+                    done, _ = self._wait(stop, {fut}, time.monotonic() + self.retry_timeout)
+                    if not done:
+                        self.client.cancel([fut])
+                        raise TimeoutError(f"no answer in {self.retry_timeout:g} s")
+                    results[i] = fut.result()[0]
+                except RunnerClosed:
+                    raise
                 except Exception as exc:
                     if type(exc).__name__ not in (*_LOST, "TimeoutError"):
                         raise

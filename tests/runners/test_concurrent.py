@@ -127,3 +127,48 @@ def test_a_call_that_cannot_be_sent_raises_in_its_own_thread_and_the_pool_goes_o
         assert "pickle" in str(got_bad) and not isinstance(got_bad, list)
         _same(expected, got_good)
         _same(expected, runner.run(good, progress=False))
+
+
+@pytest.fixture(scope="module")
+def dask_client():
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                                  silence_logs=50) as cluster, distributed.Client(cluster) as client:
+        yield client
+
+
+def test_dask_calls_from_two_threads_get_their_own_results(dfjm_fmu, dask_client):
+    from pyco.runners import DaskRunner
+
+    batches = [feedback_specs(dfjm_fmu, g) for g in (0.5, 3.0)]
+    with SerialRunner() as serial:
+        expected = [serial.run(b, progress=False) for b in batches]
+    runner = DaskRunner(client=dask_client)
+    got = _in_threads(*[lambda b=b: runner.run(b, progress=False) for b in batches])
+    for e, g in zip(expected, got):
+        _same(e, g)
+
+
+def test_a_dask_call_cut_short_raises_and_reports_no_run_as_failed(dfjm_fmu, dask_client):
+    from pyco.runners import DaskRunner
+
+    runner = DaskRunner(client=dask_client)
+    slow = [RunSpec(str(dfjm_fmu), [Sleepy(0.01)], RunSettings(stop_time=0.3), tag=k) for k in range(2)]
+    runner.run(feedback_specs(dfjm_fmu, 0.5, 2), progress=False)  # workers have the plant
+    done: dict = {}
+
+    def call():
+        t0 = time.monotonic()
+        try:
+            done["value"] = runner.run(slow, progress=False)
+        except BaseException as exc:  # noqa: BLE001 - the test looks at it
+            done["value"] = exc
+        done["seconds"] = time.monotonic() - t0
+
+    t = threading.Thread(target=call)
+    t.start()
+    time.sleep(0.5)
+    runner.cancel()
+    t.join(timeout=60)
+    assert isinstance(done["value"], RunnerClosed), done["value"]
+    assert done["seconds"] < 2.5  # raised when cancelled, not after the runs (~3 s)
