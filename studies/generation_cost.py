@@ -26,6 +26,7 @@ Printed, not written: it explains the speed line of ``make study-table2``, it is
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -93,33 +94,54 @@ def _search(controller: str, runner, generations: int, population: int):
     return algorithm.pop.get("F")
 
 
+def _cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process (Linux ``/proc``; NaN elsewhere)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return float("nan")
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def compare_together(rounds: int, generations: int, population: int, workers: int) -> int:
-    """ms per generation of the two searches in turn and at once, alternating; 1 if they disagree."""
+    """ms per generation of the two searches in turn and at once, alternating, with where the CPU
+    went (main process, workers, idle); 1 if the two ways disagree."""
     import numpy as np
 
     from pyco.optim.together import run_together
 
     controllers = ("arsmc-fbl", "fbl")
     times: dict[str, list[float]] = {"in turn": [], "together": []}
+    cpu: dict[str, list[tuple[float, float]]] = {"in turn": [], "together": []}  # (main, workers) per generation
     found: dict[str, list] = {}
     with ProcessRunner(workers=workers) as runner:
         for c in controllers:  # warm-up: workers started, both loops compiled or loaded
             _search(c, runner, 1, 2 * workers)
+        pids = [w.process.pid for w in runner._workers]
         for _ in range(rounds):
             for way in times:
-                t0 = time.perf_counter()
+                gens = len(controllers) * generations
+                w0, m0, t0 = sum(map(_cpu_seconds, pids)), time.process_time(), time.perf_counter()
                 if way == "in turn":
                     pops = [_search(c, runner, generations, population) for c in controllers]
                 else:
                     pops = run_together([lambda r, c=c: _search(c, r, generations, population) for c in controllers],
                                         runner)
-                times[way].append((time.perf_counter() - t0) / (len(controllers) * generations))
+                times[way].append((time.perf_counter() - t0) / gens)
+                cpu[way].append(((time.process_time() - m0) / gens, (sum(map(_cpu_seconds, pids)) - w0) / gens))
                 found.setdefault(way, pops)
+        if [w.process.pid for w in runner._workers] != pids:
+            print("  (a worker was replaced: its CPU time is missing from the split below)")
     same = all(np.array_equal(a, b) for a, b in zip(found["in turn"], found["together"]))
     print(f"ARSMC-FBL and FBL, population {population}, {generations} generations each, {workers} workers, "
           f"{rounds} alternating rounds: ms per generation")
     for way, ts in times.items():
         print(f"  {way:<9} " + "  ".join(f"{t * 1e3:6.1f}" for t in ts) + f"   median {np.median(ts) * 1e3:6.1f}")
+    print(f"  CPU per generation, medians (the {workers} cores offer {workers} x the wall time):")
+    for way, parts in cpu.items():
+        main_ms, workers_ms = (np.median([p[k] for p in parts]) * 1e3 for k in (0, 1))
+        idle = workers * np.median(times[way]) * 1e3 - main_ms - workers_ms
+        print(f"  {way:<9} main process {main_ms:5.1f} ms, workers {workers_ms:5.1f} ms, cores idle {idle:5.1f} ms")
     print(f"  the same populations both ways: {'yes' if same else 'NO'}")
     return 0 if same else 1
 

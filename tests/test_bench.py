@@ -54,3 +54,17 @@ def test_generation_cost_accounts_for_a_whole_generation(capsys):
     parts = generation_cost.measure("fbl", generations=1, population=6, workers=2)
     assert 0 < parts["faster_worker_loops"] <= parts["slower_worker_loops"] < parts["generation"]
     assert parts["main_outside_runner"] > 0 and parts["runner_beyond_loops"] > 0
+
+
+def test_generation_cost_together_splits_the_cores_time_and_finds_the_same_populations(capsys):
+    # --together: both searches in turn and at once on one runner; the populations must agree, and
+    # the CPU split (main, workers, idle) must add up to the cores' time
+    import generation_cost
+
+    assert generation_cost.compare_together(rounds=1, generations=2, population=6, workers=2) == 0
+    out = capsys.readouterr().out
+    assert "the same populations both ways: yes" in out
+    for way in ("in turn", "together"):
+        line = next(ln for ln in out.splitlines() if ln.strip().startswith(way) and "main process" in ln)
+        main_ms, workers_ms = (float(line.split(k)[1].split("ms")[0]) for k in ("main process", "workers"))
+        assert main_ms > 0 and workers_ms > 0
