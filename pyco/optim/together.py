@@ -96,17 +96,22 @@ def run_together(tasks: Sequence[Callable[[Runner], T]], runner: Runner,
     threads = [threading.Thread(target=work, args=(i,), name=f"pyco-search-{i}", daemon=True)
                for i in range(len(tasks))]
     started: list[threading.Thread] = []
+
+    def join_all() -> None:
+        for t in started:
+            while t.is_alive():  # in slices: a signal is handled within one, whichever thread received it
+                t.join(0.25)
+                if stopped.is_set():  # again: a call that began just as the stop came was not cancelled
+                    runner.cancel()
+
     try:
         for t in threads:
             t.start()
             started.append(t)
-        for t in threads:
-            while t.is_alive():  # in slices: a signal is handled within one, whichever thread received it
-                t.join(0.25)
+        join_all()
     except BaseException:  # this thread interrupted: stop the searches, wait for them, then go on up
         stop()
-        for t in started:
-            t.join()
+        join_all()
         raise
     for exc in sorted(errors, key=lambda e: isinstance(e, finish_on)):  # a stopping one first, if any
         raise exc

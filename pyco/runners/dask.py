@@ -8,13 +8,14 @@ retried by Dask on another worker up to ``distributed.scheduler.allowed-failures
 once more alone (Dask also blames the runs that were queued on the dying worker); if it kills its
 worker again it fails alone (``fmu_error``) and the batch goes on. ``run`` may be called from
 several threads at once (one client serves them all); ``cancel()`` from another thread makes a
-waiting call cancel its tasks and raise ``RunnerClosed`` within a poll (0.25 s).
+waiting call cancel its tasks and raise ``RunnerClosed`` at once.
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
+import queue
 import tempfile
 import threading
 import time
@@ -30,7 +31,7 @@ __all__ = ["DaskRunner"]
 
 
 # how Dask reports a run lost with its worker: killed itself, or its scattered inputs gone
-_LOST = ("KilledWorker", "FutureCancelledError", "CancelledError")
+_LOST = ("KilledWorker", "FutureCancelledError", "FuturesCancelledError", "CancelledError")
 
 
 def _plant_files(path: Path) -> dict[str, bytes]:
@@ -81,6 +82,14 @@ def _run_on_worker(specs: list[RunSpec], entry: str, digest: str, files: dict[st
     return execute_many([replace(spec, plant=str(folder / entry)) for spec in specs], cache)
 
 
+class _Call:
+    """One ``run`` call: its finished futures arrive in ``done``; ``stop`` is set by ``cancel()``."""
+
+    def __init__(self):
+        self.stop = threading.Event()
+        self.done: queue.Queue = queue.Queue()
+
+
 class DaskRunner(Runner):
     """Parallel runs on a Dask cluster.
 
@@ -98,7 +107,7 @@ class DaskRunner(Runner):
 
     concurrent = True  # a distributed.Client may be used from several threads; cancel() cuts calls short
 
-    _POLL = 0.25  # s between looks at cancel() while waiting for the cluster
+    _POLL = 0.25  # s: the longest a call waits without looking at its deadline
 
     def __init__(self, address: str | None = None, client=None, retry_timeout: float = 300.0,
                  batch_size: int = DEFAULT_BATCH):
@@ -111,43 +120,43 @@ class DaskRunner(Runner):
         self._own = client is None
         self.client = client if client is not None else Client(address)
         self._lock = threading.Lock()
-        self._stops: set[threading.Event] = set()  # one per run() call in progress
+        self._calls: set[_Call] = set()  # the run() calls in progress
 
     def cancel(self) -> None:
-        """Make every ``run`` call now waiting (in other threads) raise :class:`RunnerClosed` within
-        a fraction of a second, its tasks cancelled on the cluster."""
+        """Make every ``run`` call now waiting (in other threads) raise :class:`RunnerClosed` at once,
+        its tasks cancelled on the cluster."""
         with self._lock:
-            for stop in self._stops:
-                stop.set()
+            for call in self._calls:
+                call.stop.set()
+                call.done.put(None)  # wakes it
 
-    def _wait(self, stop: threading.Event, futures: set, deadline: float | None = None):
-        """The futures done so far (at least one, unless ``deadline`` passed) and those still
-        pending; RunnerClosed on cancel()."""
-        from distributed import wait
-
-        while deadline is None or time.monotonic() < deadline:
-            if stop.is_set():
-                self.client.cancel(list(futures))
+    def _next_done(self, call: _Call, deadline: float | None = None):
+        """The call's next finished future (None once ``deadline`` passed); RunnerClosed on cancel()."""
+        while True:
+            if call.stop.is_set():
                 raise RunnerClosed("the DaskRunner was cancelled while this run() call waited: its runs have no "
                                    "results")
+            timeout = self._POLL if deadline is None else max(0.0, min(self._POLL, deadline - time.monotonic()))
             try:
-                return wait(futures, timeout=self._POLL, return_when="FIRST_COMPLETED")
-            except Exception as exc:  # noqa: BLE001 - distributed's timeout (its class moved between versions)
-                if "Timeout" not in type(exc).__name__:
-                    raise
-        return set(), futures
+                fut = call.done.get(timeout=timeout)
+            except queue.Empty:
+                if deadline is not None and time.monotonic() >= deadline:
+                    return None
+                continue
+            if fut is not None:  # (None: cancel()'s wake-up, seen at the top)
+                return fut
 
     def run(self, specs: Sequence[RunSpec], progress: bool | None = None) -> list[Result]:
-        stop = threading.Event()
+        call = _Call()
         with self._lock:
-            self._stops.add(stop)
+            self._calls.add(call)
         try:
-            return self._run(specs, progress, stop)
+            return self._run(specs, progress, call)
         finally:
             with self._lock:
-                self._stops.discard(stop)
+                self._calls.discard(call)
 
-    def _run(self, specs: Sequence[RunSpec], progress: bool | None, stop: threading.Event) -> list[Result]:
+    def _run(self, specs: Sequence[RunSpec], progress: bool | None, call: _Call) -> list[Result]:
         blobs = {}
         for spec in specs:
             key = str(Path(spec.plant).resolve())
@@ -155,25 +164,29 @@ class DaskRunner(Runner):
                 files = _plant_files(Path(key))
                 digest = hashlib.sha256(b"".join(hashlib.sha256(files[n]).digest() for n in sorted(files))).hexdigest()
                 blobs[key] = (Path(key).name, digest, files)
+        submitted = []
 
         def submit(idx: Sequence[int]):
             entry, digest, files = blobs[str(Path(specs[idx[0]].plant).resolve())]
-            return self.client.submit(_run_on_worker, [specs[i] for i in idx], entry, digest, files, pure=False)
+            fut = self.client.submit(_run_on_worker, [specs[i] for i in idx], entry, digest, files, pure=False)
+            # finished, failed or cancelled, it lands in the call's queue (a thread of Dask's calls this):
+            # waiting on a queue costs nothing per pending task, unlike distributed.wait in a poll loop
+            fut.add_done_callback(call.done.put)
+            submitted.append(fut)
+            return fut
 
         # one task per lockstep chunk; the plant's files travel inside the task (no scatter: its
         # copies die with their workers, and broadcasting was seen to hang under load)
         n_workers = max(1, len(self.client.scheduler_info().get("workers", {})))
-        jobs, futures = {}, {}
-        for idx in worker_chunks(specs, self.batch_size, n_workers):
-            fut = submit(idx)
-            jobs[fut.key], futures[fut.key] = idx, fut
+        jobs = {}
         results: list[Result | None] = [None] * len(specs)
         lost: list[int] = []
-        with progress_bar(len(specs), progress, "runs (dask)") as bar:
-            pending = set(futures.values())
-            while pending:
-                done, pending = self._wait(stop, pending)
-                for fut in done:
+        try:
+            for idx in worker_chunks(specs, self.batch_size, n_workers):
+                jobs[submit(idx).key] = idx
+            with progress_bar(len(specs), progress, "runs (dask)") as bar:
+                for _ in range(len(jobs)):
+                    fut = self._next_done(call)
                     idx = jobs[fut.key]
                     try:
                         for i, res in zip(idx, fut.result()):
@@ -183,26 +196,28 @@ class DaskRunner(Runner):
                         if type(exc).__name__ not in _LOST:
                             raise
                         lost.extend(idx)
-            # Dask counts a worker's death against every task it held, so innocent runs can be
-            # lost beside the culprit: run each of them again, alone; a run that kills its worker
-            # again is the one that fails.
-            for i in sorted(lost):
-                fut = submit([i])
-                try:
-                    done, _ = self._wait(stop, {fut}, time.monotonic() + self.retry_timeout)
-                    if not done:
-                        self.client.cancel([fut])
-                        raise TimeoutError(f"no answer in {self.retry_timeout:g} s")
-                    results[i] = fut.result()[0]
-                except RunnerClosed:
-                    raise
-                except Exception as exc:
-                    if type(exc).__name__ not in (*_LOST, "TimeoutError"):
+                # Dask counts a worker's death against every task it held, so innocent runs can be
+                # lost beside the culprit: run each of them again, alone; a run that kills its worker
+                # again is the one that fails.
+                for i in sorted(lost):
+                    fut = submit([i])
+                    try:
+                        if self._next_done(call, time.monotonic() + self.retry_timeout) is None:
+                            raise TimeoutError(f"no answer in {self.retry_timeout:g} s")
+                        results[i] = fut.result()[0]
+                    except RunnerClosed:
                         raise
-                    results[i] = failed(specs[i], f"the Dask worker running this run died: {exc}")
-                bar.update()
+                    except Exception as exc:
+                        if type(exc).__name__ not in (*_LOST, "TimeoutError"):
+                            raise
+                        results[i] = failed(specs[i], f"the Dask worker running this run died: {exc}")
+                    bar.update()
+        except BaseException:  # cancelled, interrupted or failed: nothing of this call goes on running
+            self.client.cancel([f for f in submitted if not f.done()])
+            raise
         return results  # type: ignore[return-value]
 
     def close(self) -> None:
+        self.cancel()  # a call waiting in another thread raises RunnerClosed, not the client's errors
         if self._own:
             self.client.close()

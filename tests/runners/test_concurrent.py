@@ -172,3 +172,28 @@ def test_a_dask_call_cut_short_raises_and_reports_no_run_as_failed(dfjm_fmu, das
     t.join(timeout=60)
     assert isinstance(done["value"], RunnerClosed), done["value"]
     assert done["seconds"] < 2.5  # raised when cancelled, not after the runs (~3 s)
+
+
+def test_a_dask_chunk_cancelled_under_its_call_is_run_again_not_raised(dfjm_fmu, dask_client):
+    # what a lost scheduler connection or an outside cancel does to a call's tasks: the runs of the
+    # cancelled chunk count as lost and run again alone, the call does not fail
+    from pyco.runners import DaskRunner
+
+    runner = DaskRunner(client=dask_client)
+    runner.run(feedback_specs(dfjm_fmu, 0.5, 2), progress=False)
+    captured: list = []
+    submit = dask_client.submit
+
+    def capturing(*args, **kwargs):
+        captured.append(submit(*args, **kwargs))
+        return captured[-1]
+
+    slow = [RunSpec(str(dfjm_fmu), [Sleepy(0.005)], RunSettings(stop_time=0.2), tag=k) for k in range(4)]
+    dask_client.submit = capturing
+    try:
+        threading.Timer(0.5, lambda: dask_client.cancel([captured[0]])).start()
+        results = runner.run(slow, progress=False)
+    finally:
+        dask_client.submit = submit
+    assert [r.status for r in results] == [Status.OK] * 4
+    assert len(captured) > 2  # the chunks, then the cancelled chunk's runs one by one
