@@ -81,29 +81,34 @@ def test_a_crash_in_one_call_fails_its_run_alone_and_not_the_other_calls(dfjm_fm
     _same(expected_rest, [r for r in got_crashing if r.tag != "crash"])
 
 
+def _cut_short(runner, fmu, stop):
+    """A call of two ~3 s runs (300 steps of 10 ms) in another thread, ``stop()`` after 0.5 s: it
+    must raise RunnerClosed when stopped, not return (failed) results after the runs."""
+    slow = [RunSpec(str(fmu), [Sleepy(0.01)], RunSettings(stop_time=0.3), tag=k) for k in range(2)]
+    runner.run(feedback_specs(fmu, 0.5, 2), progress=False)  # workers up, plant loaded
+    done: dict = {}
+
+    def call():
+        t0 = time.monotonic()
+        try:
+            done["value"] = runner.run(slow, progress=False)
+        except BaseException as exc:  # noqa: BLE001 - the test looks at it
+            done["value"] = exc
+        done["seconds"] = time.monotonic() - t0
+
+    t = threading.Thread(target=call)
+    t.start()
+    time.sleep(0.5)
+    stop()
+    t.join(timeout=60)
+    assert isinstance(done["value"], RunnerClosed), done["value"]
+    assert done["seconds"] < 2.5
+
+
 @pytest.mark.parametrize("how", ["cancel", "close"])
 def test_a_call_cut_short_raises_and_reports_no_run_as_failed(dfjm_fmu, how):
-    # runs of ~3 s each (300 steps of 10 ms) on both workers; stopped after 0.5 s
-    slow = [RunSpec(str(dfjm_fmu), [Sleepy(0.01)], RunSettings(stop_time=0.3), tag=k) for k in range(2)]
     with ProcessRunner(workers=2) as runner:
-        runner.run(feedback_specs(dfjm_fmu, 0.5, 2), progress=False)  # workers up, plant loaded
-        done: dict = {}
-
-        def call():
-            t0 = time.monotonic()
-            try:
-                done["value"] = runner.run(slow, progress=False)
-            except BaseException as exc:  # noqa: BLE001 - the test looks at it
-                done["value"] = exc
-            done["seconds"] = time.monotonic() - t0
-
-        t = threading.Thread(target=call)
-        t.start()
-        time.sleep(0.5)
-        getattr(runner, how)()
-        t.join(timeout=60)
-        assert isinstance(done["value"], RunnerClosed), done["value"]
-        assert done["seconds"] < 2.5  # raised when stopped, not after the runs
+        _cut_short(runner, dfjm_fmu, getattr(runner, how))
         # the runner is usable afterwards, with the right results
         after = runner.run(feedback_specs(dfjm_fmu, 0.5, 2), progress=False)
     with SerialRunner() as serial:
@@ -153,25 +158,7 @@ def test_a_dask_call_cut_short_raises_and_reports_no_run_as_failed(dfjm_fmu, das
     from pyco.runners import DaskRunner
 
     runner = DaskRunner(client=dask_client)
-    slow = [RunSpec(str(dfjm_fmu), [Sleepy(0.01)], RunSettings(stop_time=0.3), tag=k) for k in range(2)]
-    runner.run(feedback_specs(dfjm_fmu, 0.5, 2), progress=False)  # workers have the plant
-    done: dict = {}
-
-    def call():
-        t0 = time.monotonic()
-        try:
-            done["value"] = runner.run(slow, progress=False)
-        except BaseException as exc:  # noqa: BLE001 - the test looks at it
-            done["value"] = exc
-        done["seconds"] = time.monotonic() - t0
-
-    t = threading.Thread(target=call)
-    t.start()
-    time.sleep(0.5)
-    runner.cancel()
-    t.join(timeout=60)
-    assert isinstance(done["value"], RunnerClosed), done["value"]
-    assert done["seconds"] < 2.5  # raised when cancelled, not after the runs (~3 s)
+    _cut_short(runner, dfjm_fmu, runner.cancel)
 
 
 def test_a_dask_chunk_cancelled_under_its_call_is_run_again_not_raised(dfjm_fmu, dask_client):
