@@ -134,6 +134,11 @@ class _Call:
         return self.closed or (self.in_flight == 0 and (not self.pending or self.error is not None
                                                         or self.failure is not None))
 
+    def fail(self, exc: BaseException) -> None:
+        """Its own failure (raised in its caller's thread): no more of its chunks are sent."""
+        self.failure = exc
+        self.pending.clear()
+
 
 def _job_limit(specs: Sequence[RunSpec]) -> float | None:
     """The longest a job may go without progress: its runs' largest wall-clock limit (``None``: no limit).
@@ -261,8 +266,7 @@ class ProcessRunner(Runner):
                     w.kill()
                     return False
                 except Exception as exc:  # noqa: BLE001 - not picklable, say: that call's own error
-                    call.failure = exc
-                    call.pending.clear()
+                    call.fail(exc)
                     self._cond.notify_all()
                     continue
                 call.pending.pop()
@@ -277,13 +281,24 @@ class ProcessRunner(Runner):
         self._workers.remove(w)
         self._workers.append(_Worker(self._ctx))
 
-    def _finish(self, w: _Worker) -> _Call:
+    def _finish(self, w: _Worker) -> None:
         call = w.call
         w.job, w.call = None, None
         call.in_flight -= 1
         if call.done():
             self._cond.notify_all()  # its caller may be waiting while this thread pumps
-        return call
+
+    def _lost(self, w: _Worker, why, status: Status = Status.FMU_ERROR) -> None:
+        """``w``'s job will not come back (hung, died): a batch is split to run its runs one by one
+        and find the culprit, a single run fails with ``why(spec)``; a fresh worker takes its place."""
+        call, job = w.call, w.job
+        if len(job) > 1:
+            call.pending.extend((i,) for i in reversed(job))
+        else:
+            call.results[job[0]] = failed(call.specs[job[0]], why(call.specs[job[0]]), status)
+            call.bar.update()
+        self._finish(w)
+        self._replace(w)
 
     def _pump(self, mine: _Call) -> None:
         """Drive every call's chunks through the workers until ``mine`` is done (called with the lock held).
@@ -306,8 +321,8 @@ class ProcessRunner(Runner):
                     if refused > 2 * self.n_workers:  # fresh workers die before taking work: say so
                         for call in self._calls:
                             if call.failure is None and not call.done():
-                                call.failure = RuntimeError("ProcessRunner: its worker processes die before they "
-                                                            "take any work")
+                                call.fail(RuntimeError("ProcessRunner: its worker processes die before they take "
+                                                       "any work"))
                         self._cond.notify_all()
                     continue  # replace the dead one and send again before waiting
                 refused = 0
@@ -338,16 +353,10 @@ class ProcessRunner(Runner):
                     if w.conn not in ready and w.process.sentinel not in ready and deadline is not None \
                             and now >= deadline:
                         w.kill()  # stuck where no check runs (native code): the limit holds anyway
-                        if len(job) > 1:  # which run hung? run them one by one
-                            call.pending.extend((i,) for i in reversed(job))
-                        else:
-                            lim = call.specs[job[0]].settings.wall_clock_limit
-                            call.results[job[0]] = failed(
-                                call.specs[job[0]], f"wall-clock limit of {lim} s reached: the worker made no progress "
-                                                    f"for {lim + self.grace:g} s and was killed", Status.TIMEOUT)
-                            call.bar.update()
-                        self._finish(w)
-                        self._replace(w)
+                        self._lost(w, lambda spec: f"wall-clock limit of {spec.settings.wall_clock_limit} s reached: "
+                                                   f"the worker made no progress for "
+                                                   f"{spec.settings.wall_clock_limit + self.grace:g} s and was killed",
+                                   Status.TIMEOUT)
                         continue
                     if w.conn in ready:
                         try:
@@ -358,9 +367,8 @@ class ProcessRunner(Runner):
                             ready.append(w.process.sentinel)
                         except Exception as exc:  # noqa: BLE001 - unreadable results: that call's failure
                             w.kill()
-                            call.failure = RuntimeError(f"the results of runs {list(job)} could not be read from "
-                                                        f"their worker: {exc!r}")
-                            call.pending.clear()
+                            call.fail(RuntimeError(f"the results of runs {list(job)} could not be read from their "
+                                                   f"worker: {exc!r}"))
                             self._finish(w)
                             self._replace(w)
                             continue
@@ -375,15 +383,8 @@ class ProcessRunner(Runner):
                             continue
                     if w.process.sentinel in ready:
                         w.process.join()
-                        if len(job) > 1:  # which run killed it? run them one by one
-                            call.pending.extend((i,) for i in reversed(job))
-                        else:
-                            call.results[job[0]] = failed(
-                                call.specs[job[0]],
-                                f"the worker process running this run died ({_death(w.process.exitcode)})")
-                            call.bar.update()
-                        self._finish(w)
-                        self._replace(w)
+                        death = _death(w.process.exitcode)
+                        self._lost(w, lambda spec: f"the worker process running this run died ({death})")
             for w in self._workers:  # before handing over: no worker idles while another call waits
                 if w.job is None and w.process.is_alive():
                     self._dispatch(w)
