@@ -267,7 +267,7 @@ def tune(budget: Budget, runner, out: Path, seed: int, resume: bool, readings: l
              for label, (c, sc) in searches.items()]
     try:
         # --stop-after: each search stops after its own generation N (a stop does not cut the others short)
-        done = _in_turn(tasks, runner) if in_turn else run_together(tasks, runner, finish_on=(StopStudy,))
+        done = run_together(tasks, runner, finish_on=(StopStudy,), at_once=not in_turn)
     finally:
         bar.close()
     problems = dict(zip(searches, done))
@@ -281,19 +281,6 @@ def tune(budget: Budget, runner, out: Path, seed: int, resume: bool, readings: l
         fronts[c] = df
         print(f"seed {seed}, {c}: {p.n_evaluated} runs, {p.n_failed} did not finish, front of {len(df)} points")
     return problems, fronts
-
-
-def _in_turn(tasks, runner) -> list:
-    """The searches one after the other; a --stop-after stop ends its own search only, as together."""
-    done, stopped = [], None
-    for task in tasks:
-        try:
-            done.append(task(runner))
-        except StopStudy as exc:
-            stopped = stopped or exc
-    if stopped is not None:
-        raise stopped
-    return done
 
 
 def our_points(fronts: dict, readings: list[str]) -> dict[str, tuple[str, str, dict]]:

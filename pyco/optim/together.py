@@ -52,7 +52,7 @@ class _Shared(Runner):
 
 
 def run_together(tasks: Sequence[Callable[[Runner], T]], runner: Runner,
-                 finish_on: tuple[type[BaseException], ...] = ()) -> list[T]:
+                 finish_on: tuple[type[BaseException], ...] = (), at_once: bool = True) -> list[T]:
     """Each ``task(runner_view)`` in its own thread, all sharing ``runner``; their return values in order.
 
     Parameters
@@ -61,12 +61,13 @@ def run_together(tasks: Sequence[Callable[[Runner], T]], runner: Runner,
         Callables taking the runner to use (a view of ``runner`` that is not to be closed).
     runner:
         The runner they share. If it takes one call at a time (``runner.concurrent`` false), or
-        there is only one task, the tasks run one after the other in this thread instead (an
-        exception then ends them at once, as any loop would).
+        there is only one task, the tasks run one after the other in this thread instead.
     finish_on:
         Exceptions that end only the task raising them (a search's ``--stop-after``): the others
         go on to their own end or exception, and the first such exception is raised here after
-        them, unless another one was raised meanwhile.
+        them, unless another one was raised meanwhile (at once or in turn alike).
+    at_once:
+        False: one after the other in this thread even on a concurrent runner (the same results).
 
     Any other exception raised in a task, or in this thread while it waits (Ctrl-C, or SIGTERM,
     which :func:`~pyco.optim.session.interrupt_on_sigterm` turns into KeyboardInterrupt), stops the others: their waiting ``run``
@@ -74,8 +75,8 @@ def run_together(tasks: Sequence[Callable[[Runner], T]], runner: Runner,
     short is never taken for a finished one (a checkpoint holds only finished generations). Once
     every thread has ended, the first such exception is raised here.
     """
-    if len(tasks) < 2 or not getattr(runner, "concurrent", False):
-        return [task(runner) for task in tasks]
+    if not at_once or len(tasks) < 2 or not getattr(runner, "concurrent", False):
+        return _in_turn(tasks, runner, finish_on)
     stopped = threading.Event()
     view = _Shared(runner, stopped)
     results: list = [None] * len(tasks)
@@ -115,4 +116,17 @@ def run_together(tasks: Sequence[Callable[[Runner], T]], runner: Runner,
         raise
     for exc in sorted(errors, key=lambda e: isinstance(e, finish_on)):  # a stopping one first, if any
         raise exc
+    return results
+
+
+def _in_turn(tasks, runner: Runner, finish_on: tuple[type[BaseException], ...]) -> list:
+    results, finished = [], None
+    for task in tasks:
+        try:
+            results.append(task(runner))
+        except finish_on as exc:  # ends this task only, as at once
+            finished = finished or exc
+            results.append(None)
+    if finished is not None:
+        raise finished
     return results
