@@ -43,12 +43,20 @@ from pyco.dfjm.scenario import Scenario, controller_variables  # noqa: E402
 from table2 import BOUNDS  # noqa: E402
 
 
-def measure(controller: str, generations: int, population: int, workers: int) -> dict[str, float]:
-    """Seconds per generation of each part (see the module docstring)."""
+def _nsga2(controller: str, runner, population: int):
+    """Table 2's NSGA-II on ``controller`` through ``runner``, set up (seed 1), no generation run yet."""
     from pymoo.algorithms.moo.nsga2 import NSGA2
 
     names = controller_variables(controller)
     lo, hi = zip(*(BOUNDS[n] for n in names))
+    problem = ControllerProblem(Scenario(controller=controller), names, lo, hi, ("f1", "f2"), runner=runner)
+    algorithm = NSGA2(pop_size=population)
+    algorithm.setup(problem, termination=("n_gen", 10**9), seed=1, verbose=False)
+    return algorithm
+
+
+def measure(controller: str, generations: int, population: int, workers: int) -> dict[str, float]:
+    """Seconds per generation of each part (see the module docstring)."""
     # per generation: runner.run, the slower and the faster worker's loops, and this wrapper's own
     # attribution afterwards (the chunks computed again: not the study's time, taken off below)
     log: list[tuple[float, float, float, float]] = []
@@ -65,9 +73,7 @@ def measure(controller: str, generations: int, population: int, workers: int) ->
             return results
 
         runner.run = timed
-        problem = ControllerProblem(Scenario(controller=controller), names, lo, hi, ("f1", "f2"), runner=runner)
-        algorithm = NSGA2(pop_size=population)
-        algorithm.setup(problem, termination=("n_gen", 10**9), seed=1, verbose=False)
+        algorithm = _nsga2(controller, runner, population)
         algorithm.next()  # warm-up: workers started, the lockstep loop compiled in each
         log.clear()
         t0 = time.perf_counter()
@@ -82,14 +88,9 @@ def measure(controller: str, generations: int, population: int, workers: int) ->
 
 
 def _search(controller: str, runner, generations: int, population: int):
-    from pymoo.algorithms.moo.nsga2 import NSGA2
-
-    names = controller_variables(controller)
-    lo, hi = zip(*(BOUNDS[n] for n in names))
-    problem = ControllerProblem(Scenario(controller=controller), names, lo, hi, ("f1", "f2"), runner=runner)
-    algorithm = NSGA2(pop_size=population)
-    algorithm.setup(problem, termination=("n_gen", generations), seed=1, verbose=False)
-    while algorithm.has_next():
+    """The objectives of the population after ``generations`` generations."""
+    algorithm = _nsga2(controller, runner, population)
+    for _ in range(generations):
         algorithm.next()
     return algorithm.pop.get("F")
 
