@@ -60,13 +60,14 @@ def test_scratch_attributes_do_not_stop_stacking():
     assert stack_blocks([a, b]).estimator is est
 
 
-@pytest.mark.xfail(strict=True, raises=TypeError, reason=(
-    "bug in pyco/blocks/stack.py: stack_blocks stacks underscore (scratch) attributes that happen to "
-    "be numeric sequences, so a used EstimatorBlock (_cache = [floats]) and a fresh one (_cache = None) "
-    "raise TypeError instead of stacking; batch_signature ignores underscore attributes, stack_blocks should too"))
 def test_a_used_block_stacks_with_a_fresh_one():
+    # a used EstimatorBlock holds _cache = [floats], a fresh one None: stacking goes by what the
+    # blocks are (__getstate__ clears the cache), and the stacked block computes both runs anew
     est = Identity()
     a, b = EstimatorBlock(est, ("p", "q")), EstimatorBlock(est, ("p", "q"))
     a.outputs_at(0.0, [], [0.4, 0.06])  # fills a's cache
     stacked = stack_blocks([a, b])
+    assert stacked._cache is None and a._cache == [0.4, 0.06]
+    out = stacked.outputs_at(0.0, [], [np.array([0.4, 0.5]), np.array([0.06, 0.07])])
+    np.testing.assert_array_equal(np.asarray(out), [[0.4, 0.5], [0.06, 0.07]])
     assert stacked.estimator is est

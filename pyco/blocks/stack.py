@@ -4,7 +4,8 @@ The batched master evaluates one stacked block per position instead of N scalar 
 population of controllers costs a handful of numpy operations per step.  Stacking is generic:
 numeric attributes (and tuples of numbers) become arrays, everything else must be the same across
 the batch (underscore attributes are scratch and ignored); :func:`batch_signature` says which
-blocks can share a batch.
+blocks can share a batch. What a block *is* comes from its ``__getstate__`` (what pickling keeps):
+a block that clears a cache there stacks the same whether it has run before or not.
 """
 
 from __future__ import annotations
@@ -45,6 +46,13 @@ def batch_signature(block: Block) -> bytes:
                          tuple(block.states), sorted(fixed.items())))
 
 
+def _state(block: Block) -> dict:
+    # what the block is, without its scratch: the state pickling keeps (EstimatorBlock clears its
+    # cache there), which is also what copy.copy gives the stacked block
+    state = block.__getstate__()
+    return state if isinstance(state, dict) else vars(block)
+
+
 def stack_blocks(blocks: Sequence[Block]) -> Block:
     """One block computing all of ``blocks`` at once (numbers as arrays, one entry per block)."""
     first = blocks[0]
@@ -54,8 +62,9 @@ def stack_blocks(blocks: Sequence[Block]) -> Block:
             raise StackError(f"{type(b).__name__} differs from {type(first).__name__} in a non-numeric attribute "
                              "or its signals; run them in separate batches")
     stacked = copy.copy(first)
-    for name, value in vars(first).items():
-        values = [vars(b)[name] for b in blocks]
+    states = [_state(b) for b in blocks]
+    for name, value in states[0].items():
+        values = [st[name] for st in states]
         if _numeric(value):
             setattr(stacked, name, np.array(values, dtype=float))
         elif _numeric_seq(value):
