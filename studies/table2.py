@@ -9,8 +9,9 @@ For each controller, NSGA-II minimises (f1, f2) over its design variables (Secti
 phi0 bounds chosen here, see BOUNDS), evaluating every population as one batch through the master's
 runners (in worker processes, so a crashing or hanging run fails alone). A checkpoint is written
 at most every 5 s, at the end and when interrupted between generations; ``--resume`` continues it only if it was written with the same settings
-(budget, population, generations, seed, bounds, scenario with its reading and model, plant, pyco
-version), else it refuses, naming what differs. A run without ``--resume`` starts afresh. One study
+(budget, population, seed, bounds, scenario with its reading and model, plant, pyco version), else
+it refuses, naming what differs; ``--generations`` may grow (each search runs only the new
+generations, to the result of a fresh run of that many) but not fall below what a checkpoint has done. A run without ``--resume`` starts afresh. One study
 at a time per ``--out`` directory. Ctrl-C stops it with one line saying how to resume. Then:
 
 * ``front_arsmc-fbl.csv``, ``front_fbl.csv``: the non-dominated finished evaluations;
@@ -501,7 +502,7 @@ def tuning_speed(problems, seconds: float, args, resumed: bool) -> dict:
               "closed_floor_seconds": g5(closed_s), "ratio_to_closed_floor": g5(seconds / closed_s)}
     speed["line"] = (f"speed: the searches took {seconds:.1f} s for {runs} runs ({steps:.3g} steps) = "
                      f"{seconds / floor_s:.2f}x their FMU-bound floor of {floor_s:.1f} s ({steps:.3g} steps x "
-                     f"fmu_c_loop {floor_us:.3f} us measured in this run / {args.workers} workers), "
+                     f"fmu_c_loop {floor_us:.3f} us measured in this run / {args.workers} worker{'s' if args.workers != 1 else ''}), "
                      f"{seconds / closed_s:.2f}x the floor of their own closed loops ({closed_s:.1f} s: the FMU "
                      f"with {CLOSED_SAMPLE} evaluated designs' inputs replayed costs {closed_us:.3f} us a step)")
     return speed

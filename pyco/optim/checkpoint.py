@@ -126,11 +126,20 @@ def save_checkpoint(path: str | Path, ident: Mapping[str, Any], state: Any) -> N
         raise
 
 
-def load_checkpoint(path: str | Path, ident: Mapping[str, Any]) -> Any:
+def load_checkpoint(path: str | Path, ident: Mapping[str, Any], ignore: tuple[str, ...] = ()) -> Any:
     """The state saved at ``path`` if it belongs to ``ident``; ``None`` if there is no checkpoint.
 
     Raises :class:`CheckpointError` for an unreadable file and :class:`CheckpointMismatch`, naming
     each differing field (theirs and ours), for a checkpoint of other settings.
+
+    Parameters
+    ----------
+    path:
+        The checkpoint file.
+    ident:
+        What it must belong to (:func:`identity`).
+    ignore:
+        Fields left out of the comparison (the caller checks them itself).
     """
     path = Path(path)
     if not path.exists():
@@ -145,6 +154,7 @@ def load_checkpoint(path: str | Path, ident: Mapping[str, Any]) -> Any:
         raise CheckpointError(f"checkpoint {path} was written by an older pyco and does not say which settings it "
                               f"belongs to: {hint}")
     theirs, ours = data["identity"], _plain(dict(ident))
+    theirs, ours = ({k: v for k, v in d.items() if k not in ignore} for d in (theirs, ours))
     if theirs != ours:
         diff = [f"{k} {_describe(theirs.get(k))} there, {_describe(ours.get(k))} here"
                 for k in sorted(set(theirs) | set(ours)) if theirs.get(k) != ours.get(k)]
@@ -214,6 +224,11 @@ def run_checkpointed(algorithm: Algorithm, problem: Problem, n_gen: int, path: s
     count of completed generations is stored beside the algorithm: pymoo's own ``n_gen`` runs one
     ahead of it and its termination caches its progress, so neither is trusted on resume.
 
+    A resumed run may ask for more generations than its checkpoint was written for: it continues to
+    the new count, with the same result as a fresh run of that many, since the algorithm never sees
+    ``n_gen`` (it is set up with a termination it never reaches; this function counts). Fewer
+    generations than the checkpoint has done is refused.
+
     Parameters
     ----------
     algorithm:
@@ -228,7 +243,8 @@ def run_checkpointed(algorithm: Algorithm, problem: Problem, n_gen: int, path: s
         Random seed of a fresh run.
     resume:
         Continue from ``path`` if it exists and belongs to ``ident`` (else start fresh; a
-        checkpoint of other settings raises :class:`CheckpointMismatch`).
+        checkpoint of other settings, or with more than ``n_gen`` generations done, raises
+        :class:`CheckpointMismatch`).
     on_generation:
         Called as ``on_generation(algorithm, generations_done)`` after every generation.
     ident:
@@ -241,9 +257,13 @@ def run_checkpointed(algorithm: Algorithm, problem: Problem, n_gen: int, path: s
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     ident = {**(ident or identity()), "generations": n_gen, "seed": seed}
-    state = load_checkpoint(path, ident) if resume else None
+    state = load_checkpoint(path, ident, ignore=("generations",)) if resume else None
     if state is not None:
         algorithm, done = state["algorithm"], state["generations_done"]
+        if done > n_gen:
+            raise CheckpointMismatch(f"checkpoint {path} has {done} generations done, more than the {n_gen} asked "
+                                     f"for: resume with at least {done} generations, or run without --resume to "
+                                     "start afresh")
         algorithm.problem.runner = problem.runner
         if on_resume is not None:
             on_resume(done)

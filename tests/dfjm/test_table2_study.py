@@ -227,6 +227,25 @@ def test_resume_of_another_budget_is_refused(small_checkpoint):
     assert 'budget "smoke" there, "default" here' in line and "population 4 there, 100 here" in line
 
 
+def test_a_finished_study_resumed_with_more_generations_ends_as_a_fresh_run_of_them(tmp_path):
+    """--resume --generations 3 on a study that ran 2: each search runs one more generation, and the
+    fronts, table and statistics are a fresh 3-generation study's, byte for byte; fewer generations
+    than a checkpoint has done is refused in one line."""
+    small = ["--workers", "1", "--population", "4"]
+    _run(tmp_path / "longer", *small, "--generations", "2")
+    proc = subprocess.run([sys.executable, str(ROOT / "studies" / "table2.py"), "--budget", "smoke", "--out",
+                           str(tmp_path / "longer"), *small, "--generations", "3", "--resume"],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "arsmc-fbl: resumed at generation 2 of 3" in proc.stdout and "fbl: resumed at generation 2 of 3" in proc.stdout
+    _run(tmp_path / "fresh", *small, "--generations", "3")
+    _fronts_equal(tmp_path / "longer", tmp_path / "fresh")
+    for name in ("table2.csv", "statistics.json"):
+        assert (tmp_path / "longer" / name).read_bytes() == (tmp_path / "fresh" / name).read_bytes()
+    line = _refused(tmp_path / "longer", *small, "--generations", "2", "--resume")
+    assert line.startswith("table2: error: checkpoint ") and "has 3 generations done, more than the 2 asked for" in line
+
+
 def test_a_second_study_in_the_same_directory_is_refused(small_checkpoint):
     from pyco.optim.checkpoint import DirectoryLock
 

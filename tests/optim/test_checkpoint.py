@@ -242,7 +242,21 @@ def test_the_identity_carries_pycos_version_and_plain_values():
     assert type(ident["x"]) is float and type(ident["n"]) is int
 
 
-def test_resuming_with_more_generations_names_them(tmp_path):
-    run_checkpointed(NSGA2(pop_size=8), Quadratics(), 2, tmp_path / "ck.pkl", seed=3)
-    with pytest.raises(CheckpointMismatch, match="generations 2 there, 3 here"):
-        run_checkpointed(NSGA2(pop_size=8), Quadratics(), 3, tmp_path / "ck.pkl", seed=3, resume=True)
+def test_resuming_with_more_generations_continues_as_a_fresh_run_of_them(tmp_path):
+    """A finished search resumed with more generations runs only the new ones and ends where a fresh
+    run of that many ends (the algorithm never sees the count); fewer than it has done is refused,
+    and other settings still are."""
+    path = tmp_path / "ck.pkl"
+    run_checkpointed(NSGA2(pop_size=8), Quadratics(), 2, path, seed=3)
+    done = []
+    longer = run_checkpointed(NSGA2(pop_size=8), Quadratics(), 4, path, seed=3, resume=True,
+                              on_generation=lambda a, d: done.append(d))
+    assert done == [3, 4]
+    ref = minimize(Quadratics(), NSGA2(pop_size=8), ("n_gen", 4), seed=3, verbose=False)
+    np.testing.assert_array_equal(longer.pop.get("X"), ref.pop.get("X"))
+    np.testing.assert_array_equal(longer.pop.get("F"), ref.pop.get("F"))
+    with pytest.raises(CheckpointMismatch, match="has 4 generations done, more than the 3 asked for: resume with at "
+                                                 "least 4 generations"):
+        run_checkpointed(NSGA2(pop_size=8), Quadratics(), 3, path, seed=3, resume=True)
+    with pytest.raises(CheckpointMismatch, match="seed 3 there, 4 here"):
+        run_checkpointed(NSGA2(pop_size=8), Quadratics(), 5, path, seed=4, resume=True)

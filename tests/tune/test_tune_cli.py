@@ -255,6 +255,24 @@ def test_resume_continues_a_search_to_the_same_result(pendulum_smoke, tmp_path, 
     assert len(pd.read_csv(part / "evaluations.csv")) == 24
 
 
+def test_a_finished_search_resumed_with_more_generations_ends_as_a_fresh_run_of_them(pendulum_smoke, tmp_path,
+                                                                                      capsys):
+    """The study's smoke budget raised from 2 to 3 generations after it ran, then --resume: one more
+    generation, and the same front and evaluations as the 3-generation search run at once."""
+    full, _ = pendulum_smoke
+    text = (ROOT / "studies" / "tune_pendulum.toml").read_text().replace(
+        '"../fmus/Pendulum.fmu"', f'"{ROOT / "fmus" / "Pendulum.fmu"}"')
+    study, out = tmp_path / "tune_pendulum.toml", tmp_path / "out"
+    study.write_text(text + "[optimiser.smoke]\npopulation = 8\ngenerations = 2\n")
+    assert pyco_here("tune", study, "--budget", "smoke", "--out", out) == 0
+    assert len(pd.read_csv(out / "evaluations.csv")) == 16
+    study.write_text(text + "[optimiser.smoke]\npopulation = 8\ngenerations = 3\n")
+    capsys.readouterr()
+    assert pyco_here("tune", study, "--budget", "smoke", "--out", out, "--resume") == 0
+    for name in ("front.csv", "evaluations.csv"):
+        pd.testing.assert_frame_equal(pd.read_csv(full / name), pd.read_csv(out / name))
+
+
 @pytest.mark.slow
 def test_a_model_exchange_study_agrees_with_scipy(tmp_path):
     """Issue 10's third example (studies/tune_pendulum_me.toml): the plant as Model Exchange, which
