@@ -45,6 +45,7 @@ import os
 import sys
 import shutil
 import tempfile
+import time
 import types
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -476,6 +477,7 @@ def _cached_source(source: str, kernels: Sequence[Kernel]) -> Path | None:
                 parts.append(fp)
     path = root / f"loop_{hashlib.sha256(chr(0).join(parts).encode()).hexdigest()[:40]}.py"
     if path.exists():
+        _mark_used(path)
         return path
     tmp = None
     try:
@@ -483,11 +485,62 @@ def _cached_source(source: str, kernels: Sequence[Kernel]) -> Path | None:
         with os.fdopen(fd, "w") as f:
             f.write(source)
         os.replace(tmp, path)  # whole or not at all, whoever else writes the same file now
-        return path
     except OSError:  # a full disk: compiled in memory, as without a cache
         if tmp is not None:
             Path(tmp).unlink(missing_ok=True)
         return None
+    prune_cache(root, keep=path)
+    return path
+
+
+CACHE_LOOPS = 200  # loops kept on disk (each about 0.3 MB with numba's files), the most recently used
+CACHE_GRACE = 3600.0  # seconds: a loop used this recently is never removed (another process may be loading it)
+
+
+def _mark_used(path: Path) -> None:
+    # the access time says when a loop was last used (set here: mounts may not update it); the
+    # modification time must stay, numba's index records it and would take the loop for changed
+    try:
+        st = path.stat()
+        os.utime(path, (time.time(), st.st_mtime))
+    except OSError:
+        pass
+
+
+def prune_cache(root: Path, keep: Path | None = None, limit: int = CACHE_LOOPS, grace: float = CACHE_GRACE) -> list[Path]:
+    """Remove the least recently used loops beyond ``limit`` from the cache ``root`` (each loop's
+    source and numba's files for it); returns the sources removed.
+
+    Every new numba, numpy, Python or kernel version writes loops of its own, so without this the
+    cache only grows. A loop used in the last ``grace`` seconds, and ``keep``, are never removed.
+
+    Parameters
+    ----------
+    root:
+        The cache directory (:func:`cache_dir`).
+    keep:
+        A loop to keep whatever its age (the one just written).
+    limit:
+        How many loops to keep at most (more only while they are in their grace period).
+    grace:
+        Seconds since a loop's last use within which it is kept.
+    """
+    now = time.time()
+    loops = []
+    for src in root.glob("loop_*.py"):
+        try:
+            loops.append((src.stat().st_atime, src))
+        except OSError:  # removed by another process meanwhile
+            continue
+    loops.sort(reverse=True)
+    removed = []
+    for used, src in loops[limit:]:
+        if src == keep or now - used < grace:
+            continue
+        for f in [src, *(root / "__pycache__").glob(f"{src.stem}.*")]:
+            f.unlink(missing_ok=True)
+        removed.append(src)
+    return removed
 
 
 def _compile(layout, kernels: Sequence[Kernel], clocked: bool) -> tuple[Callable, tuple]:

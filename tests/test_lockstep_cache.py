@@ -151,3 +151,40 @@ def test_a_cache_directory_of_someone_else_is_neither_used_nor_deleted(tmp_path,
     os.chown(own, os.getuid(), os.getgid())
     os.chmod(own, 0o777)  # ours but open to others: emptied, then used
     assert cache_dir() == own and not (own / "theirs").exists()
+
+
+def test_the_cache_keeps_the_most_recently_used_loops(tmp_path):
+    """Beyond the limit the least recently used loops go, with numba's files for them; loops used
+    within the grace period and the one just written stay whatever the count."""
+    import time
+
+    from pyco.lockstep import prune_cache
+
+    root = tmp_path / "lockstep"
+    (root / "__pycache__").mkdir(parents=True)
+    now = time.time()
+    ages = {"a": 9000, "b": 8000, "c": 7000, "d": 100, "e": 50}  # seconds since last use
+    for name, age in ages.items():
+        src = root / f"loop_{name}.py"
+        src.write_text("def advance(): pass\n")
+        for suffix in (".advance-1.py311.nbi", ".advance-1.py311.1.nbc"):
+            (root / "__pycache__" / f"loop_{name}{suffix}").write_bytes(b"x")
+        os.utime(src, (now - age, now - 10 * age))  # access time: last use; modification time: written
+    (root / "__pycache__" / "loop_ab.advance-1.py311.nbi").write_bytes(b"x")  # another loop's file, a's prefix
+    removed = prune_cache(root, keep=root / "loop_a.py", limit=2, grace=3600)
+    assert sorted(p.name for p in removed) == ["loop_b.py", "loop_c.py"]
+    assert sorted(p.name for p in root.glob("loop_*.py")) == ["loop_a.py", "loop_d.py", "loop_e.py"]
+    assert sorted(p.name.split(".")[0] for p in (root / "__pycache__").iterdir()) == \
+        ["loop_a", "loop_a", "loop_ab", "loop_d", "loop_d", "loop_e", "loop_e"]
+    assert prune_cache(root, limit=10) == []
+
+
+def test_a_loop_taken_from_the_cache_is_marked_used_without_changing_what_numba_checks(pendulum_fmu, tmp_path):
+    cache = tmp_path / "cache"
+    _run(pendulum_fmu, tmp_path / "a.npy", cache)
+    (src,) = (cache / "lockstep").glob("loop_*.py")
+    st = src.stat()
+    os.utime(src, (st.st_atime - 86400, st.st_mtime))
+    assert _run(pendulum_fmu, tmp_path / "b.npy", cache)[0] > 0  # loaded from the cache: numba saw no change
+    after = src.stat()
+    assert after.st_mtime == st.st_mtime and after.st_atime > st.st_atime - 3600
