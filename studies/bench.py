@@ -56,7 +56,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 from fmpy.fmi2 import FMU2Slave
@@ -236,12 +236,19 @@ class Bench:
         return res.wall_time / self.n
 
     def batched(self, n: int, compiled: bool | None = None, kernels: bool | None = None,
-                master: BatchMaster | None = None, record: Sequence[str] | None = None) -> float:
+                master: BatchMaster | None = None, record: Sequence[str] | None = None, steps: int | None = None,
+                check: Callable[[list], None] | None = None) -> float:
+        """Seconds per instance-step of ``n`` runs of ``steps`` (default: the budget's) in one batch;
+        ``check(results)`` asserts more than that every run ended well (not timed)."""
+        steps = steps or self.n
         t0 = time.perf_counter()
-        results = (master or self.masters[n]).run([RunSettings(stop_time=self.n * H, step=H, record=record)] * n,
+        results = (master or self.masters[n]).run([RunSettings(stop_time=steps * H, step=H, record=record)] * n,
                                                   compiled=compiled, kernels=kernels)
-        assert all(r.ok for r in results)
-        return (time.perf_counter() - t0) / self.n / n
+        elapsed = time.perf_counter() - t0
+        assert all(r.ok for r in results), results[0].message
+        if check is not None:
+            check(results)
+        return elapsed / steps / n
 
     def batched_100_no_fmu(self, steps: int | None = None) -> float:
         """``batched_100`` on FMI calls that do nothing (:mod:`pyco.floor`'s ``pyco_null_*``): the master's own cost."""
@@ -249,17 +256,16 @@ class Bench:
 
         null = {"fmi2SetReal": self._c_loop.pyco_null_set_real, "fmi2DoStep": self._c_loop.pyco_null_do_step,
                 "fmi2GetReal": self._c_loop.pyco_null_get_real}
+
+        def unmoved(results):
+            # the FMU really was not stepped (else this row would silently be batched_100 again)
+            theta = results[0].data["theta"].to_numpy()
+            assert np.all(theta == theta[0]), "batched_100_no_fmu: the plant moved, the FMU calls were not replaced"
+
         real = lockstep._fmi_functions  # a batch's loop takes the FMU's function pointers from here
         lockstep._fmi_functions = lambda _lib: real(null)
         try:
-            n = steps or self.n
-            t0 = time.perf_counter()
-            results = self.masters[100].run([RunSettings(stop_time=n * H, step=H)] * 100, kernels=True)
-            assert all(r.ok for r in results), results[0].message
-            theta = results[0].data["theta"].to_numpy()
-            # the FMU really was not stepped (else this row would silently be batched_100 again)
-            assert np.all(theta == theta[0]), "batched_100_no_fmu: the plant moved, the FMU calls were not replaced"
-            return (time.perf_counter() - t0) / n / 100
+            return self.batched(100, kernels=True, steps=steps, check=unmoved)
         finally:
             lockstep._fmi_functions = real
 
