@@ -188,9 +188,9 @@ def optimise(controller: str, budget: Budget, runner, out: Path, seed: int, resu
     own = bar is None
     bar = bar or SearchBar([label], budget.gens, seed)
 
-    def resumed(done):
+    def resumed(alg, done):
         progress.searches[label] = (done, budget.gens)
-        bar.show(label, done)
+        bar.show(label, done, alg.problem.n_failed)  # the failed runs the checkpoint counted
         bar.write(f"{label}: resumed at generation {done} of {budget.gens}")
 
     def report(alg, done):

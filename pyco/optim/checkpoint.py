@@ -210,7 +210,7 @@ class DirectoryLock:
 def run_checkpointed(algorithm: Algorithm, problem: Problem, n_gen: int, path: str | Path, seed: int,
                      resume: bool = False, on_generation: Callable[[Algorithm, int], None] | None = None,
                      ident: Mapping[str, Any] | None = None,
-                     on_resume: Callable[[int], None] | None = None, every: float = CHECKPOINT_EVERY) -> Algorithm:
+                     on_resume: Callable[[Algorithm, int], None] | None = None, every: float = CHECKPOINT_EVERY) -> Algorithm:
     """Run ``algorithm`` on ``problem`` for ``n_gen`` generations with a checkpoint at ``path``.
 
     The checkpoint is written after the last generation, after any generation whose callback
@@ -250,7 +250,8 @@ def run_checkpointed(algorithm: Algorithm, problem: Problem, n_gen: int, path: s
     ident:
         What the checkpoint belongs to (:func:`identity`); ``n_gen`` and ``seed`` are added.
     on_resume:
-        Called as ``on_resume(generations_done)`` when a checkpoint is continued.
+        Called as ``on_resume(algorithm, generations_done)`` when a checkpoint is continued (the
+        algorithm as the checkpoint holds it, its problem's counts included).
     every:
         Seconds between checkpoint writes at most (0: after every generation).
     """
@@ -266,7 +267,7 @@ def run_checkpointed(algorithm: Algorithm, problem: Problem, n_gen: int, path: s
                                      "start afresh")
         algorithm.problem.runner = problem.runner
         if on_resume is not None:
-            on_resume(done)
+            on_resume(algorithm, done)
     else:
         done = 0
         algorithm.setup(problem, termination=("n_gen", 10**9), seed=seed, verbose=False)

@@ -219,9 +219,11 @@ def test_interrupted_run_resumes_to_the_same_result(tmp_path, stop):
         run_checkpointed(NSGA2(pop_size=8), Quadratics(), 5, path, seed=11, on_generation=interrupt, every=1e9)
     with open(path, "rb") as f:
         assert pickle.load(f)["state"]["generations_done"] == 2
-    done = []
+    done, at = [], []
     resumed = run_checkpointed(NSGA2(pop_size=8), Quadratics(runner="fresh"), 5, path, seed=11, resume=True,
-                               on_generation=lambda a, d: done.append(d))
+                               on_generation=lambda a, d: done.append(d),
+                               on_resume=lambda a, d: at.append((d, len(a.pop), a.problem.runner)))
+    assert at == [(2, 8, "fresh")]  # the checkpoint's algorithm, told before its first new generation
     assert done == [3, 4, 5]  # only the generations left
     assert resumed.problem.runner == "fresh"  # the new runner, not the pickled one
     ref = minimize(Quadratics(), NSGA2(pop_size=8), ("n_gen", 5), seed=11, verbose=False)
