@@ -169,10 +169,7 @@ def linearize(fmu: str | Path, parameters: Mapping[str, float] | None = None, in
             raise LinearizeError(f"{path.name} does not provide directional derivatives; use central differences")
         use_dd = provides and method != "differences"
         by_name = fmu_.variables
-        initial = {v.name: v.initial for v in md.modelVariables}
-        settable = [v.name for v in by_name.values() if v.causality in ("parameter", "input")
-                    or (v.variability != "constant" and initial[v.name] in ("exact", "approx")
-                        and v.causality != "independent")]
+        settable = [v.name for v in by_name.values() if v.settable_at_start]
         bad = [n for n in parameters if n not in settable]
         if bad:
             raise LinearizeError(f"{path.name} has no settable variable named {', '.join(map(repr, bad))}. "

@@ -364,6 +364,11 @@ def start_values(plant: Plant, settings: RunSettings) -> tuple[list[Variable], l
     variables, values = [], []
     for name, value in settings.parameters.items():
         v = plant.variable(name)
+        if not v.settable_at_start:
+            # an FMU may ignore such a value (fmi2SetReal on an output can return OK), so the run
+            # would quietly use the model's own: refused here, as fmpy refuses it
+            raise SettingsError(f"{v.name} is {_what(v)}: the FMU takes no start value for it (settable: inputs, "
+                                "parameters and variables with an exact or approx start)")
         variables.append(v)
         values.append(v.coerce(value, check_range=check))
     for role, value in settings.initial_state.items():
@@ -375,6 +380,11 @@ def start_values(plant: Plant, settings: RunSettings) -> tuple[list[Variable], l
         variables.append(v)
         values.append(v.coerce(value, check_range=check))
     return variables, values
+
+
+def _what(v: Variable) -> str:
+    initial = f", initial {v.initial}" if v.initial else ""
+    return f"{'an' if v.causality[0] in 'aeiou' else 'a'} {v.causality} ({v.variability}{initial})"
 
 
 def start_instance(plant: Plant, inst: Instance, settings: RunSettings,

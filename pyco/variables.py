@@ -73,6 +73,10 @@ class Variable:
         Number of array dimensions (FMI 3.0); 0 for a scalar.
     clocked:
         The variable belongs to a clock (FMI 3.0).
+    initial:
+        ``exact``, ``approx`` or ``calculated`` (the model description's, or the standard's default
+        for the causality and variability); ``None`` where the standard has none (the independent
+        variable).
     """
 
     name: str
@@ -89,6 +93,15 @@ class Variable:
     items: tuple[tuple[str, int], ...] = ()
     dimensions: int = 0
     clocked: bool = False
+    initial: str | None = None
+
+    @property
+    def settable_at_start(self) -> bool:
+        """Whether the FMU takes a start value for it before initialization (as pyco sets them): an
+        input, or a non-constant variable whose start is ``exact`` or ``approx`` (parameters are
+        exact). Not an output or local the model calculates, a calculated parameter, a constant, time."""
+        return self.causality == "input" or (self.variability != "constant" and self.initial in ("exact", "approx")
+                                             and self.causality != "independent")
 
     @property
     def kind(self) -> str:
@@ -226,4 +239,4 @@ def variable_from_fmpy(v) -> Variable:
     return Variable(v.name, v.valueReference, v.type, v.causality, v.variability, unit, v.start, v.description,
                     min=lo, max=hi, declared_type=dt.name if dt else None, items=items,
                     dimensions=len(getattr(v, "dimensions", None) or ()),
-                    clocked=bool(getattr(v, "clocks", None)))
+                    clocked=bool(getattr(v, "clocks", None)), initial=getattr(v, "initial", None))

@@ -231,3 +231,35 @@ def test_evaluate_json_of_a_diverged_run_is_strict(capsys):
     assert code == 1
     m = _strict(out)
     assert m["status"] == "diverged" and m["overshoot_theta"] is None
+
+
+# -- start values the FMU does not take ----------------------------------------------------------
+
+
+@pytest.mark.parametrize("model, version, name, what", [
+    ("Feedthrough", 2, "Boolean_output=true", "Boolean_output is an output (discrete, initial calculated)"),
+    ("Feedthrough", 3, "Boolean_output=true", "Boolean_output is an output (discrete, initial calculated)"),
+    ("BouncingBall", 2, "der(h)=1", "der(h) is a local (continuous, initial calculated)"),
+    ("BouncingBall", 2, "v_min=5", "v_min is a"),
+    ("BouncingBall", 2, "time=3", "time is an independent (continuous)"),
+])
+def test_a_start_value_the_fmu_does_not_take_is_refused(capsys, reference_fmus, tmp_path, model, version, name,
+                                                        what):
+    """fmi2SetReal on an output may return OK and change nothing (Feedthrough's did: the run went on
+    with the model's own value, exit 0): refused before the run, as fmpy refuses it."""
+    code, _, err = run(capsys, "simulate", reference_fmus(model, version), "--set", name, "--stop-time", "0.1",
+                       "--step", "0.1", "--output-file", tmp_path / "o.csv")
+    assert code == 2, err
+    one_line(err, what, "the FMU takes no start value for it")
+    assert not (tmp_path / "o.csv").exists()
+
+
+def test_a_calculated_parameter_is_refused_through_the_api_too(pendulum_fmu):
+    from pyco import Master, Plant, RunSettings
+    from pyco.master import SettingsError
+
+    with Plant(pendulum_fmu) as p:
+        for name in ("J", "phi"):  # a calculatedParameter; a state whose start the model calculates from phi0
+            with pytest.raises(SettingsError, match=f"^{name} is a"):
+                Master(p, []).run(RunSettings(stop_time=0.1, step=0.01, parameters={name: 0.2}))
+        assert Master(p, []).run(RunSettings(stop_time=0.1, step=0.01, parameters={"phi0": 0.2})).ok
