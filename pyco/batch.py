@@ -238,6 +238,7 @@ class BatchMaster:
         all_float = len(float_out) == n_out
         ranged = [] if s0.allow_out_of_range else w.ranged_inputs
         ending = np.zeros(N, bool)  # the FMU ended the run at the next grid point: record it, then stop
+        rewritten = np.zeros(N, bool)  # parameters written at this step: read back again after it
         n_rec = n_steps // dec + (1 if n_steps % dec else 0) + 1
         rec = BatchRecord(N, n_rec, 1 + len(rec_slots), dtype=w.record_dtype(rec_slots))  # per run: (rows, time + signals)
         charged = np.zeros(N)  # each instance's share of the wall clock: the limit is per run, not per batch
@@ -383,6 +384,7 @@ class BatchMaster:
                             insts[i].set_values([var], [value])
                         last_param[p] = np.where(changed, v, last_param[p])
                         refresh_params(changed)
+                        rewritten |= changed
                 for c, slot in enumerate(in_slots):
                     stepper.u[:, c] = sig[slot]
                 if stepper.u.dtype == object:
@@ -404,6 +406,11 @@ class BatchMaster:
                 Y = stepper.step(t, h)
                 if after_step(k, t):
                     break
+                if rewritten.any():
+                    # read again after the step: a Model Exchange instance applies the writes only in
+                    # event mode at the step's start, so what depends on them was stale until now
+                    refresh_params(rewritten & alive)
+                    rewritten[:] = False
         if left_initializing or any(st in (Status.TERMINATED, Status.FMU_ERROR) for st in status):
             self.plant.discard_instances()  # a reset may not revive them: the next batch starts from new ones
         rec.flush(r)

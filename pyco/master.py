@@ -575,6 +575,7 @@ class Master:
 
         refresh_params()
         last_param = [math.nan] * len(w.param_writes)
+        rewritten = False  # parameters written at this step: read back again after it
         rec_get = _getter(rec_slots)
         n_rec = n // dec + (1 if n % dec else 0) + 1
         rec = record_buffer(n_rec, len(rec_slots), dtype=w.record_dtype(rec_slots))
@@ -639,6 +640,7 @@ class Master:
                             changed = True
                     if changed:
                         refresh_params()
+                        rewritten = True
                 u_plant = in_get(sig)
                 try:
                     s = sum(u_plant)
@@ -658,6 +660,11 @@ class Master:
                     if not ended.time > t:  # ended before reaching a new point: nothing new to record
                         status, message = Status.TERMINATED, str(ended)
                         break
+                if rewritten and ended is None:
+                    # read again after the step: a Model Exchange instance applies the writes only in
+                    # event mode at the step's start, so what depends on them was stale until now
+                    refresh_params()
+                    rewritten = False
                 if deadline is not None and clock() > deadline:
                     status = Status.TIMEOUT
                     message = f"wall-clock limit of {limit} s reached at t = {t + h:.6g}"

@@ -247,3 +247,24 @@ def test_block_contract_is_checked(plant):
 
     with pytest.raises(BlockContractError, match="1 outputs where it declares 2"):
         Master(plant, [Wrong()]).run(RunSettings(stop_time=0.01))
+
+
+@pytest.mark.parametrize("interface", ["cs", "me"])
+def test_a_parameter_that_depends_on_a_scheduled_one_follows_it_on_both_interfaces(pendulum_fmu, interface):
+    """J = m l^2 (a calculated parameter) read as a signal while a Schedule changes m: from the row
+    after the change on, J is the new m's, in the scalar and the batched master. Model Exchange
+    applies the write in event mode at the step's start, so a read right after the write saw the
+    old J, and it stayed so for the rest of the run."""
+    from pyco.batch import BatchMaster
+
+    l = PENDULUM_PARAMS["l"]  # modelica/Pendulum.mo: J = m*l^2
+    sched = [(0.0, 0.5), (0.5, 5.0)]
+    settings = RunSettings(stop_time=1.0, step=0.01, record=["m", "J"])
+    with Plant(pendulum_fmu.with_suffix(".toml"), interface=interface) as p:
+        scalar = Master(p, [Schedule({"m": sched})]).run(settings)
+        batch = BatchMaster(p, [[Schedule({"m": sched})]] * 2).run([settings] * 2)
+    for res in (scalar, *batch):
+        assert res.ok, res.message
+        t, J = res.data["time"].to_numpy(), res.data["J"].to_numpy()
+        np.testing.assert_allclose(J[t > 0.5 + 1e-9], 5.0 * l ** 2, rtol=1e-14)
+        np.testing.assert_allclose(J[t <= 0.5 + 1e-9], 0.5 * l ** 2, rtol=1e-14)  # the row of the change: before it
