@@ -128,6 +128,8 @@ class RunSettings:
             )
         if self.decimation < 1:
             raise SettingsError(f"decimation must be >= 1, got {self.decimation}")
+        if self.tolerance is not None and not (math.isfinite(self.tolerance) and self.tolerance > 0):
+            raise SettingsError(f"the tolerance must be positive and finite, got {self.tolerance}")
         return int(n)
 
 

@@ -263,3 +263,15 @@ def test_a_calculated_parameter_is_refused_through_the_api_too(pendulum_fmu):
             with pytest.raises(SettingsError, match=f"^{name} is a"):
                 Master(p, []).run(RunSettings(stop_time=0.1, step=0.01, parameters={name: 0.2}))
         assert Master(p, []).run(RunSettings(stop_time=0.1, step=0.01, parameters={"phi0": 0.2})).ok
+
+
+@pytest.mark.parametrize("tolerance", ["-1", "0", "nan", "inf"])
+@pytest.mark.parametrize("interface", ["cs", "me"])
+def test_a_tolerance_that_is_not_positive_and_finite_is_refused(capsys, reference_fmus, tmp_path, tolerance,
+                                                                interface):
+    """CVode raised a traceback on a negative one (Model Exchange) and reported 0 or nan as a failed
+    run; co-simulation passed any of them to the FMU."""
+    code, _, err = run(capsys, "simulate", reference_fmus("BouncingBall"), "--interface", interface,
+                       "--tolerance", tolerance, "--output-file", tmp_path / "o.csv")
+    assert code == 2, err
+    one_line(err, "the tolerance must be positive and finite")
