@@ -22,6 +22,8 @@ Model Exchange FMUs are evaluated through the FMI layer's Model Exchange API
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Mapping
@@ -190,6 +192,8 @@ def linearize(fmu: str | Path, parameters: Mapping[str, float] | None = None, in
             raise LinearizeError(f"{path.name} has no state named {', '.join(map(repr, bad))}. "
                                  f"Its states: {', '.join(st_names) or 'none'}")
         t0 = fmu_.experiment().start or 0.0
+        if at_time is not None and not math.isfinite(at_time):
+            raise LinearizeError(f"--at-time must be finite, got {at_time}")
         if at_time is not None and at_time < t0:
             raise LinearizeError(f"--at-time {at_time} is before the model's start time {t0}")
         t_op = float(at_time) if at_time is not None else t0

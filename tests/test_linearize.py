@@ -160,3 +160,10 @@ def test_linearize_makes_no_fmi_call_of_its_own():
     """ARCHITECTURE: only the FMI layer talks to fmpy and ctypes."""
     source = (Path(__file__).resolve().parents[1] / "pyco" / "linearize.py").read_text()
     assert not re.search(r"^\s*(import|from)\s+(fmpy|ctypes)", source, flags=re.M)
+
+
+@pytest.mark.parametrize("when", [math.nan, math.inf])
+def test_a_time_that_is_not_finite_is_refused(when):
+    """nan and inf passed the only check (before the start time?), and the model was linearised at t = 0."""
+    with pytest.raises(LinearizeError, match="--at-time must be finite"):
+        linearize("fmus/Pendulum.fmu", at_time=when)
