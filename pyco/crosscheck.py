@@ -119,7 +119,16 @@ def crosscheck(plant: Plant, inputs: Mapping[str, object], settings: RunSettings
         # fmpy passes the default experiment's tolerance to the FMU (CS) or its solver (ME): so do both here
         settings = replace(settings, tolerance=plant.fmu.experiment().tolerance)
     res = Master(plant, [Constant(n, v) for n, v in inputs.items()]).run(settings)
-    ref = fmpy_reference(plant, inputs, settings)
+    try:
+        ref = fmpy_reference(plant, inputs, settings)
+    except Exception as exc:  # fmpy's run failed (an FMU error, CVode): reported, nothing to compare with
+        first = (str(exc).strip().splitlines() or [""])[0]
+        report = CrosscheckReport(plant.fmu.path.name, plant.fmu.interface, res.status.value, (len(res.data), 0),
+                                  rtol, atol)
+        if res.status.value not in ("ok", "terminated"):
+            report.problems.append(f"pyco's run stopped: {res.message}")
+        report.problems.append(f"fmpy's run failed: {type(exc).__name__}: {first}")
+        return report
     report = CrosscheckReport(plant.fmu.path.name, plant.fmu.interface, res.status.value, (len(res.data), len(ref)),
                               rtol, atol)
     if res.status.value not in ("ok", "terminated"):

@@ -275,3 +275,14 @@ def test_a_tolerance_that_is_not_positive_and_finite_is_refused(capsys, referenc
                        "--tolerance", tolerance, "--output-file", tmp_path / "o.csv")
     assert code == 2, err
     one_line(err, "the tolerance must be positive and finite")
+
+
+@pytest.mark.parametrize("interface", ["cs", "me"])
+def test_crosscheck_reports_a_failing_fmpy_run_instead_of_a_traceback(capsys, pendulum_fmu, interface):
+    """m = 0 makes the pendulum's derivative non-finite: pyco's run fails, and fmpy's raised
+    (FMICallException, CVode's RuntimeError) out of crosscheck as a traceback."""
+    code, out, err = run(capsys, "crosscheck", pendulum_fmu, "--set", "m=0", "--interface", interface,
+                         "--stop-time", "1", "--step", "0.01")
+    assert code == 1 and "Traceback" not in err
+    assert "problem: pyco's run stopped:" in out and "problem: fmpy's run failed: " in out
+    assert out.strip().splitlines()[-1] == "DISAGREE"
