@@ -34,6 +34,7 @@ from ..blocks import Block, Constant, Step
 from ..blocks.lqr import LQR
 from ..blocks.pid import PID
 from ..blocks.linear import StateFeedback
+from ..variables import VariableValueError
 from .study import Study, StudyError
 
 __all__ = ["ControllerDesign", "make_design", "check_study", "reference_signal", "BUILTIN"]
@@ -321,6 +322,10 @@ def _check_names(study: Study, plant) -> None:
         if v.causality not in ("parameter",) or v.variability not in ("fixed", "tunable"):
             raise StudyError(f"[plant] parameters: {name!r} ({v.name}) is not a settable parameter "
                              f"(causality={v.causality}, variability={v.variability})")
+        try:  # the value too, here rather than at the first run (a study has no allow-out-of-range)
+            v.coerce(study.plant.parameters[name])
+        except VariableValueError as exc:
+            raise StudyError(f"[plant] parameters: {str(exc).split(' (pass allow_out_of_range')[0]}") from None
     sig = reference_signal(study)
     if sig in roles.signals():
         raise StudyError(f"the reference signal {sig!r} clashes with a plant role of that name")

@@ -164,6 +164,7 @@ BAD = [
 BAD.append(("unknown interface", ("parameters = { b = 0.1 }", 'parameters = { b = 0.1 }\ninterface = "fmi"'),
             'interface must be "cs" (Co-Simulation) or "me"'))
 BAD.append(("garbage FMU", ('fmu = "fmus/Pendulum.fmu"', 'fmu = "fmus/Garbage.fmu"'), "not a zip archive"))
+BAD.append(("text parameter", ("parameters = { b = 0.1 }", 'parameters = { b = "high" }'), "parameters.b must be a number"))
 
 
 @pytest.mark.parametrize("name,change,message", BAD, ids=[b[0] for b in BAD])
@@ -184,6 +185,32 @@ def test_a_bad_study_fails_before_any_run_with_one_line(tmp_path, capsys, name, 
     assert len(lines) == 1 and lines[0].startswith("pyco tune: error: "), err
     assert message in lines[0]
     assert not out.exists()  # nothing ran
+
+
+def test_a_parameter_outside_its_declared_range_fails_before_any_run(tmp_path, capsys):
+    """b declared max 1 in a copy of the pendulum: refused while the study loads, before the output
+    folder exists, without advice that applies to pyco tune's command line (it has no such option)."""
+    import zipfile
+
+    from pyco.cli import main
+
+    (tmp_path / "fmus").mkdir()
+    with zipfile.ZipFile(ROOT / "fmus" / "Pendulum.fmu") as src, \
+            zipfile.ZipFile(tmp_path / "fmus" / "Pendulum.fmu", "w", zipfile.ZIP_DEFLATED) as dst:
+        for info in src.infolist():
+            data = src.read(info)
+            if info.filename == "modelDescription.xml":
+                data = data.replace(b'<Real unit="N.m.s/rad" start="0.02"/>', b'<Real unit="N.m.s/rad" start="0.02" max="1"/>')
+                assert b'max="1"' in data
+            dst.writestr(info, data)
+    shutil.copy(ROOT / "fmus" / "Pendulum.toml", tmp_path / "fmus")
+    study = _study(tmp_path, ISSUE_STUDY.replace("parameters = { b = 0.1 }", "parameters = { b = 5.0 }"))
+    out = tmp_path / "out"
+    assert main(["tune", str(study), "--out", str(out)]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("pyco tune: error: [plant] parameters: "), lines
+    assert "outside its declared range [, 1]" in lines[0] and "allow" not in lines[0]
+    assert not out.exists()
 
 
 def test_a_nonsense_budget_fails_with_one_line(tmp_path):
