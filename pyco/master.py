@@ -379,6 +379,11 @@ def start_values(plant: Plant, settings: RunSettings) -> tuple[list[Variable], l
                 f"no initial-state role {role!r}; the plant has: {', '.join(plant.roles.initial_state) or 'none'}"
             )
         v = plant.variable(plant.roles.initial_state[role])
+        twice = [name for name, p in zip(settings.parameters, variables) if p.name == v.name]
+        if twice:
+            # the later write would win (the initial state), and pyco's LQR linearised at the other
+            raise SettingsError(f"{v.name} is set twice, as parameter {twice[0]!r} and as initial state {role!r}: "
+                                "set it in one of them")
         variables.append(v)
         values.append(v.coerce(value, check_range=check))
     return variables, values

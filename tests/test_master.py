@@ -268,3 +268,11 @@ def test_a_parameter_that_depends_on_a_scheduled_one_follows_it_on_both_interfac
         t, J = res.data["time"].to_numpy(), res.data["J"].to_numpy()
         np.testing.assert_allclose(J[t > 0.5 + 1e-9], 5.0 * l ** 2, rtol=1e-14)
         np.testing.assert_allclose(J[t <= 0.5 + 1e-9], 0.5 * l ** 2, rtol=1e-14)  # the row of the change: before it
+
+
+def test_a_variable_set_both_as_parameter_and_as_initial_state_is_refused(pendulum_fmu):
+    """phi0 as a parameter and the initial-state role phi (which the roles map to phi0): the run
+    took the initial state, pyco's LQR linearised at the parameter; now neither guesses."""
+    with Plant(pendulum_fmu) as p:
+        with pytest.raises(SettingsError, match="phi0 is set twice, as parameter 'phi0' and as initial state 'phi'"):
+            Master(p, []).run(RunSettings(stop_time=0.1, step=0.01, parameters={"phi0": 0.0}, initial_state={"phi": 0.3}))

@@ -235,7 +235,7 @@ def check_study(study: Study) -> None:
         The parsed study (:func:`pyco.tune.study.parse_study`).
     """
     from ..fmi import FMUFormatError, UnknownVariableError
-    from ..master import WiringError, wire
+    from ..master import RunSettings, SettingsError, WiringError, start_values, wire
     from ..plant import Plant, PlantConfigError
 
     p = study.plant
@@ -288,6 +288,14 @@ def check_study(study: Study) -> None:
             wire(plant, blocks)
         except WiringError as exc:
             raise StudyError(f"[controller] {exc}") from None
+        # the start values as every run sets them (a variable set twice, an initial state out of
+        # its range), here rather than at the first run
+        s = study.scenario
+        try:
+            start_values(plant, RunSettings(stop_time=s.stop_time, step=s.step, parameters=dict(p.parameters),
+                                            initial_state=dict(s.initial_state), tolerance=s.tolerance))
+        except (SettingsError, VariableValueError, UnknownVariableError) as exc:
+            raise StudyError(str(exc).split(" (pass allow_out_of_range")[0]) from None
     finally:
         plant.close()
 

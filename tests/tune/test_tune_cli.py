@@ -164,6 +164,9 @@ BAD = [
 BAD.append(("unknown interface", ("parameters = { b = 0.1 }", 'parameters = { b = 0.1 }\ninterface = "fmi"'),
             'interface must be "cs" (Co-Simulation) or "me"'))
 BAD.append(("garbage FMU", ('fmu = "fmus/Pendulum.fmu"', 'fmu = "fmus/Garbage.fmu"'), "not a zip archive"))
+BAD.append(("set twice", ("parameters = { b = 0.1 }             # optional, set before each run\n[scenario]",
+                         "parameters = { b = 0.1, phi0 = 0.0 }\n[scenario]\ninitial_state = { phi = 0.3 }"),
+            "phi0 is set twice, as parameter 'phi0' and as initial state 'phi'"))
 BAD.append(("text parameter", ("parameters = { b = 0.1 }", 'parameters = { b = "high" }'), "parameters.b must be a number"))
 
 
