@@ -89,6 +89,7 @@ def _cmd_info(args) -> int:
     for r in rows:
         print("  ".join(c.ljust(w) for c, w in zip(r, widths)) + "  " + r[7])
     toml = Path(args.fmu).with_suffix(".toml")
+    refused = None
     if toml.exists():
         roles, _ = PlantRoles.from_toml(toml)
         print(f"\nroles ({toml.name}):")
@@ -96,8 +97,19 @@ def _cmd_info(args) -> int:
             mapping = getattr(roles, section)
             if mapping:
                 print(f"  [{section}] " + ", ".join(k if k == v else f"{k}={v}" for k, v in mapping.items()))
+        if fmu is not None:
+            from .fmi import UnknownVariableError
+            from .plant import Plant, PlantConfigError
+
+            try:  # the checks every run makes of them: listed above is not the same as usable
+                Plant(args.fmu, compile_sources=args.compile, interface=getattr(args, "interface", None)).close()
+            except (PlantConfigError, UnknownVariableError) as exc:
+                refused = str(exc)
     if fmu is not None:
         fmu.close()
+    if refused is not None:
+        print(f"pyco info: error: the roles do not fit the FMU: {refused}", file=sys.stderr)
+        return 2
     return 0
 
 

@@ -123,7 +123,11 @@ class Plant:
             fmu_path = path
             if roles is None and path.with_suffix(".toml").exists():
                 toml_path = path.with_suffix(".toml")
-                roles, _ = PlantRoles.from_toml(toml_path)
+                roles, named = PlantRoles.from_toml(toml_path)
+                if named is not None and named.resolve() != path.resolve():
+                    # roles written for another FMU: names they share would be wired silently
+                    raise PlantConfigError(f"{toml_path}: its fmu = {named.name!r} names another FMU than {path.name} "
+                                           "beside it: correct the key, or open the FMU it names")
         self.fmu = FMU(fmu_path, compile_sources=compile_sources, interface=interface)
         self.roles = roles if roles is not None else PlantRoles.default_for(self.fmu)
         self.role_file = toml_path

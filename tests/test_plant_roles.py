@@ -112,3 +112,30 @@ def test_batch_instances_are_made_once_and_named(dfjm_fmu):
         assert plant.instances(2) == three[:2] and plant.instances(3) == three  # reused, not remade
         assert [i._slave.instanceName for i in three] == ["DFJM", "DFJM#1", "DFJM#2"]
     assert plant._instance is None and plant._extra == []  # closed
+
+
+def test_a_role_file_beside_the_fmu_that_names_another_fmu_is_refused(pendulum_fmu, tmp_path):
+    """Pendulum.toml saying fmu = "DFJM.fmu" beside Pendulum.fmu: roles written for another FMU,
+    whose shared names would be wired without a word."""
+    shutil.copy(pendulum_fmu, tmp_path / "Pendulum.fmu")
+    text = pendulum_fmu.with_suffix(".toml").read_text()
+    assert 'fmu = "Pendulum.fmu"' in text
+    (tmp_path / "Pendulum.toml").write_text(text.replace('fmu = "Pendulum.fmu"', 'fmu = "DFJM.fmu"'))
+    with pytest.raises(PlantConfigError, match="its fmu = 'DFJM.fmu' names another FMU than Pendulum.fmu"):
+        Plant(tmp_path / "Pendulum.fmu")
+    (tmp_path / "Pendulum.toml").write_text(text)
+    Plant(tmp_path / "Pendulum.fmu").close()  # its own name: fine
+
+
+def test_info_lists_roles_that_do_not_fit_and_says_so(pendulum_fmu, tmp_path, capsys):
+    from pyco.cli import main
+
+    shutil.copy(pendulum_fmu, tmp_path / "Pendulum.fmu")
+    text = pendulum_fmu.with_suffix(".toml").read_text()
+    (tmp_path / "Pendulum.toml").write_text(text.replace('tau = "tau"', 'tau = "phi"'))
+    assert main(["info", str(tmp_path / "Pendulum.fmu")]) == 2
+    out, err = capsys.readouterr()
+    assert "roles (Pendulum.toml):" in out and "tau=phi" in out  # still described
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("pyco info: error: the roles do not fit the FMU: [inputs]")
+    assert "no input variable named 'phi'" in lines[0]
