@@ -14,7 +14,7 @@ from pyco.fmi import UnknownVariableError
 from pyco.master import WiringError
 
 STATES = ["theta", "alpha", "theta_dot", "alpha_dot"]
-SETUP_LOG = "[Error] logStatusError: fmi2SetupExperiment: tolerance must be positive, got -1"
+INIT_LOG = "[Error] logStatusError: fmi2ExitInitializationMode: initial state is not finite"
 
 
 @pytest.fixture(scope="module")
@@ -57,13 +57,20 @@ class NaNAfter(StateFeedback):
 
 
 def test_failing_initialization_is_an_fmu_error_with_the_fmus_log(plant):
+    # a NaN initial state: the FMU refuses it in fmi2ExitInitializationMode (pyco passes NaN on)
     scalar, (b0, b1) = _both(plant, [StateFeedback(STATES, [1, 2, 0.1, 0.05])],
-                             RunSettings(stop_time=0.1, tolerance=-1.0))
+                             RunSettings(stop_time=0.1, initial_state={"theta": math.nan}))
     for res in (scalar, b0, b1):
         assert res.status is Status.FMU_ERROR and res.stop_time == 0.0 and len(res.data) == 0
-        assert res.message == f"initialization failed: fmi2SetupExperiment returned Error; FMU log: {SETUP_LOG}"
+        assert res.message == f"initialization failed: fmi2ExitInitializationMode returned Error; FMU log: {INIT_LOG}"
     assert (scalar.tag, b0.tag, b1.tag) == ("s", "b0", "b1")
     assert list(scalar.data.columns) == list(b0.data.columns) == ["time", *STATES, "tip", "u"]
+
+
+def test_a_tolerance_the_fmu_would_refuse_is_refused_before_any_run(plant):
+    for run in (lambda s: Master(plant, []).run(s), lambda s: BatchMaster(plant, [[], []]).run([s, s])):
+        with pytest.raises(SettingsError, match="the tolerance must be positive and finite, got -1.0"):
+            run(RunSettings(stop_time=0.1, tolerance=-1.0))
 
 
 def test_a_non_finite_input_stops_the_run_and_names_the_block(plant):
