@@ -409,7 +409,7 @@ class BatchMaster:
                 if rewritten.any():
                     # read again after the step: a Model Exchange instance applies the writes only in
                     # event mode at the step's start, so what depends on them was stale until now
-                    refresh_params(rewritten & alive)
+                    refresh_params(rewritten & alive & ~ending)  # not one the FMU ended (as the scalar master)
                     rewritten[:] = False
         if left_initializing or any(st in (Status.TERMINATED, Status.FMU_ERROR) for st in status):
             self.plant.discard_instances()  # a reset may not revive them: the next batch starts from new ones

@@ -8,6 +8,8 @@ the integrator's tolerance for Model Exchange, where both use CVode with the sam
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass, field
 from typing import Mapping
 
@@ -72,10 +74,9 @@ class CrosscheckReport:
         return "\n".join(lines)
 
 
-def fmpy_reference(plant: Plant, inputs: Mapping[str, object], settings: RunSettings) -> np.ndarray:
-    """fmpy's own simulation of ``plant`` on the grid of ``settings`` (structured array, one field per output)."""
-    import fmpy
-
+def _fmpy_arguments(plant: Plant, inputs: Mapping[str, object], settings: RunSettings) -> dict:
+    """The keyword arguments of ``fmpy.simulate_fmu`` for this comparison; ValueError for an input
+    fmpy cannot take (text, binary): the user's to fix, raised before anything runs."""
     signals = None
     if inputs:
         names = list(inputs)
@@ -88,12 +89,18 @@ def fmpy_reference(plant: Plant, inputs: Mapping[str, object], settings: RunSett
         signals = np.array([(settings.start_time, *inputs.values()), (settings.stop_time, *inputs.values())],
                            dtype=[("time", float), *dtypes])
     outputs = [plant.variable(r).name for r in plant.roles.outputs]
-    return fmpy.simulate_fmu(
-        str(plant.fmu.path), start_time=settings.start_time, stop_time=settings.stop_time,
-        output_interval=settings.step, relative_tolerance=settings.tolerance,
-        fmi_type="CoSimulation" if plant.fmu.interface == "cs" else "ModelExchange",
-        start_values={plant.variable(k).name: v for k, v in settings.parameters.items()},
-        input=signals, output=outputs, **({} if plant.fmu.interface == "cs" else {"record_events": False}))
+    return dict(filename=str(plant.fmu.path), start_time=settings.start_time, stop_time=settings.stop_time,
+                output_interval=settings.step, relative_tolerance=settings.tolerance,
+                fmi_type="CoSimulation" if plant.fmu.interface == "cs" else "ModelExchange",
+                start_values={plant.variable(k).name: v for k, v in settings.parameters.items()},
+                input=signals, output=outputs, **({} if plant.fmu.interface == "cs" else {"record_events": False}))
+
+
+def fmpy_reference(plant: Plant, inputs: Mapping[str, object], settings: RunSettings) -> np.ndarray:
+    """fmpy's own simulation of ``plant`` on the grid of ``settings`` (structured array, one field per output)."""
+    import fmpy
+
+    return fmpy.simulate_fmu(**_fmpy_arguments(plant, inputs, settings))
 
 
 def crosscheck(plant: Plant, inputs: Mapping[str, object], settings: RunSettings, rtol: float = 1e-6,
@@ -115,12 +122,17 @@ def crosscheck(plant: Plant, inputs: Mapping[str, object], settings: RunSettings
 
     from .blocks import Constant
 
-    if settings.tolerance is None and plant.fmu.experiment().tolerance is not None:
-        # fmpy passes the default experiment's tolerance to the FMU (CS) or its solver (ME): so do both here
-        settings = replace(settings, tolerance=plant.fmu.experiment().tolerance)
+    import fmpy
+
+    default = plant.fmu.experiment().tolerance
+    if settings.tolerance is None and default is not None and math.isfinite(default) and default > 0:
+        # fmpy passes the default experiment's tolerance to the FMU (CS) or its solver (ME): so do
+        # both here (one that is not positive and finite counts as none, as for pyco's own runs)
+        settings = replace(settings, tolerance=default)
+    arguments = _fmpy_arguments(plant, inputs, settings)  # what fmpy cannot take: refused before any run
     res = Master(plant, [Constant(n, v) for n, v in inputs.items()]).run(settings)
     try:
-        ref = fmpy_reference(plant, inputs, settings)
+        ref = fmpy.simulate_fmu(**arguments)
     except Exception as exc:  # fmpy's run failed (an FMU error, CVode): reported, nothing to compare with
         first = (str(exc).strip().splitlines() or [""])[0]
         report = CrosscheckReport(plant.fmu.path.name, plant.fmu.interface, res.status.value, (len(res.data), 0),

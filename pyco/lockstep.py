@@ -537,6 +537,11 @@ def prune_cache(root: Path, keep: Path | None = None, limit: int = CACHE_LOOPS, 
     for used, src in loops[limit:]:
         if src == keep or now - used < grace:
             continue
+        try:  # once more just before: another process may have taken it since the listing
+            if now - src.stat().st_atime < grace:
+                continue
+        except OSError:
+            continue
         for f in [src, *(root / "__pycache__").glob(f"{src.stem}.*")]:
             f.unlink(missing_ok=True)
         removed.append(src)
@@ -572,7 +577,10 @@ def _compile(layout, kernels: Sequence[Kernel], clocked: bool) -> tuple[Callable
         # take an atomic reference-count increment and decrement each, which measured 40 % of a
         # worker's time at N = 100 (perf: NRT_incref/NRT_decref); the loop allocates nothing.
         # cache: a later process loads the machine code (about 0.1 s) instead of compiling it (2 s)
-        loop = numba.njit(_nrt=False, cache=path is not None)(env["advance"])
+        try:
+            loop = numba.njit(_nrt=False, cache=path is not None)(env["advance"])
+        except RuntimeError:  # the source went meanwhile (another process pruned the cache): no locator
+            loop, path = numba.njit(_nrt=False)(env["advance"]), None
         if path is not None and not _caches_in(loop, path.parent / "__pycache__"):
             # numba chose another place ($NUMBA_CACHE_DIR, or a fallback for an unwritable one):
             # not one pyco checked, so no cache rather than machine code from there

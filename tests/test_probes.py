@@ -286,3 +286,31 @@ def test_crosscheck_reports_a_failing_fmpy_run_instead_of_a_traceback(capsys, pe
     assert code == 1 and "Traceback" not in err
     assert "problem: pyco's run stopped:" in out and "problem: fmpy's run failed: " in out
     assert out.strip().splitlines()[-1] == "DISAGREE"
+
+
+def test_crosscheck_refuses_a_text_input_before_running_anything(capsys, reference_fmus):
+    code, out, err = run(capsys, "crosscheck", reference_fmus("Feedthrough"), "--input", "String_input=abc",
+                         "--stop-time", "0.1", "--step", "0.01")
+    assert code == 2 and out == ""
+    one_line(err, "crosscheck cannot hand the str input String_input to fmpy.simulate_fmu")
+
+
+@pytest.mark.parametrize("interface", ["cs", "me"])
+def test_a_default_tolerance_that_is_no_tolerance_counts_as_none(capsys, reference_fmus, tmp_path, interface):
+    """BouncingBall declaring tolerance="0" in its default experiment: the user gave none, so there
+    is nothing to refuse; pyco runs as if none were declared. (fmpy's own Model Exchange run hands the
+    0 to CVode, which refuses it: crosscheck says so, exit 1.)"""
+    src = reference_fmus("BouncingBall")
+    with zipfile.ZipFile(src) as z:
+        md = z.read("modelDescription.xml")
+    assert b'<DefaultExperiment startTime="0" stopTime="3" stepSize="1e-2"/>' in md
+    fmu = rebuilt_fmu(src, tmp_path / "BouncingBall.fmu", replace={"modelDescription.xml": md.replace(
+        b'stepSize="1e-2"/>', b'stepSize="1e-2" tolerance="0"/>')})
+    code, out, err = run(capsys, "crosscheck", fmu, "--interface", interface, "--stop-time", "1", "--step", "0.01")
+    if interface == "cs":
+        assert code == 0 and out.strip().splitlines()[-1] == "agree", out + err
+    else:
+        assert code == 1 and "pyco ok, 101 rows" in out and "problem: fmpy's run failed: RuntimeError: CVode" in out
+    code, _, err = run(capsys, "simulate", fmu, "--interface", interface, "--stop-time", "1", "--step", "0.01",
+                       "--output-file", tmp_path / "o.csv")
+    assert code == 0, err
