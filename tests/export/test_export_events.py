@@ -111,3 +111,30 @@ def test_chattering_fails_with_a_reason_instead_of_hanging(built, capfd):
     with pytest.raises(FMICallException):
         fmpy.simulate_fmu(str(fmu), stop_time=2.0, output_interval=0.1)
     assert "events accumulate" in capfd.readouterr().out
+
+
+def _switched_on(t: float, T: float) -> float:
+    """x' = -x + (t > T), x(0) = 1, typed from the solution."""
+    return math.exp(-t) if t <= T else 1 + (math.exp(-T) - 1) * math.exp(-(t - T))
+
+
+@pytest.mark.parametrize("model, T", [("Events.TimeSwitch", 1.2), ("Events.TimeSwitchEquation", 0.3)])
+@pytest.mark.parametrize("interface", ["cs", "me"])
+@pytest.mark.parametrize("step", [0.5, 0.05])
+def test_a_relation_on_time_switches_on_both_interfaces(built, model, T, interface, step):
+    """Model Exchange's root finder lands on t = T itself, where the indicator is exactly 0: the
+    relation took g > 0 = false there and kept it, with no sign change left to find (x(2) came out
+    e^-2, exit 0). Through pyco's master, on coarse and fine grids, against the solution."""
+    from pyco import Master, Plant, RunSettings
+
+    with Plant(built("Events.mo", model), interface=interface) as plant:
+        res = Master(plant, []).run(RunSettings(stop_time=2.0, step=step, record=["x"]))
+    assert res.ok, res.message
+    exact = np.array([_switched_on(t, T) for t in res.data["time"]])
+    assert np.max(np.abs(res.data["x"].to_numpy() - exact)) < 1e-6
+
+
+def test_fmpys_own_model_exchange_run_switches_too(built):
+    res = fmpy.simulate_fmu(str(built("Events.mo", "Events.TimeSwitch")), stop_time=2.0, output_interval=0.5,
+                            fmi_type="ModelExchange")
+    assert abs(res["x"][-1] - _switched_on(2.0, 1.2)) < 1e-6

@@ -56,6 +56,7 @@ typedef struct {
     double xdot[ALLOC(NX)];
     double y[ALLOC(NY)];
     double g[ALLOC(NC)]; /* event indicators at the current point */
+    double g_ahead[ALLOC(NC)]; /* and a moment later (event_update, where an indicator is exactly 0) */
     int dirty; /* q, xdot and y must be recomputed before they are read */
     fmi2Type type;
     char *name;
@@ -139,18 +140,44 @@ static int crossed(Instance *c, double t, const double *x) {
     return 0;
 }
 
+/* The relations' values from here on: g > 0, except where an indicator is exactly 0. A Model
+   Exchange importer's root finder may stop on the root itself (a relation on time always lands
+   there exactly), and g > 0 there would keep the old value while g moves on past 0, with no sign
+   change left for the root finder to find: the relation would never switch. So a zero indicator
+   takes its sign a moment later, along the current derivatives (its value just after the event).
+   Co-Simulation's event location stops just past the root, where no indicator is 0. */
+static void relation_values(Instance *c, double *v) {
+    int i, zero = 0;
+    eval_ind(c, c->s.time, c->s.x);
+    for (i = 0; i < NC; i++) {
+        v[i] = c->g[i] > 0 ? 1.0 : 0.0;
+        if (c->g[i] == 0) zero = 1;
+    }
+    if (zero) {
+        double dt = 1e-9 * fmax(1.0, fabs(c->s.time)), ta = c->s.time + dt;
+        eval_ode(c, c->s.time, c->s.x, c->k[1]);
+        for (i = 0; i < NX; i++) c->xs[i] = c->s.x[i] + dt * c->k[1][i];
+        call6(c, pyco_ind, &ta, c->xs, c->s.u, c->s.p, c->s.c, NULL, c->g_ahead);
+        for (i = 0; i < NC; i++)
+            if (c->g[i] == 0) v[i] = c->g_ahead[i] > 0 ? 1.0 : 0.0;
+    }
+}
+
+#define EVENT_ROUNDS 100
+
 /* the event iteration at (s.time, s.x): new relation values, then the reinit()s of the
-   when-clauses whose relation became true, until nothing changes; returns 1 if x changed */
+   when-clauses whose relation became true, until nothing changes; returns 1 if x changed, -1 if
+   the relations still change after EVENT_ROUNDS rounds (the model chatters at this point) */
 static int event_update(Instance *c) {
-    int i, iter, changed, jumped = 0;
-    for (iter = 0; iter < 100; iter++) {
-        eval_ind(c, c->s.time, c->s.x);
+    int i, iter, changed = 1, jumped = 0;
+    double v[ALLOC(NC)];
+    for (iter = 0; iter < EVENT_ROUNDS && changed; iter++) {
+        relation_values(c, v);
         changed = 0;
         memcpy(c->c_old, c->s.c, sizeof(double) * NC);
         for (i = 0; i < NC; i++) {
-            double v = c->g[i] > 0 ? 1.0 : 0.0;
-            if (v != c->s.c[i]) changed = 1;
-            c->s.c[i] = v;
+            if (v[i] != c->s.c[i]) changed = 1;
+            c->s.c[i] = v[i];
         }
         if (!changed) break;
         call6(c, pyco_jump, &c->s.time, c->s.x, c->s.u, c->s.p, c->c_old, c->s.c, c->xb);
@@ -159,7 +186,7 @@ static int event_update(Instance *c) {
         if (NX > 0) memcpy(c->s.x, c->xb, sizeof(double) * NX);
     }
     c->dirty = 1;
-    return jumped;
+    return changed ? -1 : jumped;
 }
 
 static void refresh(Instance *c) {
@@ -223,6 +250,11 @@ static double dopri_step(Instance *c, double t, const double *x, double h, doubl
     return all_finite(xn, NX) ? sqrt(err / NX) : NAN;
 }
 
+static fmi2Status chatters(Instance *c, const char *fn) {
+    return fail(c, fn, "the event iteration at t = %.17g did not settle in %d rounds: the model chatters (a "
+                "relation switches itself back)", c->s.time, EVENT_ROUNDS);
+}
+
 static fmi2Status integrate(Instance *c, double t0, double t1) {
     double t = t0, h = c->s.h;
     double *x = c->s.x, *xn = c->xn;
@@ -232,7 +264,7 @@ static fmi2Status integrate(Instance *c, double t0, double t1) {
     if (NX == 0) {
         /* no states: events can still come from time and the inputs; located by bisection too */
         c->s.time = t1;
-        if (crossed(c, t1, x)) event_update(c);
+        if (crossed(c, t1, x) && event_update(c) < 0) return chatters(c, "fmi2DoStep");
         return fmi2OK;
     }
     if (!(h > 0) || h > t1 - t0) h = t1 - t0;
@@ -266,7 +298,10 @@ static fmi2Status integrate(Instance *c, double t0, double t1) {
             memcpy(x, c->xh, sizeof(double) * NX);
             t = (hi >= t1 - t) ? t1 : t + hi;
             c->s.time = t;
-            event_update(c);
+            if (event_update(c) < 0) {
+                c->s.h = hp;
+                return chatters(c, "fmi2DoStep");
+            }
             eval_ode(c, t, x, k[0]);
             h = hp;
             if (++events > 100000L) {
@@ -571,10 +606,12 @@ fmi2Status fmi2EnterEventMode(fmi2Component c) { return c ? fmi2OK : fmi2Error; 
 fmi2Status fmi2NewDiscreteStates(fmi2Component comp, fmi2EventInfo *info) {
     Instance *c = (Instance *)comp;
     if (!c) return fmi2Error;
+    int updated = event_update(c);
+    if (updated < 0) return chatters(c, "fmi2NewDiscreteStates");
     info->newDiscreteStatesNeeded = fmi2False; /* event_update iterates to the end itself */
     info->terminateSimulation = fmi2False;
     info->nominalsOfContinuousStatesChanged = fmi2False;
-    info->valuesOfContinuousStatesChanged = event_update(c) ? fmi2True : fmi2False;
+    info->valuesOfContinuousStatesChanged = updated ? fmi2True : fmi2False;
     info->nextEventTimeDefined = fmi2False;
     info->nextEventTime = 0;
     return fmi2OK;
@@ -582,11 +619,16 @@ fmi2Status fmi2NewDiscreteStates(fmi2Component comp, fmi2EventInfo *info) {
 
 fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) { return c ? fmi2OK : fmi2Error; }
 
-fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStatePriorToCurrentPoint,
+fmi2Status fmi2CompletedIntegratorStep(fmi2Component comp, fmi2Boolean noSetFMUStatePriorToCurrentPoint,
                                        fmi2Boolean *enterEventMode, fmi2Boolean *terminateSimulation) {
+    Instance *c = (Instance *)comp;
     (void)noSetFMUStatePriorToCurrentPoint;
     if (!c) return fmi2Error;
-    *enterEventMode = fmi2False;
+    /* a relation whose indicator has the other sign than its frozen value is an event the root
+       finder did not report (an indicator that left 0 without changing sign, one at 0 from the
+       start): handled now, a step late, rather than never */
+    *enterEventMode = crossed(c, c->s.time, c->s.x) ? fmi2True : fmi2False;
+    c->dirty = 1; /* crossed() wrote the indicators at this point: recomputed on the next read anyway */
     *terminateSimulation = fmi2False;
     return fmi2OK;
 }

@@ -31,4 +31,22 @@ package Events "Events: when/reinit/pre, if-expressions with state events, time 
   equation
     der(x) = if x > 0 then -1 else 1;
   end Chattering;
+  model TimeSwitch "a forcing term switched on by a relation on time (its root lands exactly on 0)"
+    parameter Real T = 1.2 "switch time";
+    output Real x(start = 1, fixed = true);
+  equation
+    der(x) = -x + (if time > T then 1 else 0);
+  end TimeSwitch;
+  model TimeSwitchEquation "the same with >= and an if-equation"
+    parameter Real T = 0.3 "switch time";
+    output Real x(start = 1, fixed = true);
+    Real f;
+  equation
+    if time >= T then
+      f = 1;
+    else
+      f = 0;
+    end if;
+    der(x) = -x + f;
+  end TimeSwitchEquation;
 end Events;
