@@ -42,7 +42,7 @@ from .fmi import BatchStepper, FMUError
 from .lockstep import AFTER, DONE
 from .lockstep import plan as lockstep_plan
 from .master import (RunSettings, WiringError, _getter, _plain, _ranged, begin_instance, block_value_message,
-                     diverged_message, record_slots, typed_frame, wire)
+                     checked_outputs, diverged_message, record_slots, typed_frame, wire)
 from .variables import InexactIntegerError, VariableValueError
 from .record import BatchRecord
 from .plant import Plant
@@ -61,6 +61,17 @@ def _charge(charged: np.ndarray, alive: np.ndarray, since: float) -> float:
     if n:
         charged[alive] += (now - since) / n
     return now
+
+
+def _sized(block: Block, what: str, values, like: Sequence):
+    """``values`` with one entry per entry of ``like``, else the block's BlockContractError (a
+    shorter or longer sequence would be cut, or leave signals at their last values, without a word).
+    A tuple or list of the right length passes as it is (the common case, no copy)."""
+    if type(values) in (tuple, list) and len(values) == len(like):
+        return values
+    if what == "outputs":
+        return checked_outputs(block, values)  # also names a bare number as such
+    return block._check(what, values, block.states)
 
 
 class BatchMaster:
@@ -193,7 +204,7 @@ class BatchMaster:
                 states[b] = xb
             constrain = blk._constrain if type(blk)._constrain is not Block._constrain else None
             plan.append((blk._outputs, blk._derivatives if blk.states else None, _getter(w.block_in[b]),
-                         w.block_out[b], xb, constrain))
+                         w.block_out[b], xb, constrain, blk))
         in_slots = [s for s, _ in w.plant_inputs]
         # inputs whose values are checked per run (a failing one fails that run, as in the scalar master):
         # declared min/max (with the type), then the type alone of Integer/Boolean/String/... inputs
@@ -208,8 +219,8 @@ class BatchMaster:
                 for j in range(n_out):
                     sig[j] = Y0[:, j]
                 refresh_params(alive)
-                for outputs, _, get_in, out_slots, xb, _ in plan:
-                    for j, v in zip(out_slots, outputs(t0, xb, get_in(sig))):
+                for outputs, _, get_in, out_slots, xb, _, blk in plan:
+                    for j, v in zip(out_slots, _sized(blk, "outputs", outputs(t0, xb, get_in(sig)), out_slots)):
                         sig[j] = v if type(v) is np.ndarray and v.shape == shape else np.full(N, v, dtype=object if isinstance(v, (str, bytes)) else float)
                 for c, slot in enumerate(in_slots):
                     stepper.u[:, c] = sig[slot]
@@ -334,14 +345,14 @@ class BatchMaster:
                     bad = alive & ~ok_rows
                     stop(bad, Status.DIVERGED, t, lambda i: diverged_message(self.plant, t, Y[i, :n_out], bound), r)
                 hold = ending.any()  # the runs' last row: as the scalar master, no Euler step after it
-                for outputs, derivatives, get_in, out_slots, xb, constrain in plan:
+                for outputs, derivatives, get_in, out_slots, xb, constrain, blk in plan:
                     u = get_in(sig)
-                    out = outputs(t, xb, u)
+                    out = _sized(blk, "outputs", outputs(t, xb, u), out_slots)
                     for j, v in zip(out_slots, out):
                         sig[j] = v if type(v) is np.ndarray and v.shape == shape else np.full(N, v, dtype=object if isinstance(v, (str, bytes)) else float)
                     if derivatives is not None:
                         before = list(xb) if hold else None
-                        dx = derivatives(t, xb, u)
+                        dx = _sized(blk, "state derivatives", derivatives(t, xb, u), xb)
                         for i, d in enumerate(dx):
                             xb[i] = xb[i] + h * d
                         if constrain is not None:

@@ -589,7 +589,6 @@ class Master:
         times = np.empty(n_rec)
         r = 0
         status, message, t = Status.OK, "", t0
-        first = True
         ended: FMUTerminated | None = None  # the FMU ended the run: one last row at its time
         ranged = [] if settings.allow_out_of_range else w.ranged_inputs
 
@@ -607,12 +606,16 @@ class Master:
                 for b, outputs, derivatives, get_in, out_slots, xb, constrain in plan:
                     u = get_in(sig)
                     out = outputs(t, xb, u)
-                    if first:
+                    if type(out) not in (tuple, list) or len(out) != len(out_slots):
+                        # every step: a shorter sequence would leave signals at their last values, a
+                        # longer one be cut, without a word (a tuple of the right length costs a len())
                         out = checked_outputs(blocks[b], out)
                     for j, v in zip(out_slots, out):
                         sig[j] = v
                     if derivatives is not None and ended is None:
                         dx = derivatives(t, xb, u)
+                        if type(dx) not in (tuple, list) or len(dx) != len(xb):
+                            dx = blocks[b]._check("state derivatives", dx, blocks[b].states)
                         for i, d in enumerate(dx):
                             xb[i] += h * d
                         if constrain is not None:
@@ -624,7 +627,6 @@ class Master:
                             break
                 if status is not Status.OK:
                     break
-                first = False
                 if k % dec == 0 or k == n or ended is not None:
                     times[r] = t
                     rec[r] = rec_get(sig)

@@ -75,3 +75,61 @@ def test_gain_is_k_times_its_input():
     g = Gain("theta", "u", -2.5)
     assert (g.inputs, g.outputs, g.k) == (("theta",), ("u",), -2.5)
     assert g.outputs_at(0.0, [], [0.4]) == [-1.0]
+
+
+class _Later(Block):
+    """One output as declared until t = 0.02, then none."""
+
+    inputs, outputs = ("phi",), ("tau",)
+
+    def _outputs(self, t, x, u):
+        return (0.1 + 0 * u[0],) if t < 0.02 else ()
+
+
+class _Long(Block):
+    inputs, outputs = ("phi",), ("tau",)
+
+    def _outputs(self, t, x, u):
+        return (0.1 + 0 * u[0], 0.7)
+
+
+class _ShortD(Block):
+    inputs, outputs, states = ("phi",), ("tau",), ("z", "w")
+
+    def _outputs(self, t, x, u):
+        return (x[0] + x[1] + 0 * u[0],)
+
+    def _derivatives(self, t, x, u):
+        return (1.0 + 0 * u[0],)
+
+
+class _LongD(Block):
+    inputs, outputs, states = ("phi",), ("tau",), ("z",)
+
+    def _outputs(self, t, x, u):
+        return (x[0] + 0 * u[0],)
+
+    def _derivatives(self, t, x, u):
+        return (1.0 + 0 * u[0], 2.0)
+
+
+@pytest.mark.parametrize("block, message", [
+    (_Later, "_Later: 0 outputs where it declares 1 (tau)"),
+    (_Long, "_Long: 2 outputs where it declares 1 (tau)"),
+    (_ShortD, "_ShortD: 1 state derivatives where it declares 2 (z, w)"),
+    (_LongD, "_LongD: 2 state derivatives where it declares 1 (z)"),
+])
+def test_the_masters_hold_every_call_to_the_declared_counts(pendulum_fmu, block, message):
+    """The scalar master checked the outputs at the first step only and the batch never: a block
+    whose output went missing later left tau at its last value, an extra one was dropped, a missing
+    derivative left its state still, an extra one ended in an IndexError."""
+    from pyco import Master, Plant, RunSettings
+    from pyco.batch import BatchMaster
+
+    settings = RunSettings(stop_time=0.1, step=0.01)
+    with Plant(pendulum_fmu) as plant:
+        for run in (lambda: Master(plant, [block()]).run(settings),
+                    lambda: BatchMaster(plant, [[block()], [block()]]).run([settings] * 2)):
+            with pytest.raises(BlockContractError) as info:
+                run()
+            assert str(info.value) == message
