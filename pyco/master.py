@@ -112,6 +112,16 @@ class RunSettings:
 
     def n_steps(self) -> int:
         """The number of communication steps; raises :class:`SettingsError` if the grid is off."""
+        for name in ("stop_time", "step", "start_time", "bound", "wall_clock_limit", "tolerance"):
+            value = getattr(self, name)
+            if not (value is None and name in ("wall_clock_limit", "tolerance")) and not _real(value):
+                raise SettingsError(f"{name} must be a number, got {value!r}")
+        if not _integral(self.decimation):
+            raise SettingsError(f"decimation must be a whole number, got {self.decimation!r}")
+        if not self.bound > 0:  # NaN too: every comparison with it is false, so nothing would diverge
+            raise SettingsError(f"bound must be positive (inf: no bound), got {self.bound}")
+        if self.wall_clock_limit is not None and not self.wall_clock_limit >= 0:  # 0: time out at once
+            raise SettingsError(f"wall_clock_limit must be seconds >= 0 or None, got {self.wall_clock_limit}")
         # the times first: an infinite stop time also makes a default step (stop / 500) infinite
         if not (math.isfinite(self.start_time) and math.isfinite(self.stop_time)):
             raise SettingsError(f"start and stop time must be finite, got {self.start_time} and {self.stop_time}")
@@ -131,6 +141,14 @@ class RunSettings:
         if self.tolerance is not None and not (math.isfinite(self.tolerance) and self.tolerance > 0):
             raise SettingsError(f"the tolerance must be positive and finite, got {self.tolerance}")
         return int(n)
+
+
+def _real(value) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
+def _integral(value) -> bool:
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool)
 
 
 def _getter(slots: Sequence[int]) -> Callable[[list], tuple]:
@@ -353,6 +371,9 @@ def record_slots(w: _Wiring, settings: RunSettings) -> list[int]:
     missing = [s for s in settings.record if s not in slot]
     if missing:
         raise UnknownVariableError(f"cannot record {missing}: signals are {', '.join(w.signals)}")
+    twice = sorted({s for s in settings.record if list(settings.record).count(s) > 1})
+    if twice:  # two columns of one name: a frame's lookup would return both
+        raise SettingsError(f"record names {', '.join(map(repr, twice))} more than once")
     return [slot[s] for s in settings.record]
 
 

@@ -276,3 +276,30 @@ def test_a_variable_set_both_as_parameter_and_as_initial_state_is_refused(pendul
     with Plant(pendulum_fmu) as p:
         with pytest.raises(SettingsError, match="phi0 is set twice, as parameter 'phi0' and as initial state 'phi'"):
             Master(p, []).run(RunSettings(stop_time=0.1, step=0.01, parameters={"phi0": 0.0}, initial_state={"phi": 0.3}))
+
+
+@pytest.mark.parametrize("settings, message", [
+    (dict(bound=math.nan), "bound must be positive (inf: no bound), got nan"),
+    (dict(bound=0.0), "bound must be positive (inf: no bound), got 0.0"),
+    (dict(bound=-1.0), "bound must be positive (inf: no bound), got -1.0"),
+    (dict(bound="1e6"), "bound must be a number, got '1e6'"),
+    (dict(wall_clock_limit=math.nan), "wall_clock_limit must be seconds >= 0 or None, got nan"),
+    (dict(wall_clock_limit=-1), "wall_clock_limit must be seconds >= 0 or None, got -1"),
+    (dict(wall_clock_limit="10"), "wall_clock_limit must be a number, got '10'"),
+    (dict(decimation=2.5), "decimation must be a whole number, got 2.5"),
+    (dict(start_time=True), "start_time must be a number, got True"),
+    (dict(record=["phi", "omega", "phi"]), "record names 'phi' more than once"),
+])
+def test_settings_that_cannot_mean_anything_are_refused_before_the_run(pendulum_fmu, settings, message):
+    """NaN as bound or wall-clock limit turned the check off (ok), a bound of 0 or less stopped every
+    run at once (diverged), a negative limit too (timeout; 0 still means at once), text ended in a
+    TypeError, a record named twice gave two columns."""
+    from pyco.batch import BatchMaster
+
+    s = RunSettings(stop_time=0.1, step=0.01, **settings)
+    with Plant(pendulum_fmu) as p:
+        for run in (lambda: Master(p, []).run(s), lambda: BatchMaster(p, [[], []]).run([s, s])):
+            with pytest.raises(SettingsError) as info:
+                run()
+            assert str(info.value) == message
+        assert Master(p, []).run(RunSettings(stop_time=0.1, step=0.01, bound=math.inf, wall_clock_limit=math.inf)).ok
