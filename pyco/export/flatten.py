@@ -187,6 +187,9 @@ class _Graph:
         return value
 
     def _eval(self, i: int, env: dict):
+        if not 0 <= i < len(self.nodes):  # rumoca's residual of a mod() points past its expressions
+            raise UnsupportedModelError(f"an expression pyco.export cannot read (rumoca's IR refers to expression {i} of "
+                                        f"{len(self.nodes)}) is not supported; {OMC_HINT}")
         node = self.nodes[i]
         if node == {"coordinate": "time"} or node == "time":
             return self.time
@@ -211,7 +214,10 @@ class _Graph:
             if ck == "binder":
                 return env[("binder", cv["domain"], cv["ordinal"])]
             if ck == "function_parameter":
-                return env[("param", cv["function"], cv["ordinal"])]
+                key = ("param", cv["function"], cv["ordinal"])
+                if key not in env:  # e.g. a call (a, b) = f(x) of a function with several outputs
+                    self.refuse(i, "a function call with several outputs")
+                return env[key]
             if cv in self.symbols:
                 return self.symbols[cv]
             self.refuse(i, f"a reference of kind {ck}")
@@ -269,6 +275,8 @@ class _Graph:
             return self._builtin(i, body["builtin"], [ev(j) for j in ops])
         if kind == "call":
             return self._call(i, body, [ev(j) for j in ops])
+        if kind == "runtime_quotient_owner":  # mod(), rem(), div(): an integer quotient that changes at events
+            self.refuse(i, f"the built-in {body.get('builtin', 'mod')}()")
         self.refuse(i, f"an expression of kind {kind}")
 
     def _relation(self, i: int, op: str, a, b):
@@ -463,6 +471,16 @@ def flatten(path: str | Path, model: str) -> Dae:
                 inner = next(iter(first.values()), None)
                 prov = inner.get("provenance") if isinstance(inner, dict) else None
             raise UnsupportedModelError(f"line {span_line(prov)}: {what} is not supported by pyco.export; {OMC_HINT}")
+
+    expr = storage.get("expressions") or {}
+    for k, node in enumerate(expr.get("nodes") or []):
+        if isinstance(node, dict) and "runtime_quotient_owner" in node:
+            # an integer quotient that changes at events; rumoca's residuals around it point past
+            # its expressions, so refused by name before anything is read
+            name = node["runtime_quotient_owner"].get("builtin", "mod")
+            provs = expr.get("provenance") or []
+            raise UnsupportedModelError(f"line {span_line(provs[k] if k < len(provs) else None)}: the built-in "
+                                        f"{name}() (mod, rem and div) is not supported by pyco.export; {OMC_HINT}")
 
     finals = flat.get("variable_final_flags", {}) or {}
     value_types = storage["value_types"]

@@ -39,6 +39,10 @@ def _write(tmp_path, body: str, decl: str = "") -> object:
         ("  Real y;\n", "der(x) = -k*x;\ny = Modelica.Math.sin(x);", "Modelica Standard Library", 8),
         ("  Integer j;\n", "der(x) = -k*x;\nj = 1;", "Integer variable", 5),
         ("  Real y;\n", "der(x) = -k*x;\ny^3 + y = x;", "non-linear in y", 8),
+        # integer quotients with events: refused by name (was: 'internal error', IndexError, exit 1)
+        ("  Real y;\n", "der(x) = -k*x;\ny = mod(x, 0.3);", "the built-in mod() (mod, rem and div)", 8),
+        ("  Real y;\n", "der(x) = -k*x;\ny = rem(x, 0.3);", "the built-in rem()", 8),
+        ("  Real y;\n", "der(x) = -k*x;\ny = div(x, 0.3);", "the built-in div()", 8),
         ("  Real y;\n  Real z;\n", "der(x) = -k*x;\ny*z = 1;\ny - z = x;", "non-linear algebraic loop", 9),
         ("  Real y;\n", "der(x) = -k*x;", "unbalanced model: 1 equations, 2 unknowns", None),
         # x2 = x ties two states: x2's fixed start must agree with x's
@@ -114,3 +118,31 @@ def test_assert_is_refused_not_dropped(tmp_path):
     path = _write(tmp_path, "der(x) = -k*x;\nassert(x > 0, \"x must stay positive\");")
     with pytest.raises(UnsupportedModelError, match=r"line 7: assert\(\) is not supported"):
         export_fmu(path, tmp_path / "M.fmu")
+
+
+def test_a_call_of_a_function_with_two_outputs_is_refused_by_name(tmp_path):
+    """(a, b) = two(x): was 'internal error' (KeyError), exit 1."""
+    path = tmp_path / "F.mo"
+    path.write_text(textwrap.dedent("""\
+        package F
+          function two
+            input Real x;
+            output Real a;
+            output Real b;
+          algorithm
+            a := 2*x;
+            b := 3*x;
+          end two;
+          model Two
+            Real x(start = 1, fixed = true);
+            Real a;
+            Real b;
+          equation
+            der(x) = -x;
+            (a, b) = two(x);
+          end Two;
+        end F;
+        """))
+    with pytest.raises(UnsupportedModelError, match="a function call with several outputs is not supported"):
+        export_fmu(path, tmp_path / "F.fmu", model="F.Two")
+    assert not (tmp_path / "F.fmu").exists()
