@@ -51,9 +51,9 @@ def _pymoca_route(path: Path, model: str | None) -> FlatModel | None:
         flat = translate(path, model)
     except UnsupportedModelError:
         return None  # beyond pymoca's route (an algebraic loop, say): the rumoca route decides
-    except Exception as exc:  # noqa: BLE001 -- pymoca's own errors are not meant for users
-        raise UnsupportedModelError(f"{path.name}: pymoca could not translate {model or path.stem}: "
-                                    f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}") from None
+    except Exception:  # noqa: BLE001 -- pymoca's own limits (atan2, semiLinear, sum of an array literal
+        # are 'Unknown function' or a KeyError to it): rumoca read the model above, so its route builds it
+        return None
     theirs = {v.name: v for v in dae.variables if not v.structural}
     for v in flat.states + flat.inputs + flat.algebraics + flat.parameters + flat.derived:
         other = theirs.get(v.name)

@@ -223,3 +223,24 @@ def test_lever_gives_a_linear_loop_in_the_accelerations_solved_exactly(built, fm
     assert np.max(np.abs(res["x2"] - 2 * ref.y[0])) < 1e-6 * np.max(np.abs(2 * ref.y[0]))
     md = {v.name: v for v in fmpy.read_model_description(str(fmu)).modelVariables}
     assert "der(b2.v)" not in md and "der(b1.v)" in md  # b2 is no longer a state
+
+
+def test_a_flat_model_beyond_pymoca_is_built_by_the_rumoca_route(tmp_path):
+    """atan2() and sum() of an array literal in a flat file: pymoca raised its own 'Unknown function'
+    (or a KeyError) and the export was refused; rumoca reads it, so its route builds it."""
+    import math
+
+    from pyco import Master, Plant, RunSettings
+    from pyco.export import export_fmu
+
+    path = tmp_path / "B.mo"
+    path.write_text("model B\n  Real x(start = 1, fixed = true);\n  output Real y;\n  output Real z;\nequation\n"
+                    "  der(x) = -x;\n  y = atan2(x, 1);\n  z = sum({x, 1});\nend B;\n")
+    fmu = export_fmu(path, tmp_path / "B.fmu").path
+    with Plant(fmu) as plant:
+        res = Master(plant, []).run(RunSettings(stop_time=1.0, step=0.1))
+    assert res.ok, res.message
+    t = res.data["time"].to_numpy()
+    np.testing.assert_allclose(res.data["y"], np.arctan2(np.exp(-t), 1.0), rtol=1e-7, atol=1e-9)
+    np.testing.assert_allclose(res.data["z"], np.exp(-t) + 1.0, rtol=1e-7)
+    assert math.isclose(res.data["y"].iloc[0], math.pi / 4)
