@@ -178,7 +178,8 @@ def _plot_response(outcome: TuneOutcome, units: dict, path: Path) -> None:
     au.set_xlabel("time [s]")
     for ax in (ay, au):
         ax.grid(True, alpha=0.3)
-        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
+        if ax.get_legend_handles_labels()[0]:  # nothing labelled when every run failed: no legend (nor warning)
+            ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
     fig.suptitle(f"{outcome.study.path.stem}: picked designs against the reference")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
