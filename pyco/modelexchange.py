@@ -48,6 +48,9 @@ class _HeldInputs:
         return math.inf
 
 
+MAX_EVENTS = 100_000  # events in one communication step beyond which a model is taken to chatter
+
+
 def _close(a: float, b: float) -> bool:
     # fmpy's own isclose for event and output times, so both meet the same points
     return abs(a - b) <= 1e-9 * max(abs(a), abs(b), 1.0) or a == b
@@ -228,6 +231,7 @@ class MEInstance(FMICalls):
             self._call(self._fn("EnterContinuousTimeMode"), self._model.enterContinuousTimeMode)
             self._solver.reset(time)
         m = self._model
+        events = 0
         while time < target and not _close(time, target):
             t_next = target
             time_event = False
@@ -250,6 +254,10 @@ class MEInstance(FMICalls):
                                         time, self.log)
             if time_event or state_event or step_event:
                 self.time = time
+                events += 1
+                if events > MAX_EVENTS:  # as pyco's own Co-Simulation FMUs say it (fmu_hybrid.c)
+                    raise FMUError(f"event handling at t = {time:.6g}", 3, [*self.log, f"more than {MAX_EVENTS} events in one "
+                                   "communication step: the model chatters (events accumulate)"])
                 self._event_iteration(time)
                 self._call(self._fn("EnterContinuousTimeMode"), m.enterContinuousTimeMode)
                 self._solver.reset(time)

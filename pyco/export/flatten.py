@@ -100,6 +100,7 @@ _ELEMENTWISE = {
 _RELATIONS = {"greater", "greater_equal", "less", "less_equal", "equal", "not_equal"}
 _IN_ACTION = "in_action"  # env flag: evaluating a reinit() value, where pre(state) is allowed
 _NO_EVENT = "no_event"  # env flag: inside noEvent()/smooth()/a function, relations are plain
+_CALL_AT = "call_at"  # env key: the node of the function call being inlined
 
 
 def _is_array(v) -> bool:
@@ -216,7 +217,7 @@ class _Graph:
             if ck == "function_parameter":
                 key = ("param", cv["function"], cv["ordinal"])
                 if key not in env:  # e.g. a call (a, b) = f(x) of a function with several outputs
-                    self.refuse(i, "a function call with several outputs")
+                    self.refuse(env.get(_CALL_AT, i), "a function call with several outputs")
                 return env[key]
             if cv in self.symbols:
                 return self.symbols[cv]
@@ -346,6 +347,7 @@ class _Graph:
             self.refuse(i, f"the external function {fn['name']}")
         env = {("param", body["function"], k): a for k, a in enumerate(args)}
         env[_NO_EVENT] = True  # relations in functions generate no events (rumoca lists none)
+        env[_CALL_AT] = i  # the call's line, for a refusal from inside the function
         if body.get("derivative") is not None:
             self.refuse(i, f"a derivative of function {fn['name']}")
         f_id = body["function"]

@@ -7,10 +7,14 @@ locally (silently: an FMU without outputs), drops units from types and crashes o
 single flat model of built-in ``Real`` declarations both are right, and pymoca's route is what
 built the committed FMUs, which must stay byte-identical: so that route is kept for exactly that
 subset, and rumoca's flattening is cross-checked against it (every variable's causality and unit)
-so a disagreement is refused rather than exported.
+so a disagreement is refused rather than exported. A flat file that pymoca itself cannot read
+(an error raised inside pymoca) goes to rumoca's route alone.
 """
 
 from __future__ import annotations
+
+import os
+import traceback
 
 from pathlib import Path
 
@@ -51,9 +55,14 @@ def _pymoca_route(path: Path, model: str | None) -> FlatModel | None:
         flat = translate(path, model)
     except UnsupportedModelError:
         return None  # beyond pymoca's route (an algebraic loop, say): the rumoca route decides
-    except Exception:  # noqa: BLE001 -- pymoca's own limits (atan2, semiLinear, sum of an array literal
-        # are 'Unknown function' or a KeyError to it): rumoca read the model above, so its route builds it
-        return None
+    except Exception as exc:  # noqa: BLE001
+        # pymoca's own limits (atan2, semiLinear, sum of an array literal are 'Unknown function' or a
+        # KeyError inside pymoca): rumoca read the model above, so its route builds it, without the
+        # cross-check below. An error of pyco's own translate.py is a bug of pyco's, not a limit: raised
+        frames = traceback.extract_tb(exc.__traceback__)
+        if frames and f"{os.sep}pymoca{os.sep}" in frames[-1].filename:
+            return None
+        raise
     theirs = {v.name: v for v in dae.variables if not v.structural}
     for v in flat.states + flat.inputs + flat.algebraics + flat.parameters + flat.derived:
         other = theirs.get(v.name)

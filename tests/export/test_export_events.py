@@ -138,3 +138,29 @@ def test_fmpys_own_model_exchange_run_switches_too(built):
     res = fmpy.simulate_fmu(str(built("Events.mo", "Events.TimeSwitch")), stop_time=2.0, output_interval=0.5,
                             fmi_type="ModelExchange")
     assert abs(res["x"][-1] - _switched_on(2.0, 1.2)) < 1e-6
+
+
+@pytest.mark.parametrize("interface", ["cs", "me"])
+@pytest.mark.parametrize("model, name, exact", [
+    ("Events.Tank", "level", lambda t: np.minimum(t, 1.0)),  # full at t = 1, held there
+    ("Events.Ramp", "x", lambda t: np.maximum(t - 1.0, 0.0)),  # w leaves 0 at t = 1 without a sign change
+])
+def test_an_indicator_that_stays_or_leaves_zero(built, model, name, exact, interface):
+    """The Tank's indicator is still 0 a moment after the event (the relation must stay as it is, not
+    flip back and forth until 'chatters'); the Ramp's sits at 0 and then leaves it to the other side
+    of its relation (reported just on the relation's side, so the root finder sees the change)."""
+    from pyco import Master, Plant, RunSettings
+
+    with Plant(built("Events.mo", model), interface=interface) as plant:
+        res = Master(plant, []).run(RunSettings(stop_time=3.0, step=0.5, record=[name]))
+    assert res.ok, res.message
+    assert np.max(np.abs(res.data[name].to_numpy() - exact(res.data["time"].to_numpy()))) < 1e-6
+
+
+def test_chattering_in_model_exchange_fails_with_a_reason_instead_of_hanging(built):
+    from pyco import Master, Plant, RunSettings, Status
+
+    with Plant(built("Events.mo", "Events.Chattering"), interface="me") as plant:
+        res = Master(plant, []).run(RunSettings(stop_time=2.0, step=0.1))
+    assert res.status is Status.FMU_ERROR and "the model chatters (events accumulate)" in res.message
+    assert abs(res.stop_time - 1.0) < 1e-6

@@ -143,6 +143,9 @@ def test_a_call_of_a_function_with_two_outputs_is_refused_by_name(tmp_path):
           end Two;
         end F;
         """))
-    with pytest.raises(UnsupportedModelError, match="a function call with several outputs is not supported"):
+    with pytest.raises(UnsupportedModelError, match="line 16: a function call with several outputs is not supported"):
         export_fmu(path, tmp_path / "F.fmu", model="F.Two")
     assert not (tmp_path / "F.fmu").exists()
+    # its first output alone, a = two(x), is an ordinary call and builds
+    path.write_text(path.read_text().replace("    (a, b) = two(x);", "    a = two(x);\n    b = 0;"))
+    assert export_fmu(path, tmp_path / "F.fmu", model="F.Two").path.exists()

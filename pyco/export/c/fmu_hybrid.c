@@ -23,6 +23,7 @@
  * size is carried over from one communication step to the next, so a 1 ms master step costs about
  * one or two internal steps once the transient has settled.
  */
+#include <float.h>
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -131,6 +132,14 @@ static void eval_ind(Instance *c, double t, const double *x) {
     call6(c, pyco_ind, &t, x, c->s.u, c->s.p, c->s.c, NULL, c->g);
 }
 
+/* 1 if an indicator is strictly on the other side of its frozen relation (0 is on neither side) */
+static int disagrees(Instance *c) {
+    int i;
+    for (i = 0; i < NC; i++)
+        if ((c->g[i] > 0 && c->s.c[i] < 0.5) || (c->g[i] < 0 && c->s.c[i] > 0.5)) return 1;
+    return 0;
+}
+
 /* 1 if a relation would change at (t, x): an indicator's sign differs from its frozen value */
 static int crossed(Instance *c, double t, const double *x) {
     int i;
@@ -158,8 +167,8 @@ static void relation_values(Instance *c, double *v) {
         eval_ode(c, c->s.time, c->s.x, c->k[1]);
         for (i = 0; i < NX; i++) c->xs[i] = c->s.x[i] + dt * c->k[1][i];
         call6(c, pyco_ind, &ta, c->xs, c->s.u, c->s.p, c->s.c, NULL, c->g_ahead);
-        for (i = 0; i < NC; i++)
-            if (c->g[i] == 0) v[i] = c->g_ahead[i] > 0 ? 1.0 : 0.0;
+        for (i = 0; i < NC; i++)  /* still 0 a moment later (a tank held full): the relation stays */
+            if (c->g[i] == 0) v[i] = c->g_ahead[i] > 0 ? 1.0 : c->g_ahead[i] < 0 ? 0.0 : c->s.c[i];
     }
 }
 
@@ -627,8 +636,9 @@ fmi2Status fmi2CompletedIntegratorStep(fmi2Component comp, fmi2Boolean noSetFMUS
     /* a relation whose indicator has the other sign than its frozen value is an event the root
        finder did not report (an indicator that left 0 without changing sign, one at 0 from the
        start): handled now, a step late, rather than never */
-    *enterEventMode = crossed(c, c->s.time, c->s.x) ? fmi2True : fmi2False;
-    c->dirty = 1; /* crossed() wrote the indicators at this point: recomputed on the next read anyway */
+    eval_ind(c, c->s.time, c->s.x);
+    *enterEventMode = disagrees(c) ? fmi2True : fmi2False;
+    c->dirty = 1; /* the indicators were written at this point: recomputed on the next read anyway */
     *terminateSimulation = fmi2False;
     return fmi2OK;
 }
@@ -664,7 +674,13 @@ fmi2Status fmi2GetEventIndicators(fmi2Component comp, fmi2Real indicators[], siz
     if (!c) return fmi2Error;
     if (ni != NC) return fail(c, "fmi2GetEventIndicators", "expected %d event indicators, got %zu", NC, ni);
     refresh(c);
-    memcpy(indicators, c->g, sizeof(double) * NC);
+    {   /* an indicator at exactly 0 is reported just on its relation's side: when it leaves 0 to
+           the other side, the root finder sees a sign change and locates the event (w = max(t - 1, 0)
+           in a relation would otherwise switch only when something else stops the integrator) */
+        size_t i;
+        for (i = 0; i < ni; i++)
+            indicators[i] = c->g[i] != 0 ? c->g[i] : (c->s.c[i] > 0.5 ? DBL_MIN : -DBL_MIN);
+    }
     return fmi2OK;
 }
 

@@ -49,4 +49,16 @@ package Events "Events: when/reinit/pre, if-expressions with state events, time 
     end if;
     der(x) = -x + f;
   end TimeSwitchEquation;
+  model Tank "fills at rate 1 until full, then holds: the indicator stays 0 past the event"
+    output Real level(start = 0, fixed = true);
+  equation
+    der(level) = if level > 1 then 0 else 1;
+  end Tank;
+  model Ramp "a relation on an indicator that sits at 0 until t = 1 and then rises"
+    output Real x(start = 0, fixed = true);
+    Real w;
+  equation
+    w = max(time - 1, 0);
+    der(x) = if w > 0 then 1 else 0;
+  end Ramp;
 end Events;
