@@ -424,6 +424,15 @@ def _as_array(value, dims: list[int], what: str):
     return value
 
 
+def _default_start(start_node, declaration, provenance) -> bool:
+    """Whether a start value is one rumoca made up (its expression points at the declaration itself,
+    where a written one, or a type's, points at its own text)."""
+    try:
+        return provenance[start_node]["span"] == declaration["span"]
+    except (IndexError, KeyError, TypeError):
+        return False
+
+
 def flatten(path: str | Path, model: str) -> Dae:
     """Flatten ``model`` in ``path`` with rumoca into scalar residuals and variables.
 
@@ -550,6 +559,16 @@ def flatten(path: str | Path, model: str) -> Dae:
         if integer and not structural:
             raise UnsupportedModelError(f"line {line}: Integer parameter {var['name']} must have a constant value")
         fixed = a.get("fixed")
+        if kind == "parameter" and binding is None and not structural:
+            # the value would silently be the start's, or 0 with no start: Modelica tools warn, and a
+            # forgotten value is the classic wrong result; fixed = false asks an initial equation for it
+            if fixed and not all(bool(f) for f in fixed):
+                raise UnsupportedModelError(f"line {line}: parameter {var['name']} has fixed = false, which asks an "
+                                            "initial equation for its value (not supported): give it a value")
+            if start is None or _default_start(a.get("start"), var.get("declaration"),
+                                               (storage.get("expressions") or {}).get("provenance") or []):
+                raise UnsupportedModelError(f"line {line}: parameter {var['name']} has no value (it would be 0): give "
+                                            f"it one (parameter Real {var['name']} = ...)")
         for n, name in enumerate(names):
             idx = np.unravel_index(n, dims) if dims else None
             pick = (lambda v: None if v is None else (v[idx] if dims else v))  # noqa: E731

@@ -39,6 +39,9 @@ def _write(tmp_path, body: str, decl: str = "") -> object:
         ("  Real y;\n", "der(x) = -k*x;\ny = Modelica.Math.sin(x);", "Modelica Standard Library", 8),
         ("  Integer j;\n", "der(x) = -k*x;\nj = 1;", "Integer variable", 5),
         ("  Real y;\n", "der(x) = -k*x;\ny^3 + y = x;", "non-linear in y", 8),
+        # a parameter without a value: was exported as 0 without a word
+        ("  parameter Real p2;\n", "der(x) = -k*p2*x;", "parameter p2 has no value (it would be 0)", 5),
+        ("  parameter Real p2(fixed = false);\n", "der(x) = -k*p2*x;", "parameter p2 has fixed = false", 5),
         # integer quotients with events: refused by name (was: 'internal error', IndexError, exit 1)
         ("  Real y;\n", "der(x) = -k*x;\ny = mod(x, 0.3);", "the built-in mod() (mod, rem and div)", 8),
         ("  Real y;\n", "der(x) = -k*x;\ny = rem(x, 0.3);", "the built-in rem()", 8),
@@ -149,3 +152,10 @@ def test_a_call_of_a_function_with_two_outputs_is_refused_by_name(tmp_path):
     # its first output alone, a = two(x), is an ordinary call and builds
     path.write_text(path.read_text().replace("    (a, b) = two(x);", "    a = two(x);\n    b = 0;"))
     assert export_fmu(path, tmp_path / "F.fmu", model="F.Two").path.exists()
+
+
+def test_a_parameter_whose_start_is_written_or_typed_still_builds(tmp_path):
+    """Only rumoca's made-up start (0, pointing at the declaration) counts as no value."""
+    for decl in ("  parameter Real p2(start = 0);\n", "  type T = Real(start = 3);\n  parameter T p2;\n"):
+        path = _write(tmp_path, "der(x) = -k*p2*x;", decl)
+        assert export_fmu(path, tmp_path / "M.fmu").path.exists()
