@@ -388,7 +388,10 @@ def main(argv=None) -> int:
     progress = Progress()
     return run_session(lambda: run_study(args, budget, out, progress, seeds, readings), script="studies/table2.py",
                        argv=argv, label="table2", what="Table 2 study", out=out, resume=args.resume,
-                       checkpoints="checkpoint_*.pkl",
+                       # its own searches' checkpoints only (and its other seeds'): a Table 4 study's
+                       # checkpoint_samples.pkl in the same directory is not this study's to remove
+                       checkpoints=("checkpoint_arsmc-fbl*.pkl", "checkpoint_fbl.pkl",
+                                    "seed_*/checkpoint_arsmc-fbl*.pkl", "seed_*/checkpoint_fbl.pkl"),
                        where=progress.where)
 
 

@@ -59,7 +59,7 @@ def writable_directory(path: Path) -> None:
 
 
 @contextmanager
-def study_directory(out: Path, what: str, resume: bool, checkpoints: str) -> Iterator[Path]:
+def study_directory(out: Path, what: str, resume: bool, checkpoints: str | Sequence[str]) -> Iterator[Path]:
     """Hold ``out`` for one study: checked, locked, stale checkpoints removed unless ``resume``.
 
     Raises :class:`~pyco.outputs.OutputPathError` for a directory that cannot be written and
@@ -74,13 +74,15 @@ def study_directory(out: Path, what: str, resume: bool, checkpoints: str) -> Ite
     resume:
         Keep the checkpoints (the study checks they belong to it before continuing one).
     checkpoints:
-        Glob pattern of the study's checkpoint files in ``out``.
+        Glob pattern(s) of the study's own checkpoint files in ``out`` (relative, ``**`` for
+        subdirectories): only those are removed, never another study's in the same directory.
     """
     out = Path(out)
     writable_directory(out)
+    patterns = [checkpoints] if isinstance(checkpoints, str) else list(checkpoints)
     with DirectoryLock(out, what):
         if not resume:
-            stale = sorted(out.glob(checkpoints))
+            stale = sorted({p for pattern in patterns for p in out.glob(pattern)})
             for path in stale:
                 path.unlink()
             if stale:
@@ -107,7 +109,7 @@ def resume_command(script: str, argv: Sequence[str] | None, drop: Sequence[str] 
 
 
 def run_session(body: Callable[[], int], *, script: str, argv: Sequence[str] | None, label: str, what: str,
-                out: Path, resume: bool, checkpoints: str, where: Callable[[], str]) -> int:
+                out: Path, resume: bool, checkpoints: str | Sequence[str], where: Callable[[], str]) -> int:
     """Run a study's ``body`` in its :func:`study_directory` and end it in one line and an exit status.
 
     ``--stop-after`` (:class:`StopStudy`, exit 0) and Ctrl-C or SIGTERM (exit 130) say where the

@@ -262,3 +262,16 @@ def test_resuming_with_more_generations_continues_as_a_fresh_run_of_them(tmp_pat
         run_checkpointed(NSGA2(pop_size=8), Quadratics(), 3, path, seed=3, resume=True)
     with pytest.raises(CheckpointMismatch, match="seed 3 there, 4 here"):
         run_checkpointed(NSGA2(pop_size=8), Quadratics(), 5, path, seed=4, resume=True)
+
+
+def test_a_fresh_study_removes_only_its_own_checkpoints(tmp_path):
+    """Table 2 in a directory that also holds Table 4's checkpoint (checkpoint_*.pkl matched it,
+    so the fresh Table 2 study deleted Table 4's resumable work)."""
+    for name in ("checkpoint_fbl.pkl", "checkpoint_arsmc-fbl-gradient.pkl", "checkpoint_samples.pkl"):
+        (tmp_path / name).write_text("old")
+    (tmp_path / "seed_2").mkdir()
+    (tmp_path / "seed_2" / "checkpoint_fbl.pkl").write_text("old")
+    own = ("checkpoint_arsmc-fbl*.pkl", "checkpoint_fbl.pkl", "seed_*/checkpoint_arsmc-fbl*.pkl", "seed_*/checkpoint_fbl.pkl")
+    with study_directory(tmp_path, "study", resume=False, checkpoints=own):
+        left = sorted(str(p.relative_to(tmp_path)) for p in tmp_path.rglob("*.pkl"))
+    assert left == ["checkpoint_samples.pkl"]
