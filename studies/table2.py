@@ -41,6 +41,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
+import os
 import sys
 import threading
 import time
@@ -61,7 +63,7 @@ from pyco.optim import ControllerProblem, run_checkpointed  # noqa: E402
 from pyco.optim.checkpoint import identity, plant_identity  # noqa: E402
 from pyco.optim.session import StopStudy, positive, run_session  # noqa: E402
 from pyco.optim.together import run_together  # noqa: E402
-from pyco.runners import make_runner, run_many  # noqa: E402
+from pyco.runners import check_scheduler, make_runner, run_many  # noqa: E402
 from pyco.dfjm.scenario import DEFAULT_PLANT, Scenario, controller_variables  # noqa: E402
 from manifest import write_manifest  # noqa: E402
 
@@ -241,6 +243,22 @@ def parse_list(text: str, kind, what: str, allowed=None) -> list:
     return items
 
 
+def check_dfjm_plant(plant: Path) -> None:
+    """ValueError (one line) unless ``plant`` opens as an FMU with roles the study's closed loop can
+    be wired to (ARSMC-FBL at the middle of the bounds, the Eq. 75 push)."""
+    from pyco import Plant
+    from pyco.master import wire
+
+    names = controller_variables("arsmc-fbl")
+    middle = {n: (BOUNDS[n][0] + BOUNDS[n][1]) / 2 for n in names}
+    try:
+        with Plant(plant) as p:
+            wire(p, base_scenario("arsmc-fbl", "errata", None, plant).blocks(middle))
+    except Exception as exc:  # noqa: BLE001 -- whatever the file is, one line saying why it will not do
+        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+        raise ValueError(f"--plant {plant}: not a DFJM plant this study can run ({first})") from None
+
+
 def base_scenario(controller: str, reading: str, g: float | None, plant: Path = DEFAULT_PLANT) -> Scenario:
     """The study's closed loop; ``g`` set flips gravity in the plant and in the controller's model;
     ``plant`` is the DFJM FMU (another build of it, e.g. with the RK4 solver, docs/solver.md)."""
@@ -375,12 +393,22 @@ def main(argv=None) -> int:
         parser.error(f"--workers must be at least 1, got {args.workers}")
     if not args.plant.is_file():
         parser.error(f"--plant {args.plant}: no such FMU")
+    if args.g is not None and not math.isfinite(args.g):
+        parser.error(f"--g must be finite, got {args.g}")
+    try:
+        if args.scheduler:
+            check_scheduler(args.scheduler)
+        check_dfjm_plant(args.plant)
+    except ValueError as exc:
+        parser.error(str(exc))
     budget = BUDGETS[args.budget]
     if args.generations is not None or args.population is not None:
         budget = Budget(pop=args.population or budget.pop, gens=args.generations or budget.gens,
                         note=f"{args.budget} budget with overrides")
     try:
         seeds = parse_list(args.seeds, int, "--seeds") if args.seeds else [args.seed]
+        if any(sd < 0 for sd in seeds):  # numpy's generators take none
+            raise ValueError(f"seeds must be 0 or more, got {min(seeds)}")
         readings = parse_list(args.readings, str, "--readings", READINGS)
     except ValueError as exc:
         parser.error(str(exc))
@@ -467,6 +495,12 @@ def run_study(args, budget: Budget, out: Path, progress: Progress, seeds: list[i
     return 0
 
 
+def _lanes_text(workers: int, lanes: int) -> str:
+    if lanes < workers:
+        return f"{lanes} cores ({workers} workers)"
+    return f"{workers} worker{'s' if workers != 1 else ''}"
+
+
 def tuning_speed(problems, seconds: float, args, resumed: bool) -> dict:
     """The searches' wall time against their FMU-bound floor, the floor measured here and now.
 
@@ -484,6 +518,9 @@ def tuning_speed(problems, seconds: float, args, resumed: bool) -> dict:
     if resumed:
         speed["line"] = "speed: not compared with the FMU floor (a resumed study's wall time covers only part of it)"
         return speed
+    if steps == 0:
+        speed["line"] = "speed: no steps simulated (every run failed at its start): nothing to compare with the FMU floor"
+        return speed
     try:
         # 5 x 50 000 steps (about 0.1 s): a few milliseconds measured the machine's mood, not the FMU
         plant = Plant(args.plant)  # one extraction for both floors
@@ -498,14 +535,16 @@ def tuning_speed(problems, seconds: float, args, resumed: bool) -> dict:
         speed["line"] = (f"speed: {runs} runs, {steps} steps in {seconds:.1f} s on the cluster; fmu_c_loop "
                          f"{floor_us:.3f} us here (no floor: the cluster's cores are not known)")
         return speed
-    floor_s = steps * floor_us * 1e-6 / args.workers
-    closed_s = steps * closed_us * 1e-6 / args.workers
+    # spread over the workers that can run at once: more workers than cores share them
+    lanes = min(args.workers, os.cpu_count() or 1)
+    floor_s = steps * floor_us * 1e-6 / lanes
+    closed_s = steps * closed_us * 1e-6 / lanes
     g5 = lambda x: float(f"{x:.5g}")  # noqa: E731 (5 significant digits, whatever the scale)
     speed |= {"floor_seconds": g5(floor_s), "ratio_to_floor": g5(seconds / floor_s),
               "closed_floor_seconds": g5(closed_s), "ratio_to_closed_floor": g5(seconds / closed_s)}
     speed["line"] = (f"speed: the searches took {seconds:.1f} s for {runs} runs ({steps:.3g} steps) = "
                      f"{seconds / floor_s:.2f}x their FMU-bound floor of {floor_s:.1f} s ({steps:.3g} steps x "
-                     f"fmu_c_loop {floor_us:.3f} us measured in this run / {args.workers} worker{'s' if args.workers != 1 else ''}), "
+                     f"fmu_c_loop {floor_us:.3f} us measured in this run / {_lanes_text(args.workers, lanes)}), "
                      f"{seconds / closed_s:.2f}x the floor of their own closed loops ({closed_s:.1f} s: the FMU "
                      f"with {CLOSED_SAMPLE} evaluated designs' inputs replayed costs {closed_us:.3f} us a step)")
     return speed

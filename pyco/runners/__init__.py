@@ -25,6 +25,28 @@ def __getattr__(name: str):
     raise AttributeError(name)
 
 
+def check_scheduler(address: str) -> None:
+    """Raise ValueError (one line) unless ``address`` can name a Dask scheduler (``tcp://host:port``,
+    ``host:port``, ...) and dask.distributed is installed; whether one answers there is the
+    connection's business.
+
+    Parameters
+    ----------
+    address:
+        The scheduler's address, as given on a command line.
+    """
+    try:
+        from distributed.comm.addressing import parse_address, parse_host_port
+    except ImportError:
+        raise ValueError("--scheduler needs dask.distributed: pip install 'pyco[dask]'") from None
+    try:
+        scheme, location = parse_address(address)
+        if scheme in ("tcp", "tls"):
+            parse_host_port(location)
+    except ValueError as exc:
+        raise ValueError(f"--scheduler {address!r} is not a scheduler address (tcp://host:port): {exc}") from None
+
+
 def make_runner(workers: int = 1, scheduler: str | None = None, isolate: bool = False) -> Runner:
     """The runner a command line asks for: ``--scheduler`` (Dask), ``--workers N`` (processes), else serial.
 
@@ -39,6 +61,7 @@ def make_runner(workers: int = 1, scheduler: str | None = None, isolate: bool = 
         run, not the caller (what studies want).
     """
     if scheduler:
+        check_scheduler(scheduler)
         from .dask import DaskRunner
 
         return DaskRunner(address=scheduler)

@@ -289,3 +289,17 @@ def test_bad_readings_are_refused_in_one_line(tmp_path):
     proc = subprocess.run([sys.executable, str(ROOT / "studies" / "table2.py"), "--budget", "smoke", "--out",
                            str(tmp_path), "--readings", "errata,nope"], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and "unknown --readings 'nope'" in proc.stderr and "Traceback" not in proc.stderr
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--g", "nan"], "--g must be finite, got nan"),  # was: every run failed, then a ZeroDivisionError
+    (["--seeds", "-1"], "seeds must be 0 or more, got -1"),  # was: numpy's ValueError traceback
+    (["--plant", str(ROOT / "fmus" / "Pendulum.fmu")], "not a DFJM plant this study can run (block ARSMCController "
+                                                       "reads 'theta'"),  # was: a WiringError traceback
+    (["--plant", str(ROOT / "README.md")], "README.md is not an FMU: it is not a zip archive"),
+    (["--scheduler", "notanaddress"], "--scheduler 'notanaddress' is not a scheduler address"),
+])
+def test_bad_options_are_one_line_before_anything_runs(tmp_path, args, words):
+    line = _refused(tmp_path / "out", *args)
+    assert line.startswith("table2.py: error: ") and words in line, line  # argparse's own prefix
+    assert not (tmp_path / "out").exists()
