@@ -40,7 +40,7 @@ def points(table2: Path | None, budget: str) -> dict[str, tuple[str, dict]]:
     names = ("B",) if budget == "smoke" else ("A", "B", "C")
     out = {f"{n} (paper)": ("arsmc-fbl", {k: PAPER[n][k] for k in DESIGN_VARIABLES}) for n in names}
     if budget != "smoke" and table2 is not None and table2.exists():
-        out.update(our_designs(table2))
+        out.update(our_designs(table2))  # the errata reading and Table 1's g: what is simulated here
     return out
 
 
@@ -58,10 +58,13 @@ def main(argv=None) -> int:
     parser.add_argument("--table2", type=Path, default=ROOT / "results" / "table2" / "table2.csv")
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "convergence")
     args = parser.parse_args(argv)
+    try:
+        pts = points(args.table2, args.budget)
+    except ValueError as exc:
+        parser.error(str(exc))
     t0 = time.time()
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
-    pts = points(args.table2, args.budget)
     steps = STEPS[args.budget]
     rows = []
     specs = []

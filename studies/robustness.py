@@ -58,14 +58,14 @@ def draw_plants(n: int, seed: int) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def designs(table2: Path | None) -> dict[str, tuple[str, dict]]:
+def designs(table2: Path | None, g: float | None = None) -> dict[str, tuple[str, dict]]:
     out = {}
     for n in "ABCD":
         c = POINT_CONTROLLER[n]
         keys = DESIGN_VARIABLES if c == "arsmc-fbl" else ("k1", "k2", "k3", "k4")
         out[f"{n} (paper)"] = (c, {k: PAPER[n][k] for k in keys})
     if table2 is not None and table2.exists():
-        out.update(our_designs(table2))
+        out.update(our_designs(table2, g=g))  # tuned under the errata reading (the only one simulated here)
     out["u = 0"] = ("none", {})
     return out
 
@@ -133,14 +133,21 @@ def main(argv=None) -> int:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "robustness")
     args = parser.parse_args(argv)
-    n = args.samples or BUDGETS[args.budget].samples
+    n = BUDGETS[args.budget].samples if args.samples is None else args.samples  # 0 is not "the budget's"
     if n < 1:
-        parser.error("--samples must be at least 1")
+        parser.error(f"--samples must be at least 1, got {n}")
+    if args.workers < 1:
+        parser.error(f"--workers must be at least 1, got {args.workers}")
+    if args.g is not None and not math.isfinite(args.g):
+        parser.error(f"--g must be finite, got {args.g}")
+    try:
+        ds = designs(args.table2, args.g)
+    except ValueError as exc:
+        parser.error(str(exc))
     t0 = time.time()
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     plants = draw_plants(n, args.seed)
-    ds = designs(args.table2)
     print(f"Robustness study: {n} plants x {len(ds)} designs, controller model nominal"
           + (f", g = {args.g}" if args.g is not None else ""))
     gravity = {} if args.g is None else {"g": args.g}

@@ -89,9 +89,36 @@ PAPER = {
 POINT_CONTROLLER = {"A": "arsmc-fbl", "B": "arsmc-fbl", "C": "arsmc-fbl", "D": "fbl"}
 
 
-def our_designs(table2_csv: Path) -> dict[str, tuple[str, dict]]:
-    """Our A-D from a written ``table2.csv``: ``"A (ours)" -> (controller, design values)``."""
-    t = pd.read_csv(table2_csv, index_col=0)
+def our_designs(table2_csv: Path, reading: str = "errata", g: float | None = None) -> dict[str, tuple[str, dict]]:
+    """Our A-D from a written ``table2.csv``: ``"A (ours)" -> (controller, design values)``.
+
+    ValueError (one line) unless the study that wrote it (its ``manifest.json`` beside it) tuned
+    A-C under ``reading`` and gravity ``g``, the closed loop the caller will simulate them in: a
+    design tuned for another reading or another g is another controller there (the gradient
+    reading's A gives f1 = 0.0058 under it and 0.22 under the errata's).
+
+    Parameters
+    ----------
+    table2_csv:
+        A Table 2 study's ``table2.csv``.
+    reading, g:
+        The ARSMC-FBL reading and the gravity (None: Table 1's) the caller simulates under.
+    """
+    manifest = Path(table2_csv).with_name("manifest.json")
+    try:
+        settings = json.loads(manifest.read_text())["settings"]
+        theirs = (settings["readings"][0], settings.get("g"))
+    except (OSError, ValueError, KeyError, IndexError, TypeError):
+        raise ValueError(f"{table2_csv}: no readable manifest.json beside it says which reading and g its designs "
+                         "were tuned under: point --table2 at a Table 2 study's own table2.csv") from None
+    if theirs != (reading, g):
+        raise ValueError(f"{table2_csv}: its designs were tuned under reading {theirs[0]!r}, g = {theirs[1]}; this "
+                         f"study simulates reading {reading!r}, g = {g}: use the same g (--g), or a Table 2 study "
+                         "tuned under these")
+    try:
+        t = pd.read_csv(table2_csv, index_col=0)
+    except (ValueError, OSError) as exc:
+        raise ValueError(f"{table2_csv}: not a table2.csv ({type(exc).__name__})") from None
     out = {}
     for n in "ABCD":
         col = f"{n} (ours)"

@@ -54,3 +54,26 @@ def test_uncontrolled_run_matches_the_plant_typed_in_again(study):
                     rtol=1e-11, atol=1e-13, t_eval=t)
     f1 = np.trapezoid(np.abs(sol.y[0]), t) + np.trapezoid(np.abs(sol.y[1]), t)
     assert float(row["f1"]) == pytest.approx(f1, rel=1e-5)
+
+
+def test_designs_tuned_under_another_reading_or_g_are_refused(tmp_path):
+    """A Table 2 study tuned under the gradient reading: its A is another controller under the errata
+    reading robustness.py simulates (f1 0.0058 there against 0.22), yet it was labelled 'A (ours)'."""
+    sys.path.insert(0, str(ROOT / "studies"))
+    from table2 import our_designs
+
+    t2 = tmp_path / "t2"
+    proc = subprocess.run([sys.executable, str(ROOT / "studies" / "table2.py"), "--budget", "smoke", "--out", str(t2),
+                           "--population", "4", "--generations", "1", "--readings", "gradient"],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    with pytest.raises(ValueError, match="tuned under reading 'gradient', g = None; this study simulates reading "
+                                         "'errata', g = None"):
+        our_designs(t2 / "table2.csv")
+    assert set(our_designs(t2 / "table2.csv", reading="gradient")) >= {"A (ours)", "D (ours)"}
+    with pytest.raises(ValueError, match="g = None; this study simulates reading 'gradient', g = 9.81"):
+        our_designs(t2 / "table2.csv", reading="gradient", g=9.81)
+    proc = subprocess.run([sys.executable, str(ROOT / "studies" / "robustness.py"), "--budget", "smoke", "--samples",
+                           "2", "--out", str(tmp_path / "rob"), "--table2", str(t2 / "table2.csv")],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 2 and "its designs were tuned under reading 'gradient'" in proc.stderr.strip().splitlines()[-1]
