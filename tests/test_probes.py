@@ -41,6 +41,10 @@ def one_line(err: str, *needles: str) -> str:
     return lines[0]
 
 
+def design_fbl() -> list[str]:
+    return [a for k, v in dict(k1=315.7, k2=558.7, k3=34.8, k4=13.1).items() for a in ("--set", f"{k}={v}")]
+
+
 def design(**over) -> list[str]:
     return [a for k, v in {**DESIGN_A, **over}.items() for a in ("--set", f"{k}={v}")]
 
@@ -314,3 +318,17 @@ def test_a_default_tolerance_that_is_no_tolerance_counts_as_none(capsys, referen
     code, _, err = run(capsys, "simulate", fmu, "--interface", interface, "--stop-time", "1", "--step", "0.01",
                        "--output-file", tmp_path / "o.csv")
     assert code == 0, err
+
+
+@pytest.mark.parametrize("args, words", [
+    # u is driven by the controller (its --set was overwritten) or, with none, held with f2 = 0
+    (["--controller", "none", "--set", "u=3"], "--set u: u is a plant input"),
+    (["--controller", "fbl", *design_fbl(), "--set", "u=3"], "--set u: u is a plant input"),
+    # the controller reads the measured m: the model's m was ignored without a word
+    (["--controller", "fbl", *design_fbl(), "--measured", "m", "--model", "m=0.5"],
+     "m is both measured and in the controller's model"),
+])
+def test_evaluate_refuses_settings_it_would_ignore(capsys, args, words):
+    code, out, err = run(capsys, "evaluate", *args, "--stop-time", "1")
+    assert code == 2 and out == ""
+    one_line(err, words)

@@ -41,6 +41,14 @@ def _cmd_evaluate(args) -> int:
     cache = PlantCache()
     try:
         plant = cache.get(spec.plant)
+        inputs = [k for k in plant_params if k in plant.roles.inputs or
+                  (k in plant.fmu.variables and plant.fmu.variables[k].causality == "input")]
+        if inputs:
+            # a start value of an input is overwritten by the block driving it, or held through the run
+            # with no block to count its effort (f2 = 0): neither is what --set u=3 says
+            raise ValueError(f"--set {inputs[0]}: {inputs[0]} is a plant input, which the controller drives (or, with "
+                             "--controller none, nothing): evaluate sets parameters only; for an input held at a "
+                             f"value use pyco simulate --input {inputs[0]}=...")
         needed = [s for s in METRIC_SIGNALS if s not in plant.roles.outputs]
         if needed:
             raise ValueError(f"{Path(spec.plant).name} has no output {', '.join(map(repr, needed))}, which the DFJM "

@@ -48,6 +48,10 @@ def make_controller(name: str, values: Mapping[str, float], reading: str = "erra
     if missing or extra:
         raise ValueError(f"controller {name} takes {', '.join(needed) or 'no variables'}; "
                          + (f"missing {missing}" if missing else "") + (f" unknown {extra}" if extra else ""))
+    both = [n for n in measured if n in (model or {})]
+    if both:  # the controller reads the measured value; the model's would be ignored without a word
+        raise ValueError(f"{both[0]} is both measured and in the controller's model: the measured value is what it "
+                         f"uses, so model {both[0]}={model[both[0]]} would be ignored: drop one")
     belief = parse_model(model)
     if name == "fbl":
         return [FBLController(*(values[k] for k in _FBL_VARS), model=belief, measured=measured)]
