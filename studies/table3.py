@@ -186,7 +186,8 @@ def write_condition(out: Path, rows: dict, results: dict, model: str, n_replicat
             cond = "with push" if disturbed else "without push"
             paper = PAPER_TABLE3.get(label, [None, None])[int(disturbed)]
             for i, c in enumerate(COLUMNS):
-                row[f"{c} ({cond})"] = getattr(m, c)
+                # a run that did not finish is listed by its status, never with the penalty as a value
+                row[f"{c} ({cond})"] = np.nan if m.penalised else getattr(m, c)
                 row[f"{c} ({cond}, paper)"] = paper[i] if paper else np.nan
             row[f"status ({cond})"] = m.status
             per_replicate = replicate_metrics(results, label, disturbed, n_replicates)

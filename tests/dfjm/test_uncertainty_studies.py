@@ -160,6 +160,12 @@ def test_table3_runs_on_the_estimators(table3):
     # the push at 8 s shows: the constant-coefficient controller settles after it
     b = t.set_index("method").loc["ARSMC-FBL (point B)"]
     assert b["settling_time_theta (with push)"] > 8.0 > b["settling_time_theta (without push)"]
+    # a run that did not finish is listed by its status, never with the penalty (1e9) as a value
+    for sub in (table3, table3 / "model_nominal"):
+        tt = pd.read_csv(sub / "table3.csv")
+        for cond in ("with push", "without push"):
+            failed = tt[f"status ({cond})"] != "ok"
+            assert tt.loc[failed, f"f3 ({cond})"].isna().all() and (tt[f"f3 ({cond})"].dropna() < 1e8).all()
     m = json.loads((table3 / "manifest.json").read_text())
     assert m["settings"]["estimator_names"] == ["ANFIS-PSO", "ANNF", "W.F.", "ANFIS-PSO (m*h)", "ANNF (m*h)"]
     assert m["settings"]["estimators_budget"] == "smoke" and m["settings"]["models"] == ["measured", "nominal"]
