@@ -25,6 +25,8 @@ import pandas as pd
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from pyco.optim.session import writable_directory  # noqa: E402
+from pyco.outputs import OutputPathError  # noqa: E402
 from pyco.dfjm import DESIGN_VARIABLES  # noqa: E402
 from pyco.dfjm.continuous import continuous_run  # noqa: E402
 from pyco.dfjm.scenario import Scenario, make_controller  # noqa: E402
@@ -64,7 +66,10 @@ def main(argv=None) -> int:
         parser.error(str(exc))
     t0 = time.time()
     out = args.out
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        writable_directory(out)
+    except OutputPathError as exc:
+        parser.error(str(exc))
     steps = STEPS[args.budget]
     rows = []
     specs = []

@@ -29,6 +29,8 @@ import pandas as pd
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from pyco.optim.session import writable_directory  # noqa: E402
+from pyco.outputs import OutputPathError  # noqa: E402
 from pyco.dfjm import DESIGN_VARIABLES  # noqa: E402
 from pyco.dfjm.model import NOMINAL  # noqa: E402
 from pyco.dfjm.scenario import Scenario  # noqa: E402
@@ -146,7 +148,10 @@ def main(argv=None) -> int:
         parser.error(str(exc))
     t0 = time.time()
     out = args.out
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        writable_directory(out)
+    except OutputPathError as exc:
+        parser.error(str(exc))
     plants = draw_plants(n, args.seed)
     print(f"Robustness study: {n} plants x {len(ds)} designs, controller model nominal"
           + (f", g = {args.g}" if args.g is not None else ""))

@@ -44,6 +44,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from pyco.blocks import EstimatorBlock, Schedule, SineBurst  # noqa: E402
+from pyco.optim.session import writable_directory  # noqa: E402
+from pyco.outputs import OutputPathError  # noqa: E402
 from pyco.dfjm import DESIGN_VARIABLES, ARSMCController  # noqa: E402
 from pyco.dfjm.metrics import metrics  # noqa: E402
 from pyco.dfjm.figures import time_plot  # noqa: E402
@@ -112,10 +114,22 @@ def main(argv=None) -> int:
         print(f"error: {args.estimators} was built at budget {made!r}, not {args.budget!r}: run "
               f"`make study-table4 BUDGET={args.budget}` (make study-table3 does it for you)", file=sys.stderr)
         return 2
-    with open(args.estimators, "rb") as f:
-        saved = pickle.load(f)
+    try:
+        with open(args.estimators, "rb") as f:
+            saved = pickle.load(f)
+        if not (isinstance(saved, dict) and {"estimators", "names"} <= saved.keys()):
+            raise ValueError("no estimators in it")
+    except Exception as exc:  # noqa: BLE001 -- pickle raises anything from EOFError to UnpicklingError
+        print(f"error: {args.estimators} is not a Table 4 study's estimators.pkl ({type(exc).__name__}: "
+              f"{str(exc).splitlines()[0] if str(exc) else ''}): run `make study-table4` (or studies/table4.py)",
+              file=sys.stderr)
+        return 2
     out = args.out
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        writable_directory(out)
+    except OutputPathError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     samples_csv = args.estimators.with_name("samples.csv")
     nominal = None
     if samples_csv.exists():

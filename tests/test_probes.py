@@ -332,3 +332,19 @@ def test_evaluate_refuses_settings_it_would_ignore(capsys, args, words):
     code, out, err = run(capsys, "evaluate", *args, "--stop-time", "1")
     assert code == 2 and out == ""
     one_line(err, words)
+
+
+@pytest.mark.parametrize("script, args, words", [
+    ("convergence.py", ["--out", "/dev/null"], "output directory /dev/null is a file"),
+    ("robustness.py", ["--budget", "smoke", "--out", "/dev/null"], "output directory /dev/null is a file"),
+    ("robustness.py", ["--budget", "smoke", "--workers", "0"], "--workers must be at least 1"),
+    ("table3.py", ["--budget", "smoke", "--estimators", "README.md"], "README.md is not a Table 4 study's estimators.pkl"),
+])
+def test_studies_refuse_bad_paths_and_counts_in_one_line(tmp_path, script, args, words):
+    """Each was a traceback (FileExistsError, ValueError, UnpicklingError)."""
+    from conftest import ROOT
+
+    proc = subprocess.run([sys.executable, str(ROOT / "studies" / script), *args], capture_output=True, text=True,
+                          cwd=ROOT, timeout=300)
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    assert "Traceback" not in proc.stderr and words in proc.stderr.strip().splitlines()[-1]
