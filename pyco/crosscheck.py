@@ -8,8 +8,6 @@ the integrator's tolerance for Model Exchange, where both use CVode with the sam
 
 from __future__ import annotations
 
-import math
-
 from dataclasses import dataclass, field
 from typing import Mapping
 
@@ -124,10 +122,9 @@ def crosscheck(plant: Plant, inputs: Mapping[str, object], settings: RunSettings
 
     import fmpy
 
-    default = plant.fmu.experiment().tolerance
-    if settings.tolerance is None and default is not None and math.isfinite(default) and default > 0:
-        # fmpy passes the default experiment's tolerance to the FMU (CS) or its solver (ME): so do
-        # both here (one that is not positive and finite counts as none, as for pyco's own runs)
+    default = plant.fmu.experiment().tolerance  # None also for one that is not positive and finite
+    if settings.tolerance is None and default is not None:
+        # fmpy passes the default experiment's tolerance to the FMU (CS) or its solver (ME): so do both here
         settings = replace(settings, tolerance=default)
     arguments = _fmpy_arguments(plant, inputs, settings)  # what fmpy cannot take: refused before any run
     res = Master(plant, [Constant(n, v) for n, v in inputs.items()]).run(settings)

@@ -319,7 +319,9 @@ class FMU:
         return self.model_description.defaultExperiment
 
     def experiment(self) -> "Experiment":
-        """The default experiment as numbers (fmpy keeps the attributes as strings; absent ones are ``None``)."""
+        """The default experiment as numbers (fmpy keeps the attributes as strings; absent ones are
+        ``None``, and so is a tolerance that is not positive and finite: it is no tolerance, CVode
+        refuses it and RunSettings would too, so every caller takes it as none declared)."""
         de = self.model_description.defaultExperiment
 
         def num(x):
@@ -330,7 +332,9 @@ class FMU:
 
         if de is None:
             return Experiment(None, None, None, None)
-        return Experiment(num(de.startTime), num(de.stopTime), num(de.stepSize), num(de.tolerance))
+        tol = num(de.tolerance)
+        return Experiment(num(de.startTime), num(de.stopTime), num(de.stepSize),
+                          tol if tol is not None and np.isfinite(tol) and tol > 0 else None)
 
     @property
     def can_be_instantiated_only_once(self) -> bool:

@@ -148,12 +148,11 @@ class MEInstance(FMICalls):
 
     def _tolerance(self, tol: float | None) -> float:
         # as fmpy.simulate_fmu: the run's (RunSettings checks it), else the FMU's default
-        # experiment's, else 1e-5; a default that is not positive and finite is no tolerance
-        # (CVode refuses it with a traceback), so it counts as none declared
+        # experiment's (None where it is not positive and finite: FMU.experiment), else 1e-5
         if tol is not None:
             return float(tol)
         default = self.fmu.experiment().tolerance
-        return default if default is not None and math.isfinite(default) and default > 0 else 1e-5
+        return default if default is not None else 1e-5
 
     def _event_iteration(self, t: float, entering: bool = True) -> None:
         """Event mode at ``t``: update discrete states until settled; ``FMUTerminated`` if the FMU ends the run."""

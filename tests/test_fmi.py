@@ -112,3 +112,8 @@ def test_the_default_experiment_as_numbers(dfjm_fmu, tmp_path):
     with FMU(partial) as fmu:
         e = fmu.experiment()
     assert (e.start, e.stop, e.step, e.tolerance) == (0.0, 15.0, None, None)
+    for bad in ("0", "-1e-6", "nan", "inf"):  # no tolerance: every caller takes it as none declared
+        odd = _rewrite(dfjm_fmu, tmp_path / f"tol{bad}.fmu", edit_xml=lambda x: x.replace('tolerance="1e-10"',
+                                                                                           f'tolerance="{bad}"'))
+        with FMU(odd) as fmu:
+            assert fmu.experiment().tolerance is None
