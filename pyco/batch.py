@@ -42,7 +42,7 @@ from .fmi import BatchStepper, FMUError
 from .lockstep import AFTER, DONE
 from .lockstep import plan as lockstep_plan
 from .master import (RunSettings, WiringError, _getter, _plain, _ranged, begin_instance, block_value_message,
-                     checked_outputs, diverged_message, record_slots, typed_frame, wire)
+                     diverged_message, record_slots, sized, typed_frame, wire)
 from .variables import InexactIntegerError, VariableValueError
 from .record import BatchRecord
 from .plant import Plant
@@ -61,17 +61,6 @@ def _charge(charged: np.ndarray, alive: np.ndarray, since: float) -> float:
     if n:
         charged[alive] += (now - since) / n
     return now
-
-
-def _sized(block: Block, what: str, values, like: Sequence):
-    """``values`` with one entry per entry of ``like``, else the block's BlockContractError (a
-    shorter or longer sequence would be cut, or leave signals at their last values, without a word).
-    A tuple or list of the right length passes as it is (the common case, no copy)."""
-    if type(values) in (tuple, list) and len(values) == len(like):
-        return values
-    if what == "outputs":
-        return checked_outputs(block, values)  # also names a bare number as such
-    return block._check(what, values, block.states)
 
 
 class BatchMaster:
@@ -220,7 +209,7 @@ class BatchMaster:
                     sig[j] = Y0[:, j]
                 refresh_params(alive)
                 for outputs, _, get_in, out_slots, xb, _, blk in plan:
-                    for j, v in zip(out_slots, _sized(blk, "outputs", outputs(t0, xb, get_in(sig)), out_slots)):
+                    for j, v in zip(out_slots, sized(blk, "outputs", outputs(t0, xb, get_in(sig)), out_slots)):
                         sig[j] = v if type(v) is np.ndarray and v.shape == shape else np.full(N, v, dtype=object if isinstance(v, (str, bytes)) else float)
                 for c, slot in enumerate(in_slots):
                     stepper.u[:, c] = sig[slot]
@@ -347,12 +336,12 @@ class BatchMaster:
                 hold = ending.any()  # the runs' last row: as the scalar master, no Euler step after it
                 for outputs, derivatives, get_in, out_slots, xb, constrain, blk in plan:
                     u = get_in(sig)
-                    out = _sized(blk, "outputs", outputs(t, xb, u), out_slots)
+                    out = sized(blk, "outputs", outputs(t, xb, u), out_slots)
                     for j, v in zip(out_slots, out):
                         sig[j] = v if type(v) is np.ndarray and v.shape == shape else np.full(N, v, dtype=object if isinstance(v, (str, bytes)) else float)
                     if derivatives is not None:
                         before = list(xb) if hold else None
-                        dx = _sized(blk, "state derivatives", derivatives(t, xb, u), xb)
+                        dx = sized(blk, "state derivatives", derivatives(t, xb, u), xb)
                         for i, d in enumerate(dx):
                             xb[i] = xb[i] + h * d
                         if constrain is not None:

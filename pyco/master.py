@@ -466,6 +466,18 @@ def checked_outputs(block: Block, out) -> list:
     return block._check("outputs", out, block.outputs)
 
 
+def sized(block: Block, what: str, values, like: Sequence):
+    """``values`` with one entry per entry of ``like`` (``what``: ``"outputs"`` or ``"state
+    derivatives"``), else the block's BlockContractError: a shorter or longer sequence would be cut,
+    or leave signals at their last values, without a word. A tuple or list of the right length
+    passes as it is (the common case, no copy); the masters test that much inline first."""
+    if type(values) in (tuple, list) and len(values) == len(like):
+        return values
+    if what == "outputs":
+        return checked_outputs(block, values)  # also names a bare number as such
+    return block._check(what, values, block.states)
+
+
 def typed_frame(rec: np.ndarray, names: Sequence[str], dtypes: Sequence[str]) -> pd.DataFrame:
     """Recorded rows as a DataFrame whose columns have their variables' types (int64, bool, object for text)."""
     if rec.dtype != object and all(d == "float64" for d in dtypes):
@@ -627,16 +639,14 @@ class Master:
                 for b, outputs, derivatives, get_in, out_slots, xb, constrain in plan:
                     u = get_in(sig)
                     out = outputs(t, xb, u)
-                    if type(out) not in (tuple, list) or len(out) != len(out_slots):
-                        # every step: a shorter sequence would leave signals at their last values, a
-                        # longer one be cut, without a word (a tuple of the right length costs a len())
-                        out = checked_outputs(blocks[b], out)
+                    if type(out) not in (tuple, list) or len(out) != len(out_slots):  # every step (sized)
+                        out = sized(blocks[b], "outputs", out, out_slots)
                     for j, v in zip(out_slots, out):
                         sig[j] = v
                     if derivatives is not None and ended is None:
                         dx = derivatives(t, xb, u)
                         if type(dx) not in (tuple, list) or len(dx) != len(xb):
-                            dx = blocks[b]._check("state derivatives", dx, blocks[b].states)
+                            dx = sized(blocks[b], "state derivatives", dx, xb)
                         for i, d in enumerate(dx):
                             xb[i] += h * d
                         if constrain is not None:
