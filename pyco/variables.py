@@ -57,6 +57,10 @@ def _num(text, kind: str):
         return None
 
 
+# what a range refusal advises, for callers that have no such option to offer (pyco tune's studies)
+RANGE_ADVICE = " (pass allow_out_of_range / --allow-out-of-range to set it anyway)"
+
+
 @dataclass(frozen=True)
 class Variable:
     """One scalar variable of the model description.
@@ -177,11 +181,9 @@ class Variable:
             raise VariableValueError(f"{where}: pyco cannot set variables of type {self.type}")
         if check_range and kind in ("float", "int"):
             if self.items and v not in {iv for _, iv in self.items}:
-                raise VariableValueError(f"{where}: {v} is not one of its items {self.range_text()} "
-                                         "(pass allow_out_of_range / --allow-out-of-range to set it anyway)")
+                raise VariableValueError(f"{where}: {v} is not one of its items {self.range_text()}{RANGE_ADVICE}")
             if (self.min is not None and v < self.min) or (self.max is not None and v > self.max):
-                raise VariableValueError(f"{where}: {v!r} is outside its declared range {self.range_text()} "
-                                         "(pass allow_out_of_range / --allow-out-of-range to set it anyway)")
+                raise VariableValueError(f"{where}: {v!r} is outside its declared range {self.range_text()}{RANGE_ADVICE}")
         return v
 
     def parse(self, text: str, check_range: bool = True):

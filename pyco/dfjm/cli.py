@@ -41,8 +41,7 @@ def _cmd_evaluate(args) -> int:
     cache = PlantCache()
     try:
         plant = cache.get(spec.plant)
-        inputs = [k for k in plant_params if k in plant.roles.inputs or
-                  (k in plant.fmu.variables and plant.fmu.variables[k].causality == "input")]
+        inputs = [k for k in plant_params if plant.variable(k).causality == "input"]  # by role or FMU name
         if inputs:
             # a start value of an input is overwritten by the block driving it, or held through the run
             # with no block to count its effort (f2 = 0): neither is what --set u=3 says

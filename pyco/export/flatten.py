@@ -565,8 +565,7 @@ def flatten(path: str | Path, model: str) -> Dae:
             if fixed and not all(bool(f) for f in fixed):
                 raise UnsupportedModelError(f"line {line}: parameter {var['name']} has fixed = false, which asks an "
                                             "initial equation for its value (not supported): give it a value")
-            if start is None or _default_start(a.get("start"), var.get("declaration"),
-                                               (storage.get("expressions") or {}).get("provenance") or []):
+            if start is None or _default_start(a.get("start"), var.get("declaration"), expr.get("provenance") or []):
                 raise UnsupportedModelError(f"line {line}: parameter {var['name']} has no value (it would be 0): give "
                                             f"it one (parameter Real {var['name']} = ...)")
         for n, name in enumerate(names):

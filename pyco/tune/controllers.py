@@ -34,7 +34,7 @@ from ..blocks import Block, Constant, Step
 from ..blocks.lqr import LQR
 from ..blocks.pid import PID
 from ..blocks.linear import StateFeedback
-from ..variables import VariableValueError
+from ..variables import RANGE_ADVICE, VariableValueError
 from .study import Study, StudyError
 
 __all__ = ["ControllerDesign", "make_design", "check_study", "reference_signal", "BUILTIN"]
@@ -295,7 +295,7 @@ def check_study(study: Study) -> None:
             start_values(plant, RunSettings(stop_time=s.stop_time, step=s.step, parameters=dict(p.parameters),
                                             initial_state=dict(s.initial_state), tolerance=s.tolerance))
         except (SettingsError, VariableValueError, UnknownVariableError) as exc:
-            raise StudyError(str(exc).split(" (pass allow_out_of_range")[0]) from None
+            raise StudyError(str(exc).replace(RANGE_ADVICE, "")) from None
     finally:
         plant.close()
 
@@ -333,7 +333,7 @@ def _check_names(study: Study, plant) -> None:
         try:  # the value too, here rather than at the first run (a study has no allow-out-of-range)
             v.coerce(study.plant.parameters[name])
         except VariableValueError as exc:
-            raise StudyError(f"[plant] parameters: {str(exc).split(' (pass allow_out_of_range')[0]}") from None
+            raise StudyError(f"[plant] parameters: {str(exc).replace(RANGE_ADVICE, '')}") from None
     sig = reference_signal(study)
     if sig in roles.signals():
         raise StudyError(f"the reference signal {sig!r} clashes with a plant role of that name")
