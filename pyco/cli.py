@@ -28,6 +28,7 @@ import sys
 from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Sequence
+from .arguments import Parser
 
 __all__ = ["main", "pairs", "text_pairs"]
 
@@ -278,7 +279,7 @@ def _add_linearize_parser(sub) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="pyco", description="Co-simulation of FMI 2.0/3.0 plant FMUs with Python blocks")
+    parser = Parser(prog="pyco", description="Co-simulation of FMI 2.0/3.0 plant FMUs with Python blocks")
     sub = parser.add_subparsers(dest="command", required=True)
 
     info = sub.add_parser("info", help="list an FMU's variables")

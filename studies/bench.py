@@ -60,6 +60,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 from fmpy.fmi2 import FMU2Slave
+from pyco.arguments import Parser
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -489,7 +490,7 @@ def scaling(n_steps: int, repeats: int, out: Path, floor_us: float) -> dict:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = Parser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--budget", choices=["smoke", "default"], default="default")
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "bench")
     parser.add_argument("--scaling", action="store_true",

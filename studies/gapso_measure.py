@@ -16,6 +16,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from pyco.arguments import Parser
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -58,7 +59,7 @@ def pymoo_gapso(f, seed: int, pop: int = 20, ga_gens: int = 15, pso_iters: int =
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = Parser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seeds", type=int, default=20)
     args = parser.parse_args(argv)
     print("| function | hybrid | median best | 90th percentile best |\n|---|---|---:|---:|")

@@ -30,6 +30,7 @@ import os
 import sys
 import time
 from pathlib import Path
+from pyco.arguments import Parser
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -148,7 +149,7 @@ def compare_together(rounds: int, generations: int, population: int, workers: in
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = Parser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--controller", choices=["arsmc-fbl", "fbl"], default="arsmc-fbl")
     parser.add_argument("--generations", type=positive, default=30)
     parser.add_argument("--population", type=positive, default=100)

@@ -39,6 +39,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from pyco.arguments import Parser
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -92,7 +93,7 @@ def cases(estimators: dict, names: list[str], nominal_sample: dict | None, model
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = Parser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--budget", choices=["smoke", "default"], default="default")
     parser.add_argument("--estimators", type=Path, default=ROOT / "results" / "table4" / "estimators.pkl")
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "table3")

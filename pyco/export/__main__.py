@@ -7,10 +7,11 @@ import sys
 from pathlib import Path
 
 from . import ExportError, UnsupportedModelError, export_fmu, parse_solver
+from ..arguments import Parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m pyco.export", description=__doc__)
+    parser = Parser(prog="python -m pyco.export", description=__doc__)
     parser.add_argument("modelica_file", type=Path, nargs="+", help="one or more .mo files, one model each")
     parser.add_argument("-o", "--output-dir", type=Path, default=Path("fmus"), help="where the .fmu files go")
     parser.add_argument("--model", help="model name inside the file (default: the file's stem; one file only)")
