@@ -210,20 +210,21 @@ def _cmd_crosscheck(args) -> int:
 
 
 def _cmd_tune(args) -> int:
+    from .runners import runner_choice
     from .tune.report import write_report
     from .tune.run import tune
     from .tune.study import load_study
 
     study = load_study(args.study)  # every check happens here, before any run
     budget = study.optimiser.budget(args.budget)
-    if args.workers is not None and args.workers < 1:
-        raise ValueError(f"--workers must be at least 1, got {args.workers}")
+    workers = runner_choice(args.workers, args.scheduler, default=1)
     out = Path(args.out) if args.out else Path("results") / "tune" / study.path.stem
+    if args.stop_after is not None and not 1 <= args.stop_after < budget.generations:
+        raise ValueError(f"--stop-after must be from 1 to {budget.generations - 1} (the search ends after generation "
+                         f"{budget.generations} anyway), got {args.stop_after}")
     print(f"tuning {study.controller.kind} on {study.plant.fmu.name}: {', '.join(study.objectives)} over "
           f"{', '.join(study.variable_names)}; budget {budget.name} ({budget.population} x {budget.generations})")
-    if args.stop_after is not None and args.stop_after < 1:
-        raise ValueError(f"--stop-after must be at least 1, got {args.stop_after}")
-    outcome = tune(study, budget, out, resume=args.resume, workers=args.workers or 1, scheduler=args.scheduler,
+    outcome = tune(study, budget, out, resume=args.resume, workers=workers, scheduler=args.scheduler,
                    stop_after=args.stop_after)
     if outcome is None:
         print(f"stopped after {args.stop_after} of {budget.generations} generations; continue with "

@@ -35,7 +35,7 @@ from pyco.outputs import OutputPathError  # noqa: E402
 from pyco.dfjm import DESIGN_VARIABLES  # noqa: E402
 from pyco.dfjm.model import NOMINAL  # noqa: E402
 from pyco.dfjm.scenario import Scenario  # noqa: E402
-from pyco.runners import make_runner, run_many  # noqa: E402
+from pyco.runners import make_runner, run_many, runner_choice  # noqa: E402
 from manifest import write_manifest  # noqa: E402
 from table2 import PAPER, POINT_CONTROLLER, our_designs  # noqa: E402
 
@@ -133,14 +133,16 @@ def main(argv=None) -> int:
     parser.add_argument("--table2", type=Path, default=ROOT / "results" / "table2" / "table2.csv",
                         help="a Table 2 study's table2.csv, for our points A-D (skipped if missing)")
     parser.add_argument("--g", type=float, help="gravity of plant and model (9.81: the inverted link)")
-    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--workers", type=int, help="local worker processes (default 2)")
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "robustness")
     args = parser.parse_args(argv)
     n = BUDGETS[args.budget].samples if args.samples is None else args.samples  # 0 is not "the budget's"
     if n < 1:
         parser.error(f"--samples must be at least 1, got {n}")
-    if args.workers < 1:
-        parser.error(f"--workers must be at least 1, got {args.workers}")
+    try:
+        args.workers = runner_choice(args.workers, None, default=2)
+    except ValueError as exc:
+        parser.error(str(exc))
     if args.g is not None and not math.isfinite(args.g):
         parser.error(f"--g must be finite, got {args.g}")
     try:

@@ -64,7 +64,7 @@ from pyco.optim import ControllerProblem, run_checkpointed  # noqa: E402
 from pyco.optim.checkpoint import identity, plant_identity  # noqa: E402
 from pyco.optim.session import StopStudy, positive, run_session  # noqa: E402
 from pyco.optim.together import run_together  # noqa: E402
-from pyco.runners import check_scheduler, make_runner, run_many  # noqa: E402
+from pyco.runners import make_runner, run_many, runner_choice  # noqa: E402
 from pyco.dfjm.scenario import DEFAULT_PLANT, Scenario, controller_variables  # noqa: E402
 from manifest import write_manifest  # noqa: E402
 
@@ -152,6 +152,7 @@ class Progress:
     of its total (the searches of a seed run at once)."""
 
     searches: dict[str, tuple[int, int]] = field(default_factory=dict)
+    resumed: set[str] = field(default_factory=set)  # searches continued from a checkpoint (not only asked to)
 
     def where(self) -> str:
         return ", ".join(f"generation {done} of {total} ({label})" for label, (done, total) in self.searches.items())
@@ -220,6 +221,7 @@ def optimise(controller: str, budget: Budget, runner, out: Path, seed: int, resu
 
     def resumed(alg, done):
         progress.searches[label] = (done, budget.gens)
+        progress.resumed.add(label)
         bar.show(label, done, alg.problem.n_failed)  # the failed runs the checkpoint counted
         bar.write(f"{label}: resumed at generation {done} of {budget.gens}")
 
@@ -395,11 +397,11 @@ def write_statistics(out: Path, stats: dict) -> None:
 def main(argv=None) -> int:
     parser = Parser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--budget", choices=list(BUDGETS), default="default")
-    parser.add_argument("--workers", type=int, default=2, help="local worker processes (1: one, still isolated)")
+    parser.add_argument("--workers", type=int, help="local worker processes (default 2; 1: one, still isolated)")
     parser.add_argument("--scheduler", help="Dask scheduler address: evaluate on that cluster instead")
     parser.add_argument("--resume", action="store_true", help="continue from the checkpoints in --out")
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "table2")
-    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--seed", type=int, help="the search's seed (default 1)")
     parser.add_argument("--seeds", help="comma-separated seeds (e.g. 1,2,3,4,5); the first one's results are "
                                         "the table's, all enter statistics.md")
     parser.add_argument("--readings", default="errata",
@@ -417,15 +419,12 @@ def main(argv=None) -> int:
                         help="run a seed's searches one after the other, not at once (the same fronts, slower: "
                              "for comparing)")
     args = parser.parse_args(argv)
-    if args.workers < 1:
-        parser.error(f"--workers must be at least 1, got {args.workers}")
     if not args.plant.is_file():
         parser.error(f"--plant {args.plant}: no such FMU")
     if args.g is not None and not math.isfinite(args.g):
         parser.error(f"--g must be finite, got {args.g}")
     try:
-        if args.scheduler:
-            check_scheduler(args.scheduler)
+        args.workers = runner_choice(args.workers, args.scheduler, default=2)
         check_dfjm_plant(args.plant)
     except ValueError as exc:
         parser.error(str(exc))
@@ -434,12 +433,17 @@ def main(argv=None) -> int:
         budget = Budget(pop=args.population or budget.pop, gens=args.generations or budget.gens,
                         note=f"{args.budget} budget with overrides")
     try:
-        seeds = parse_list(args.seeds, int, "--seeds") if args.seeds else [args.seed]
+        if args.seeds and args.seed is not None:  # which one would the user mean?
+            raise ValueError("give --seed or --seeds, not both (--seeds 1,2,3: the first seed's results are the table's)")
+        seeds = parse_list(args.seeds, int, "--seeds") if args.seeds else [1 if args.seed is None else args.seed]
         if any(sd < 0 for sd in seeds):  # numpy's generators take none
             raise ValueError(f"seeds must be 0 or more, got {min(seeds)}")
         readings = parse_list(args.readings, str, "--readings", READINGS)
     except ValueError as exc:
         parser.error(str(exc))
+    if args.stop_after is not None and args.stop_after >= budget.gens:
+        parser.error(f"--stop-after {args.stop_after}: the searches end after generation {budget.gens} anyway; "
+                     f"give fewer than {budget.gens}")
     out = args.out
     progress = Progress()
     return run_session(lambda: run_study(args, budget, out, progress, seeds, readings), script="studies/table2.py",
@@ -486,7 +490,7 @@ def run_study(args, budget: Budget, out: Path, progress: Progress, seeds: list[i
     finally:
         runner.close()
 
-    speed = tuning_speed(searched, t_tune, args, resumed=args.resume)
+    speed = tuning_speed(searched, t_tune, args, resumed=bool(progress.resumed))
     columns = write_table(out, ours, results, readings)
     write_figures(out, fronts, ours, results, readings,
                   note="" if args.g is None else f"g = {args.g:+g} in plant and model (the published points are for "

@@ -40,7 +40,7 @@ sys.path.insert(0, str(ROOT))
 from pyco.dfjm import DESIGN_VARIABLES  # noqa: E402
 from pyco.dfjm.estimate import ANFISPSO, ANNF, OnProduct, WeightingFunction, rmse  # noqa: E402
 from pyco.dfjm.samples import optimise_samples  # noqa: E402
-from pyco.runners import make_runner  # noqa: E402
+from pyco.runners import make_runner, runner_choice  # noqa: E402
 from pyco.dfjm.scenario import Scenario  # noqa: E402
 from pyco.optim.session import StopStudy, positive, run_session  # noqa: E402
 from pyco.runners import run_many  # noqa: E402
@@ -201,8 +201,8 @@ def figures(samples: pd.DataFrame, out: Path) -> None:
 def main(argv=None) -> int:
     parser = Parser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--budget", choices=list(BUDGETS), default="default")
-    parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--scheduler")
+    parser.add_argument("--workers", type=int, help="local worker processes (default 2)")
+    parser.add_argument("--scheduler", help="Dask scheduler address: evaluate on that cluster instead")
     parser.add_argument("--resume", action="store_true")
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "table4")
     parser.add_argument("--seed", type=int, default=1)
@@ -210,9 +210,14 @@ def main(argv=None) -> int:
                         help="stop after iteration N of the searches, as if interrupted (continue with --resume)")
     parser.add_argument("--replicates", type=positive, help="GA-PSO runs per (m, h) (default: the budget's)")
     args = parser.parse_args(argv)
-    if args.workers < 1:
-        parser.error(f"--workers must be at least 1, got {args.workers}")
+    try:
+        args.workers = runner_choice(args.workers, args.scheduler, default=2)
+    except ValueError as exc:
+        parser.error(str(exc))
     progress = {"step": 0, "total": 1 + BUDGETS[args.budget].ga + BUDGETS[args.budget].pso}
+    if args.stop_after is not None and args.stop_after >= progress["total"]:
+        parser.error(f"--stop-after {args.stop_after}: the searches end after iteration {progress['total']} anyway; "
+                     f"give fewer than {progress['total']}")
     return run_session(lambda: run_study(args, progress), script="studies/table4.py", argv=argv, label="table4",
                        what="Table 4 study", out=args.out, resume=args.resume, checkpoints="checkpoint_samples.pkl",
                        where=lambda: f"iteration {progress['step']} of {progress['total']}")

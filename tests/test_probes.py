@@ -338,6 +338,10 @@ def test_evaluate_refuses_settings_it_would_ignore(capsys, args, words):
     ("convergence.py", ["--out", "/dev/null"], "output directory /dev/null is a file"),
     ("robustness.py", ["--budget", "smoke", "--out", "/dev/null"], "output directory /dev/null is a file"),
     ("robustness.py", ["--budget", "smoke", "--workers", "0"], "--workers must be at least 1"),
+    # options that were accepted and silently unused
+    ("table4.py", ["--budget", "smoke", "--scheduler", "tcp://127.0.0.1:1", "--workers", "2"],
+     "--workers and --scheduler exclude each other"),
+    ("table4.py", ["--budget", "smoke", "--stop-after", "99"], "--stop-after 99: the searches end after iteration"),
     ("table3.py", ["--budget", "smoke", "--estimators", "README.md"], "README.md is not a Table 4 study's estimators.pkl"),
 ])
 def test_studies_refuse_bad_paths_and_counts_in_one_line(tmp_path, script, args, words):

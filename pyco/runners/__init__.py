@@ -14,7 +14,7 @@ from .processes import ProcessRunner
 from .serial import SerialRunner
 
 __all__ = ["RunSpec", "Runner", "SerialRunner", "ProcessRunner", "DaskRunner", "PlantCache", "execute",
-           "run_many", "make_runner"]
+           "run_many", "make_runner", "runner_choice", "check_scheduler"]
 
 
 def __getattr__(name: str):
@@ -47,13 +47,39 @@ def check_scheduler(address: str) -> None:
         raise ValueError(f"--scheduler {address!r} is not a scheduler address (tcp://host:port): {exc}") from None
 
 
-def make_runner(workers: int = 1, scheduler: str | None = None, isolate: bool = False) -> Runner:
+def runner_choice(workers: int | None, scheduler: str | None, default: int) -> int | None:
+    """The local worker count a command line's ``--workers`` and ``--scheduler`` ask for, checked;
+    None when a Dask cluster runs the work. Raises ValueError (one line) for a count below 1, for
+    both options at once (the cluster's own workers run the study, so the count would be silently
+    unused) and for a scheduler address that cannot be one.
+
+    Parameters
+    ----------
+    workers:
+        ``--workers`` as given, None when not given.
+    scheduler:
+        ``--scheduler`` as given, None when not given.
+    default:
+        The count when neither is given.
+    """
+    if scheduler is not None:
+        if workers is not None:
+            raise ValueError("--workers and --scheduler exclude each other: the cluster's own workers run the "
+                             "study; drop --workers")
+        check_scheduler(scheduler)
+        return None
+    if workers is not None and workers < 1:
+        raise ValueError(f"--workers must be at least 1, got {workers}")
+    return default if workers is None else workers
+
+
+def make_runner(workers: int | None = 1, scheduler: str | None = None, isolate: bool = False) -> Runner:
     """The runner a command line asks for: ``--scheduler`` (Dask), ``--workers N`` (processes), else serial.
 
     Parameters
     ----------
     workers:
-        Local worker processes; 1 runs in this process unless ``isolate``.
+        Local worker processes; 1 runs in this process unless ``isolate`` (ignored with a scheduler).
     scheduler:
         A Dask scheduler's address (takes precedence).
     isolate:

@@ -246,6 +246,17 @@ def test_a_finished_study_resumed_with_more_generations_ends_as_a_fresh_run_of_t
     assert line.startswith("table2: error: checkpoint ") and "has 3 generations done, more than the 2 asked for" in line
 
 
+def test_resume_without_a_checkpoint_is_a_fresh_study_and_says_so(tmp_path):
+    """--resume where nothing was checkpointed starts afresh, so its wall time is a whole study's and
+    the speed line compares it with the floor (it said 'a resumed study' before)."""
+    proc = subprocess.run([sys.executable, str(ROOT / "studies" / "table2.py"), "--budget", "smoke", "--out",
+                           str(tmp_path), *SMALL, "--resume"], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "arsmc-fbl: no checkpoint to resume in" in proc.stdout
+    speed = json.loads((tmp_path / "hypervolume.json").read_text())["speed"]
+    assert "ratio_to_floor" in speed and "FMU-bound floor" in speed["line"], speed
+
+
 def test_a_second_study_in_the_same_directory_is_refused(small_checkpoint):
     from pyco.optim.checkpoint import DirectoryLock
 
@@ -298,6 +309,10 @@ def test_bad_readings_are_refused_in_one_line(tmp_path):
                                                        "reads 'theta'"),  # was: a WiringError traceback
     (["--plant", str(ROOT / "README.md")], "README.md is not an FMU: it is not a zip archive"),
     (["--scheduler", "notanaddress"], "--scheduler 'notanaddress' is not a scheduler address"),
+    # each of these ran with one of the two options silently unused
+    (["--seeds", "1,2", "--seed", "2"], "give --seed or --seeds, not both"),
+    (["--scheduler", "tcp://127.0.0.1:1", "--workers", "1"], "--workers and --scheduler exclude each other"),
+    (["--generations", "2", "--stop-after", "2"], "--stop-after 2: the searches end after generation 2 anyway"),
 ])
 def test_bad_options_are_one_line_before_anything_runs(tmp_path, args, words):
     line = _refused(tmp_path / "out", *args)

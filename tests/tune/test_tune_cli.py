@@ -222,6 +222,18 @@ def test_a_nonsense_budget_fails_with_one_line(tmp_path):
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.parametrize("args, words", [
+    (["--stop-after", "3"], "--stop-after must be from 1 to 2 (the search ends after generation 3 anyway), got 3"),
+    (["--workers", "2", "--scheduler", "tcp://127.0.0.1:1"], "--workers and --scheduler exclude each other"),
+])
+def test_options_that_would_go_unused_fail_with_one_line(tmp_path, args, words):
+    """Both ran before with the option silently unused (a stop after the last generation, the worker
+    count beside a cluster that has its own)."""
+    res = pyco("tune", ROOT / "studies" / "tune_pendulum.toml", "--budget", "smoke", "--out", tmp_path / "out", *args)
+    assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1 and words in res.stderr, res.stderr
+    assert not (tmp_path / "out").exists()
+
+
 def test_a_missing_study_file_fails_with_one_line(tmp_path):
     res = pyco("tune", tmp_path / "nothing.toml")
     assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1 and "no such study file" in res.stderr
