@@ -24,8 +24,13 @@ def _git(*args: str) -> str:
         return ""
 
 
-def write_manifest(out: Path, study: str, started: float, settings: Mapping[str, Any]) -> Path:
-    """Write ``out/manifest.json``: study, settings, commit (and whether the tree was dirty), times."""
+def write_manifest(out: Path, study: str, started: float, settings: Mapping[str, Any],
+                   staged_for: Path | None = None) -> Path:
+    """Write ``out/manifest.json``: study, settings, commit (and whether the tree was dirty), times.
+
+    ``staged_for``: ``out`` is a staging directory (:mod:`pyco.optim.staging`) whose files go to
+    this directory; the manifest then lists them (``files``) and a resumed study's earlier manifest
+    is read there."""
     from importlib.metadata import PackageNotFoundError, version
 
     def ver(name):
@@ -46,13 +51,18 @@ def write_manifest(out: Path, study: str, started: float, settings: Mapping[str,
         "python": platform.python_version(),
         "packages": {p: ver(p) for p in ("numpy", "scipy", "pymoo", "fmpy", "pandas")},
     }
+    if staged_for is not None:
+        from pyco.optim.staging import published_files
+
+        manifest["files"] = sorted({*published_files(Path(out)), "manifest.json"})
     path = Path(out) / "manifest.json"
-    if "--resume" in sys.argv[1:] and path.exists():
+    earlier_path = Path(staged_for if staged_for is not None else out) / "manifest.json"
+    if "--resume" in sys.argv[1:] and earlier_path.exists():
         # a resumed study's results come from its earlier runs too: keep what they recorded
         try:
-            earlier = json.loads(path.read_text())
+            earlier = json.loads(earlier_path.read_text())
         except (OSError, ValueError):
-            earlier = {"unreadable": str(path)}
+            earlier = {"unreadable": str(earlier_path)}
         manifest["resumed_from"] = [{k: v for k, v in earlier.items() if k != "resumed_from"},
                                     *earlier.get("resumed_from", [])]
     path.write_text(json.dumps(manifest, indent=2, default=str) + "\n")

@@ -64,6 +64,7 @@ from pyco.optim import ControllerProblem, run_checkpointed  # noqa: E402
 from pyco.optim.checkpoint import identity, plant_identity  # noqa: E402
 from pyco.optim.session import StopStudy, positive, run_session  # noqa: E402
 from pyco.optim.together import run_together  # noqa: E402
+from pyco.optim.staging import publish, stage_directory  # noqa: E402
 from pyco.runners import make_runner, run_many, runner_choice  # noqa: E402
 from pyco.dfjm.scenario import DEFAULT_PLANT, Scenario, controller_variables  # noqa: E402
 from manifest import write_manifest  # noqa: E402
@@ -326,10 +327,16 @@ def tune(budget: Budget, runner, out: Path, seed: int, resume: bool, readings: l
         df = pd.DataFrame(X, columns=p.variables)
         df.insert(0, "f2", F[:, 1])
         df.insert(0, "f1", F[:, 0])
-        df.to_csv(out / f"front_{c}.csv", index=False, float_format="%.10g")
         fronts[c] = df
         print(f"seed {seed}, {c}: {p.n_evaluated} runs, {p.n_failed} did not finish, front of {len(df)} points")
     return problems, fronts
+
+
+def write_fronts(where: Path, fronts: dict) -> None:
+    """``front_<search>.csv`` of one seed: objectives, then the design variables."""
+    where.mkdir(parents=True, exist_ok=True)
+    for c, df in fronts.items():
+        df.to_csv(where / f"front_{c}.csv", index=False, float_format="%.10g")
 
 
 def our_points(fronts: dict, readings: list[str]) -> dict[str, tuple[str, str, dict]]:
@@ -491,12 +498,17 @@ def run_study(args, budget: Budget, out: Path, progress: Progress, seeds: list[i
         runner.close()
 
     speed = tuning_speed(searched, t_tune, args, resumed=bool(progress.resumed))
-    columns = write_table(out, ours, results, readings)
-    write_figures(out, fronts, ours, results, readings,
+    # every result goes to out/.incomplete and then into out at once: a run stopped from here on
+    # leaves the earlier run's results whole, never its table beside these fronts
+    stage = stage_directory(out)
+    for k, seed in enumerate(seeds):
+        write_fronts(stage if k == 0 else stage / f"seed_{seed}", per_seed[seed])
+    columns = write_table(stage, ours, results, readings)
+    write_figures(stage, fronts, ours, results, readings,
                   note="" if args.g is None else f"g = {args.g:+g} in plant and model (the published points are for "
                                                  "Table 1's g = -9.81)")
     stats = front_statistics({s: fr for s, fr in per_seed.items()})
-    write_statistics(out, stats)
+    write_statistics(stage, stats)
     first = stats["per_seed"][str(seeds[0])]
     main_label = arsmc_label(readings[0])
     summary = {"hypervolume_normalised": {k[3:]: v for k, v in first.items() if k.startswith("hv ")},
@@ -509,10 +521,12 @@ def run_study(args, budget: Budget, out: Path, progress: Progress, seeds: list[i
                "evaluations": {c: p.n_evaluated for c, p in problems.items()},
                "failed": {c: p.n_failed for c, p in problems.items()},
                "seconds": round(time.time() - t_start, 1), "speed": speed}
-    (out / "hypervolume.json").write_text(json.dumps(summary, indent=2) + "\n")
-    write_manifest(out, "table2", t_start, {"budget": args.budget, "population": budget.pop,
+    (stage / "hypervolume.json").write_text(json.dumps(summary, indent=2) + "\n")
+    write_manifest(stage, "table2", t_start, {"budget": args.budget, "population": budget.pop,
                                             "generations": budget.gens, "seeds": seeds, "readings": readings,
-                                            "g": args.g, "workers": args.workers, "speed": speed})
+                                            "g": args.g, "workers": args.workers, "speed": speed},
+                   staged_for=out)
+    publish(stage, out)
     print_table(out, columns)
     print("normalised hypervolume (ref 5 % beyond the union's nadir): "
           + ", ".join(f"{c} {v:.4g}" for c, v in summary["hypervolume_normalised"].items()))

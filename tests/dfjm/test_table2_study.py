@@ -257,6 +257,37 @@ def test_resume_without_a_checkpoint_is_a_fresh_study_and_says_so(tmp_path):
     assert "ratio_to_floor" in speed and "FMU-bound floor" in speed["line"], speed
 
 
+@pytest.mark.slow
+def test_results_are_one_finished_runs_never_a_mix(tmp_path):
+    """A re-run stopped half way leaves the earlier results byte for byte (it wrote new fronts
+    beside the old table before); a finished re-run with fewer readings and seeds removes the
+    earlier run's fronts it does not replace, and only those (checkpoints stay for --resume)."""
+    out = tmp_path / "out"
+    _run(out, *SMALL, "--readings", "errata,gradient", "--seeds", "1,2")
+    manifest = json.loads((out / "manifest.json").read_text())
+    listed = manifest["files"]
+    assert "front_arsmc-fbl-gradient.csv" in listed and "seed_2/front_fbl.csv" in listed
+    on_disk = sorted(p.relative_to(out).as_posix() for p in out.rglob("*")
+                     if p.is_file() and not p.name.startswith((".", "checkpoint_")))
+    assert listed == on_disk
+    before = {f: (out / f).read_bytes() for f in listed}
+    (out / "notes.txt").write_text("mine")  # the user's own file: never touched
+
+    stopped = subprocess.run([sys.executable, str(ROOT / "studies" / "table2.py"), "--budget", "smoke", "--out",
+                              str(out), *SMALL, "--stop-after", "1"], capture_output=True, text=True, timeout=600)
+    assert stopped.returncode == 0 and "stopped after generation 1 of 2" in stopped.stderr, stopped.stderr[-2000:]
+    assert {f: (out / f).read_bytes() for f in listed} == before
+
+    _run(out, *SMALL)
+    now = json.loads((out / "manifest.json").read_text())["files"]
+    assert "front_arsmc-fbl-gradient.csv" not in now and not (out / "front_arsmc-fbl-gradient.csv").exists()
+    assert not (out / "seed_2").exists()  # its fronts removed, its checkpoints by the fresh start
+    assert (out / "notes.txt").read_text() == "mine" and (out / "checkpoint_fbl.pkl").exists()
+    assert not (out / ".incomplete").exists()
+    table = pd.read_csv(out / "table2.csv", index_col=0)
+    assert not any("gradient" in c for c in table.columns)
+
+
 def test_a_second_study_in_the_same_directory_is_refused(small_checkpoint):
     from pyco.optim.checkpoint import DirectoryLock
 
