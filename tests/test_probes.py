@@ -235,6 +235,9 @@ def test_evaluate_json_of_a_diverged_run_is_strict(capsys):
     assert code == 1
     m = _strict(out)
     assert m["status"] == "diverged" and m["overshoot_theta"] is None
+    # was 1e9 (the optimisers' penalty) beside the nulls, as if it were the run's value
+    assert m["f1"] is None and m["f2"] is None and m["f3"] is None and m["f2_volts"] is None
+    assert 0 < m["stop_time"] < 2
 
 
 # -- start values the FMU does not take ----------------------------------------------------------

@@ -59,16 +59,20 @@ def _cmd_evaluate(args) -> int:
     m = result.summary  # the spec's reduce computed the metrics
     out = {k: getattr(m, k) for k in ("f1", "f2", "f2_volts", "f3", "settling_time_theta", "settling_time_alpha",
                                       "overshoot_theta", "overshoot_alpha", "status")}
+    if not result.ok:
+        # the optimisers' penalty (1e9) is a ranking device, not a value: a run that did not
+        # finish has no f1, f2 or f3 (as the tables show it), only its status and stop time
+        out |= {k: None for k in ("f1", "f2", "f2_volts", "f3")}
     out["stop_time"] = result.stop_time
     if result.message:
         out["message"] = result.message
+    # a metric that is not a number (a run that did not finish) is null in strict JSON, never NaN, and '-'
+    out = {k: None if isinstance(v, float) and not math.isfinite(v) else v for k, v in out.items()}
     if args.json:
-        # strict JSON: a metric that is not a number (a run that did not finish) is null, never NaN
-        print(json.dumps({k: None if isinstance(v, float) and not math.isfinite(v) else v for k, v in out.items()},
-                         allow_nan=False))
+        print(json.dumps(out, allow_nan=False))
     else:
         for k, v in out.items():
-            print(f"{k:22s} {v}")
+            print(f"{k:22s} {'-' if v is None else v}")
     return 0 if result.ok else 1
 
 
