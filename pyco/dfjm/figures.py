@@ -10,7 +10,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Sequence
 
-__all__ = ["SIGNAL_NAMES", "SIGNAL_UNITS", "time_plot"]
+import numpy as np
+
+__all__ = ["SIGNAL_NAMES", "SIGNAL_UNITS", "merged_curves", "time_plot"]
 
 SIGNAL_NAMES = {
     "theta": "servo angle θ", "alpha": "link deflection α", "theta_dot": "servo angular velocity θ'",
@@ -21,13 +23,50 @@ SIGNAL_UNITS = {"theta": "rad", "alpha": "rad", "theta_dot": "rad/s", "alpha_dot
                 "v_cmd": "rad/s⁴", "phi": "rad/s³", "K": "rad/s⁴", "sigma": "rad/s³"}
 
 
+def merged_curves(results: Sequence, labels: Sequence[str], signal: str,
+                  absolute: bool = False) -> list[tuple[list[str], np.ndarray, np.ndarray, int]]:
+    """The curves of ``signal`` to draw: ``(names, t, y, index)``, one per distinct curve.
+
+    A curve equal to an earlier one (two points that are one design, say A = C) would be drawn
+    under it and its legend entry would show a colour found nowhere on the plot: it is drawn once,
+    named for both (``"A = C"``). ``index`` is the first result's position (its colour). A result
+    that did not finish is named "(stopped at t s)"; results without the signal are left out.
+
+    Parameters
+    ----------
+    results:
+        Results with ``data`` (a DataFrame with ``time``), ``ok`` and ``stop_time``.
+    labels:
+        One legend name per result.
+    signal:
+        The column to draw.
+    absolute:
+        Draw ``|signal|`` (for a log axis).
+    """
+    curves: list[tuple[list[str], np.ndarray, np.ndarray, int]] = []
+    for index, (res, lab) in enumerate(zip(results, labels)):
+        if signal not in res.data:
+            continue
+        t, y = res.data["time"].to_numpy(), res.data[signal].to_numpy()
+        if absolute:
+            y = abs(y)
+        if not res.ok:
+            lab = f"{lab} (stopped at {res.stop_time:.3g} s)"
+        same = next((c for c in curves if np.array_equal(c[1], t) and np.array_equal(c[2], y, equal_nan=True)), None)
+        if same is not None:
+            same[0].append(lab)
+        else:
+            curves.append(([lab], t, y, index))
+    return curves
+
+
 def time_plot(results: Sequence, signals: Sequence[str], labels: Sequence[str], title: str, path: str | Path,
               zoom: tuple[float, float] | None = (0.0, 2.0), log_abs: Sequence[str] = ()) -> None:
     """One row per signal: the whole run, and beside it a zoom on ``zoom`` (None: no zoom).
 
     A result that did not finish is drawn up to where it stopped and marked "(stopped at t s)" in
     the legend. Signals in ``log_abs`` are drawn as ``|signal|`` on a log axis (an effort that
-    spans decades).
+    spans decades). Equal curves are drawn once under both names (:func:`merged_curves`).
     """
     import matplotlib
 
@@ -41,17 +80,10 @@ def time_plot(results: Sequence, signals: Sequence[str], labels: Sequence[str], 
     for row, sig in enumerate(signals):
         ax = axes[row, 0]
         inset = axes[row, 1] if zoom else None
-        peak = 0.0
-        for res, lab in zip(results, labels):
-            if sig not in res.data:
-                continue
-            t, y = res.data["time"].to_numpy(), res.data[sig].to_numpy()
-            if sig in log_abs:
-                y = abs(y)
-            peak = max(peak, float(abs(y).max())) if len(y) else peak
-            if not res.ok:
-                lab = f"{lab} (stopped at {res.stop_time:.3g} s)"
-            line, = ax.plot(t, y, label=lab, linewidth=1.1)
+        curves = merged_curves(results, labels, sig, absolute=sig in log_abs)
+        peak = max((float(abs(y).max()) for _, _, y, _ in curves if len(y)), default=0.0)
+        for names, t, y, index in curves:  # each result keeps its colour in every row
+            line, = ax.plot(t, y, label=" = ".join(names), linewidth=1.1, color=f"C{index % 10}")
             if inset is not None:
                 keep = (t >= zoom[0]) & (t <= zoom[1])
                 inset.plot(t[keep], y[keep], linewidth=1.0, color=line.get_color())
