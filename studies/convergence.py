@@ -84,6 +84,11 @@ def main(argv=None) -> int:
         d = ref.data
         base = objectives(d["time"].to_numpy(), d["theta"].to_numpy(), d["alpha"].to_numpy(), d["v_cmd"].to_numpy(),
                           hold=False)
+        published = PAPER.get(label.removesuffix(" (paper)")) if label.endswith(" (paper)") else None
+        if published is not None:  # the paper's Table 2 beside what its design gives here
+            rows.append({"point": label, "step [ms]": "published (Table 2)", "f1": published["f1"],
+                         "f2": published["f2"], **{f"{k} vs continuous": published[k] / base[k] - 1 for k in ("f1", "f2")},
+                         "status": "-"})
         rows.append({"point": label, "step [ms]": "continuous", **base, "status": "ok" if ref.success else ref.message})
         for h in steps:
             r = sampled[(label, h)]
@@ -108,12 +113,18 @@ def main(argv=None) -> int:
             return "-"
         return f"{v:+.2%}" if col.endswith("continuous") else f"{v:.5g}"
 
-    lines = ["| " + " | ".join(cols) + " |", "|---|---|" + "---:|" * (len(cols) - 3) + "---|"]
+    units = {"f1": "f1 [rad·s]", "f2": "f2 (Eq. 73)", "f2 integral": "f2 integral [rad/s³]",
+             "f2 peak": "f2 peak [rad/s⁴]"}
+    lines = ["| " + " | ".join(units.get(c, c) for c in cols) + " |",
+             "|---|---|" + "---:|" * (len(cols) - 3) + "---|"]
     for _, r in df.iterrows():
         lines.append("| " + " | ".join(fmt(r.get(c), c) for c in cols) + " |")
     text = ("# Convergence: the sampled loop against continuous time\n\n"
             "Sampled: FMU co-simulation, zero-order hold on u, Euler on K and phi. Continuous: plant + law + "
-            "adaptation in one LSODA ODE (rtol 1e-9). f2 = f2 integral + f2 peak (Eq. 73), on beta*u.\n\n"
+            "adaptation in one LSODA ODE (rtol 1e-9). f1 = ∫|θ| dt + ∫|α| dt in rad·s; f2 = f2 integral + f2 peak "
+            "(Eq. 73 adds them) on the command βu in rad/s⁴ (the units of y's fourth derivative), so its integral is in rad/s³. "
+            "Rows 'published (Table 2)': the paper's own f1 and f2 for its design, against the continuous "
+            "loop of that design here.\n\n"
             + "\n".join(lines) + "\n")
     (out / "convergence.md").write_text(text)
     write_manifest(out, "convergence", t0, {"budget": args.budget, "steps": steps, "points": list(pts),

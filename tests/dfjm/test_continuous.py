@@ -60,6 +60,13 @@ def test_convergence_study_at_smoke_budget(tmp_path):
     # ERRATA / README: 1 ms is within 0.5 % of continuous time for B, and the error grows with the step
     assert abs(float(b.at["1.0", "f1 vs continuous"])) < 0.005
     assert abs(float(b.at["5.0", "f1 vs continuous"])) > abs(float(b.at["1.0", "f1 vs continuous"]))
-    for _, r in b.iterrows():
+    for step, r in b.drop(index="published (Table 2)").iterrows():
         assert float(r["f2 integral"]) + float(r["f2 peak"]) == pytest.approx(float(r["f2"]), rel=1e-5)  # %.6g
+    # the paper's values beside ours (Table 2 of the paper, typed in again) and the gap to them
+    pub = b.loc["published (Table 2)"]
+    assert float(pub["f1"]) == pytest.approx(0.005863) and float(pub["f2"]) == pytest.approx(408.246)
+    cont = b.loc["continuous"]
+    assert float(pub["f2 vs continuous"]) == pytest.approx(408.246 / float(cont["f2"]) - 1, rel=1e-4)
+    md = (tmp_path / "convergence.md").read_text()
+    assert "f1 [rad·s]" in md and "f2 peak [rad/s⁴]" in md and "| B (paper) | published (Table 2) |" in md
     assert (tmp_path / "manifest.json").exists()
