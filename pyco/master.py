@@ -393,7 +393,7 @@ def start_values(plant: Plant, settings: RunSettings) -> tuple[list[Variable], l
             raise SettingsError(f"{v.name} is {_what(v)}: the FMU takes no start value for it (settable: inputs, "
                                 "parameters and variables with an exact or approx start)")
         variables.append(v)
-        values.append(v.coerce(value, check_range=check))
+        values.append(_start(v, value, check, name))
     for role, value in settings.initial_state.items():
         if role not in plant.roles.initial_state:
             raise UnknownVariableError(
@@ -406,8 +406,17 @@ def start_values(plant: Plant, settings: RunSettings) -> tuple[list[Variable], l
             raise SettingsError(f"{v.name} is set twice, as parameter {twice[0]!r} and as initial state {role!r}: "
                                 "set it in one of them")
         variables.append(v)
-        values.append(v.coerce(value, check_range=check))
+        values.append(_start(v, value, check, role))
     return variables, values
+
+
+def _start(v: Variable, value, check_range: bool, given_as: str):
+    """A start value coerced to ``v``'s kind; NaN refused (no min/max stops it, and the FMU may start
+    from it or fail in initialization with its own words)."""
+    coerced = v.coerce(value, check_range=check_range)
+    if isinstance(coerced, float) and math.isnan(coerced):
+        raise VariableValueError(f"{given_as} = nan: a start value must be a number")
+    return coerced
 
 
 def _what(v: Variable) -> str:

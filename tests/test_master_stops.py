@@ -4,6 +4,7 @@ parameters re-read after a block writes a primary one."""
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -57,14 +58,29 @@ class NaNAfter(StateFeedback):
 
 
 def test_failing_initialization_is_an_fmu_error_with_the_fmus_log(plant):
-    # a NaN initial state: the FMU refuses it in fmi2ExitInitializationMode (pyco passes NaN on)
+    # an infinite initial state: the FMU refuses it in fmi2ExitInitializationMode (pyco passes inf
+    # on, as it may be a parameter's legitimate value; NaN it refuses itself, below)
     scalar, (b0, b1) = _both(plant, [StateFeedback(STATES, [1, 2, 0.1, 0.05])],
-                             RunSettings(stop_time=0.1, initial_state={"theta": math.nan}))
+                             RunSettings(stop_time=0.1, initial_state={"theta": math.inf}))
     for res in (scalar, b0, b1):
         assert res.status is Status.FMU_ERROR and res.stop_time == 0.0 and len(res.data) == 0
         assert res.message == f"initialization failed: fmi2ExitInitializationMode returned Error; FMU log: {INIT_LOG}"
     assert (scalar.tag, b0.tag, b1.tag) == ("s", "b0", "b1")
     assert list(scalar.data.columns) == list(b0.data.columns) == ["time", *STATES, "tip", "u"]
+
+
+@pytest.mark.parametrize("settings, words", [
+    (RunSettings(stop_time=0.1, initial_state={"theta": math.nan}), "theta = nan: a start value must be a number"),
+    (RunSettings(stop_time=0.1, parameters={"m": math.nan}), "m = nan: a start value must be a number"),
+])
+def test_a_nan_start_value_is_refused_before_any_run(plant, settings, words):
+    """NaN passes every min/max check and reached the FMU: the DFJM's refuses it as a state, but a
+    parameter went in (and another exporter's FMU might start from either)."""
+    from pyco.variables import VariableValueError
+
+    for run in (lambda s: Master(plant, []).run(s), lambda s: BatchMaster(plant, [[], []]).run([s, s])):
+        with pytest.raises(VariableValueError, match=re.escape(words)):
+            run(settings)
 
 
 def test_a_tolerance_the_fmu_would_refuse_is_refused_before_any_run(plant):
