@@ -60,11 +60,11 @@ from typing import Callable, Sequence
 
 import numpy as np
 from fmpy.fmi2 import FMU2Slave
-from pyco.arguments import Parser
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from pyco.arguments import Parser  # noqa: E402
 from pyco import Master, Plant, RunSettings  # noqa: E402
 from pyco.batch import BatchMaster  # noqa: E402
 from pyco.blocks.stack import stack_blocks  # noqa: E402

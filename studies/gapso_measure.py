@@ -16,11 +16,11 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from pyco.arguments import Parser
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from pyco.arguments import Parser  # noqa: E402
 from pyco.optim.gapso import minimise_gapso  # noqa: E402
 
 LO, HI = np.zeros(9), np.ones(9)

@@ -30,12 +30,12 @@ import os
 import sys
 import time
 from pathlib import Path
-from pyco.arguments import Parser
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "studies"))
 
+from pyco.arguments import Parser  # noqa: E402
 from pyco.optim import ControllerProblem  # noqa: E402
 from pyco.optim.session import positive  # noqa: E402
 from pyco.runners import ProcessRunner  # noqa: E402

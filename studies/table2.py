@@ -51,11 +51,11 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from pyco.arguments import Parser
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from pyco.arguments import Parser  # noqa: E402
 from pyco import Plant  # noqa: E402
 from pyco.dfjm import DESIGN_VARIABLES, READINGS  # noqa: E402
 from pyco.dfjm.figures import time_plot  # noqa: E402
