@@ -25,12 +25,13 @@ def _git(*args: str) -> str:
 
 
 def write_manifest(out: Path, study: str, started: float, settings: Mapping[str, Any],
-                   staged_for: Path | None = None) -> Path:
+                   staged_for: Path | None = None, resumed: bool | None = None) -> Path:
     """Write ``out/manifest.json``: study, settings, commit (and whether the tree was dirty), times.
 
     ``staged_for``: ``out`` is a staging directory (:mod:`pyco.optim.staging`) whose files go to
     this directory; the manifest then lists them (``files``) and a resumed study's earlier manifest
-    is read there."""
+    is read there. ``resumed``: whether the study continued a checkpoint (None: whether it was
+    asked to, ``--resume`` on the command line)."""
     from importlib.metadata import PackageNotFoundError, version
 
     def ver(name):
@@ -57,7 +58,9 @@ def write_manifest(out: Path, study: str, started: float, settings: Mapping[str,
         manifest["files"] = sorted({*published_files(Path(out)), "manifest.json"})
     path = Path(out) / "manifest.json"
     earlier_path = Path(staged_for if staged_for is not None else out) / "manifest.json"
-    if "--resume" in sys.argv[1:] and earlier_path.exists():
+    if resumed is None:
+        resumed = "--resume" in sys.argv[1:]
+    if resumed and earlier_path.exists():
         # a resumed study's results come from its earlier runs too: keep what they recorded
         try:
             earlier = json.loads(earlier_path.read_text())

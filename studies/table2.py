@@ -64,7 +64,7 @@ from pyco.optim import ControllerProblem, run_checkpointed  # noqa: E402
 from pyco.optim.checkpoint import identity, plant_identity  # noqa: E402
 from pyco.optim.session import StopStudy, positive, run_session  # noqa: E402
 from pyco.optim.together import run_together  # noqa: E402
-from pyco.optim.staging import publish, stage_directory  # noqa: E402
+from pyco.optim.staging import check_stage, publish, stage_directory  # noqa: E402
 from pyco.runners import make_runner, run_many, runner_choice  # noqa: E402
 from pyco.dfjm.scenario import DEFAULT_PLANT, Scenario, controller_variables  # noqa: E402
 from manifest import write_manifest  # noqa: E402
@@ -401,6 +401,15 @@ def write_statistics(out: Path, stats: dict) -> None:
         + "\n".join(lines) + "\n")
 
 
+# each search's files (every reading's ARSMC-FBL and FBL, the first seed's in OUT, the others' in
+# seed_N/): its checkpoint, its front
+SEARCH_FILES = ("{kind}_arsmc-fbl*.{ext}", "{kind}_fbl.{ext}", "seed_*/{kind}_arsmc-fbl*.{ext}", "seed_*/{kind}_fbl.{ext}")
+# every result file a Table 2 study writes, and only those (what a finished re-run may replace or remove)
+RESULT_FILES = (*(p.format(kind="front", ext="csv") for p in SEARCH_FILES), "table2.csv", "table2.md",
+                "statistics.json", "statistics.md", "hypervolume.json", "manifest.json", "fig7_pareto.png",
+                "fig8_control.png", "fig9_theta.png", "fig10_alpha.png", "fig11_theta_dot.png", "fig12_alpha_dot.png")
+
+
 def main(argv=None) -> int:
     parser = Parser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--budget", choices=list(BUDGETS), default="default")
@@ -457,13 +466,13 @@ def main(argv=None) -> int:
                        argv=argv, label="table2", what="Table 2 study", out=out, resume=args.resume,
                        # its own searches' checkpoints only (and its other seeds'): a Table 4 study's
                        # checkpoint_samples.pkl in the same directory is not this study's to remove
-                       checkpoints=("checkpoint_arsmc-fbl*.pkl", "checkpoint_fbl.pkl",
-                                    "seed_*/checkpoint_arsmc-fbl*.pkl", "seed_*/checkpoint_fbl.pkl"),
+                       checkpoints=tuple(p.format(kind="checkpoint", ext="pkl") for p in SEARCH_FILES),
                        where=progress.where)
 
 
 def run_study(args, budget: Budget, out: Path, progress: Progress, seeds: list[int], readings: list[str]) -> int:
     t_start = time.time()
+    check_stage(out)  # a folder in the way of the results: refused now, not after the searches
     print(f"Table 2 study, budget {args.budget}: population {budget.pop}, {budget.gens} generations ({budget.note}); "
           f"seeds {seeds}, readings {readings}" + (f", g = {args.g}" if args.g is not None else ""))
 
@@ -525,8 +534,8 @@ def run_study(args, budget: Budget, out: Path, progress: Progress, seeds: list[i
     write_manifest(stage, "table2", t_start, {"budget": args.budget, "population": budget.pop,
                                             "generations": budget.gens, "seeds": seeds, "readings": readings,
                                             "g": args.g, "workers": args.workers, "speed": speed},
-                   staged_for=out)
-    publish(stage, out)
+                   staged_for=out, resumed=bool(progress.resumed))
+    publish(stage, out, own=RESULT_FILES)
     print_table(out, columns)
     print("normalised hypervolume (ref 5 % beyond the union's nadir): "
           + ", ".join(f"{c} {v:.4g}" for c, v in summary["hypervolume_normalised"].items()))

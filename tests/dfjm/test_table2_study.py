@@ -283,7 +283,10 @@ def test_results_are_one_finished_runs_never_a_mix(tmp_path):
     assert "front_arsmc-fbl-gradient.csv" not in now and not (out / "front_arsmc-fbl-gradient.csv").exists()
     assert not (out / "seed_2").exists()  # its fronts removed, its checkpoints by the fresh start
     assert (out / "notes.txt").read_text() == "mine" and (out / "checkpoint_fbl.pkl").exists()
-    assert not (out / ".incomplete").exists()
+    assert not (out / ".pyco-incomplete").exists()
+    import table2  # every file it published is named in its own list of results (what re-runs replace)
+
+    assert set(now) == {p.relative_to(out).as_posix() for pattern in table2.RESULT_FILES for p in out.glob(pattern)}
     table = pd.read_csv(out / "table2.csv", index_col=0)
     assert not any("gradient" in c for c in table.columns)
 

@@ -1,45 +1,62 @@
-"""pyco.optim.staging: results appear at once; only the same study's listed leftovers go."""
+"""pyco.optim.staging: results appear at once; only the study's own leftovers go, never through a link."""
 
 from __future__ import annotations
 
-import json
+import os
 
-from pyco.optim.staging import STAGE, publish, published_files, stage_directory
+import pytest
+
+from pyco.optim.staging import STAGE, check_stage, publish, published_files, stage_directory
+from pyco.outputs import OutputPathError
+
+OWN = ("a.csv", "gone.csv", "seed_*/a.csv")
 
 
-def _stage(out, study, files):
+def _stage(out, files):
     stage = stage_directory(out)
     for rel in files:
         (stage / rel).parent.mkdir(parents=True, exist_ok=True)
         (stage / rel).write_text(f"new {rel}")
-    (stage / "manifest.json").write_text(json.dumps({"study": study, "files": sorted({*files, "manifest.json"})}))
     return stage
 
 
 def test_a_run_replaces_its_files_and_removes_only_its_own_leftovers(tmp_path):
     out = tmp_path / "out"
     out.mkdir()
-    publish(_stage(out, "t", ["a.csv", "seed_2/a.csv", "gone.csv"]), out)
+    publish(_stage(out, ["a.csv", "seed_2/a.csv", "seed_3/a.csv", "gone.csv"]), out, OWN)
     (out / "mine.txt").write_text("mine")
-    (out / "seed_2" / "checkpoint.pkl").write_text("ck")
-    publish(_stage(out, "t", ["a.csv"]), out)
+    (out / "checkpoint_a.pkl").write_text("ck")
+    (out / "seed_3" / "checkpoint.pkl").write_text("ck")
+    publish(_stage(out, ["a.csv"]), out, OWN)
     assert (out / "a.csv").read_text() == "new a.csv"
-    assert not (out / "gone.csv").exists() and not (out / "seed_2" / "a.csv").exists()
-    assert (out / "seed_2" / "checkpoint.pkl").exists()  # not listed: kept, and so its folder
-    assert (out / "mine.txt").read_text() == "mine" and not (out / STAGE).exists()
+    assert not (out / "gone.csv").exists() and not (out / "seed_2").exists()  # emptied folder removed
+    assert (out / "seed_3" / "checkpoint.pkl").exists()  # not a result: kept, and so its folder
+    assert (out / "mine.txt").read_text() == "mine" and (out / "checkpoint_a.pkl").exists()
+    assert not (out / STAGE).exists()
 
 
-def test_another_studys_files_and_paths_outside_are_never_removed(tmp_path):
-    out = tmp_path / "out"
+def test_nothing_is_removed_through_a_link_and_a_linked_result_is_written_through(tmp_path):
+    out, keep = tmp_path / "out", tmp_path / "keep"
     out.mkdir()
-    (tmp_path / "outside.txt").write_text("x")
-    (out / "b.csv").write_text("other study's")
-    (out / "manifest.json").write_text(json.dumps({"study": "other", "files": ["b.csv"]}))
-    publish(_stage(out, "t", ["a.csv"]), out)
-    assert (out / "b.csv").exists()
-    (out / "manifest.json").write_text(json.dumps({"study": "t", "files": ["../outside.txt", "a.csv"]}))
-    publish(_stage(out, "t", ["a.csv"]), out)
-    assert (tmp_path / "outside.txt").exists()
+    keep.mkdir()
+    (keep / "a.csv").write_text("the user's")
+    os.symlink(keep, out / "seed_2")  # seed_2/a.csv matches OWN, but lives elsewhere
+    (tmp_path / "paper.csv").write_text("old")
+    os.symlink(tmp_path / "paper.csv", out / "a.csv")
+    publish(_stage(out, ["a.csv"]), out, OWN)
+    assert (keep / "a.csv").read_text() == "the user's"
+    assert (out / "a.csv").is_symlink() and (tmp_path / "paper.csv").read_text() == "new a.csv"
+
+
+def test_a_folder_of_that_name_that_is_not_a_stage_is_refused_and_kept(tmp_path):
+    out = tmp_path / "out"
+    (out / STAGE).mkdir(parents=True)
+    (out / STAGE / "my.txt").write_text("mine")
+    with pytest.raises(OutputPathError, match="is not a pyco staging folder"):
+        check_stage(out)
+    with pytest.raises(OutputPathError):
+        stage_directory(out)
+    assert (out / STAGE / "my.txt").read_text() == "mine"
 
 
 def test_an_earlier_unpublished_stage_is_cleared_and_files_are_listed_relative(tmp_path):
