@@ -23,14 +23,13 @@ SIGNAL_UNITS = {"theta": "rad", "alpha": "rad", "theta_dot": "rad/s", "alpha_dot
                 "v_cmd": "rad/s⁴", "phi": "rad/s³", "K": "rad/s⁴", "sigma": "rad/s³"}
 
 
-def merged_curves(results: Sequence, labels: Sequence[str], signal: str,
-                  absolute: bool = False) -> list[tuple[list[str], np.ndarray, np.ndarray, int]]:
-    """The curves of ``signal`` to draw: ``(names, t, y, index)``, one per distinct curve.
+def merged_curves(results: Sequence, labels: Sequence[str], signals: Sequence[str]) -> list[tuple[list[str], int]]:
+    """The results to draw, as ``(names, index)``: one entry per distinct result.
 
-    A curve equal to an earlier one (two points that are one design, say A = C) would be drawn
-    under it and its legend entry would show a colour found nowhere on the plot: it is drawn once,
-    named for both (``"A = C"``). ``index`` is the first result's position (its colour). A result
-    that did not finish is named "(stopped at t s)"; results without the signal are left out.
+    A result equal to an earlier one in time and every one of ``signals`` (two points that are one
+    design, say A = C) would be drawn under it, its legend entry showing a colour found nowhere on
+    the plot: it is drawn once, named for both (``["A", "C"]``). ``index`` is the first result's
+    position (its colour). A result that did not finish is named "(stopped at t s)".
 
     Parameters
     ----------
@@ -38,31 +37,31 @@ def merged_curves(results: Sequence, labels: Sequence[str], signal: str,
         Results with ``data`` (a DataFrame with ``time``), ``ok`` and ``stop_time``.
     labels:
         One legend name per result.
-    signal:
-        The column to draw.
-    absolute:
-        Draw ``|signal|`` (for a log axis).
+    signals:
+        The columns that will be drawn (decided once for all of them, so that every row of a
+        figure draws the same curves in the same colours as its legend).
     """
-    curves: list[tuple[list[str], np.ndarray, np.ndarray, int]] = []
+    def columns(res):
+        return [res.data[c].to_numpy() for c in ("time", *signals) if c in res.data]
+
+    groups: list[tuple[list[str], int]] = []
     for index, (res, lab) in enumerate(zip(results, labels)):
-        if signal not in res.data:
-            continue
-        t, y = res.data["time"].to_numpy(), res.data[signal].to_numpy()
-        if absolute:
-            y = abs(y)
         if not res.ok:
             lab = f"{lab} (stopped at {res.stop_time:.3g} s)"
-        same = next((c for c in curves if np.array_equal(c[1], t) and np.array_equal(c[2], y, equal_nan=True)), None)
+        mine = columns(res)
+        same = next((g for g in groups if len(columns(results[g[1]])) == len(mine) and all(
+            np.array_equal(a, b, equal_nan=True) for a, b in zip(columns(results[g[1]]), mine))), None)
         if same is not None:
             same[0].append(lab)
         else:
-            curves.append(([lab], t, y, index))
-    return curves
+            groups.append(([lab], index))
+    return groups
 
 
 def time_plot(results: Sequence, signals: Sequence[str], labels: Sequence[str], title: str, path: str | Path,
-              zoom: tuple[float, float] | None = (0.0, 2.0), log_abs: Sequence[str] = ()) -> None:
-    """One row per signal: the whole run, and beside it a zoom on ``zoom`` (None: no zoom).
+              zoom: tuple[float, float] | None = (0.0, 2.0), log_abs: Sequence[str] = ()) -> list[str]:
+    """One row per signal: the whole run, and beside it a zoom on ``zoom`` (None: no zoom); returns
+    the legend's entries.
 
     A result that did not finish is drawn up to where it stopped and marked "(stopped at t s)" in
     the legend. Signals in ``log_abs`` are drawn as ``|signal|`` on a log axis (an effort that
@@ -77,12 +76,19 @@ def time_plot(results: Sequence, signals: Sequence[str], labels: Sequence[str], 
     ncols = 2 if zoom else 1
     fig, axes = plt.subplots(len(signals), ncols, figsize=(12.5 if zoom else 10.5, 3.0 * len(signals)),
                              squeeze=False, gridspec_kw={"width_ratios": [3, 1.2]} if zoom else None)
+    groups = merged_curves(results, labels, signals)
     for row, sig in enumerate(signals):
         ax = axes[row, 0]
         inset = axes[row, 1] if zoom else None
-        curves = merged_curves(results, labels, sig, absolute=sig in log_abs)
-        peak = max((float(abs(y).max()) for _, _, y, _ in curves if len(y)), default=0.0)
-        for names, t, y, index in curves:  # each result keeps its colour in every row
+        peak = 0.0
+        for names, index in groups:  # each result keeps its colour in every row
+            res = results[index]
+            if sig not in res.data:
+                continue
+            t, y = res.data["time"].to_numpy(), res.data[sig].to_numpy()
+            if sig in log_abs:
+                y = abs(y)
+            peak = max(peak, float(abs(y).max())) if len(y) else peak
             line, = ax.plot(t, y, label=" = ".join(names), linewidth=1.1, color=f"C{index % 10}")
             if inset is not None:
                 keep = (t >= zoom[0]) & (t <= zoom[1])
@@ -105,10 +111,17 @@ def time_plot(results: Sequence, signals: Sequence[str], labels: Sequence[str], 
             inset.set_title(f"zoom: {zoom[0]:g}-{zoom[1]:g} s", fontsize=8)
     if zoom:
         axes[-1, 1].set_xlabel("time [s]")
-    axes[0, -1].legend(*axes[0, 0].get_legend_handles_labels(), loc="upper left", bbox_to_anchor=(1.03, 1.0),
-                       fontsize=8, frameon=False)
+    # every row's curves in the legend (a result missing the first row's signal is drawn below it)
+    legend: dict[str, object] = {}
+    for ax in axes[:, 0]:
+        for handle, entry in zip(*ax.get_legend_handles_labels()):
+            legend.setdefault(entry, handle)
+    entries = list(legend)
+    axes[0, -1].legend(list(legend.values()), entries, loc="upper left", bbox_to_anchor=(1.03, 1.0), fontsize=8,
+                       frameon=False)
     axes[-1, 0].set_xlabel("time [s]")
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
+    return entries
