@@ -220,6 +220,8 @@ def _cmd_tune(args) -> int:
     workers = runner_choice(args.workers, args.scheduler, default=1)
     out = Path(args.out) if args.out else Path("results") / "tune" / study.path.stem
     if args.stop_after is not None and not 1 <= args.stop_after < budget.generations:
+        if budget.generations == 1:
+            raise ValueError(f"--stop-after: budget {budget.name} has one generation, nothing to stop after")
         raise ValueError(f"--stop-after must be from 1 to {budget.generations - 1} (the search ends after generation "
                          f"{budget.generations} anyway), got {args.stop_after}")
     print(f"tuning {study.controller.kind} on {study.plant.fmu.name}: {', '.join(study.objectives)} over "

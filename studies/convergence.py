@@ -101,7 +101,8 @@ def main(argv=None) -> int:
             rows.append({"point": label, "step [ms]": h * 1e3, **o,
                          **{f"{k} vs continuous": o[k] / base[k] - 1 for k in ("f1", "f2")}, "status": "ok"})
         print(f"{label}: continuous f1 = {base['f1']:.6g}, f2 = {base['f2']:.6g}")
-    df = pd.DataFrame(rows)
+    df = pd.DataFrame(rows, columns=["point", "step [ms]", "f1", "f2", "f2 integral", "f2 peak", "status",
+                                     "f1 vs continuous", "f2 vs continuous"])  # as before the published rows
     df.to_csv(out / "convergence.csv", index=False, float_format="%.6g")
     cols = ["point", "step [ms]", "f1", "f1 vs continuous", "f2", "f2 vs continuous", "f2 integral", "f2 peak",
             "status"]
@@ -123,8 +124,9 @@ def main(argv=None) -> int:
             "Sampled: FMU co-simulation, zero-order hold on u, Euler on K and phi. Continuous: plant + law + "
             "adaptation in one LSODA ODE (rtol 1e-9). f1 = ∫|θ| dt + ∫|α| dt in rad·s; f2 = f2 integral + f2 peak "
             "(Eq. 73 adds them) on the command βu in rad/s⁴ (the units of y's fourth derivative), so its integral is in rad/s³. "
-            "Rows 'published (Table 2)': the paper's own f1 and f2 for its design, against the continuous "
-            "loop of that design here.\n\n"
+            "Rows 'published (Table 2)': the paper's own f1 and f2 for its design; every row's 'vs continuous' is "
+            "its value / the continuous loop's of the same design - 1 (so a published row's is the paper's "
+            "value against ours, the inverse of table2.md's 'vs paper').\n\n"
             + "\n".join(lines) + "\n")
     (out / "convergence.md").write_text(text)
     write_manifest(out, "convergence", t0, {"budget": args.budget, "steps": steps, "points": list(pts),

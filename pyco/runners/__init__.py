@@ -79,7 +79,8 @@ def make_runner(workers: int | None = 1, scheduler: str | None = None, isolate: 
     Parameters
     ----------
     workers:
-        Local worker processes; 1 runs in this process unless ``isolate`` (ignored with a scheduler).
+        Local worker processes (None: 1); 1 runs in this process unless ``isolate`` (ignored with a
+        scheduler).
     scheduler:
         A Dask scheduler's address (takes precedence).
     isolate:
@@ -91,6 +92,7 @@ def make_runner(workers: int | None = 1, scheduler: str | None = None, isolate: 
         from .dask import DaskRunner
 
         return DaskRunner(address=scheduler)
+    workers = 1 if workers is None else workers
     if workers < 1:
         raise ValueError(f"--workers must be at least 1, got {workers}")
     if workers > 1 or isolate:
