@@ -30,6 +30,7 @@ runner a run's result is the scalar master's whatever its batch:
 from __future__ import annotations
 
 import gc
+import math
 import time
 from typing import Callable, Sequence
 
@@ -201,8 +202,9 @@ class BatchMaster:
         # float block outputs the plant-input check does not see (diagnostics, parameter writes, signals
         # between blocks): on arrays a division by zero there gives inf where the scalar path raises
         watch = [j for b in w.order for j in w.block_out[b] if j not in in_slots and w.kinds[j] == "float"]
-        if in_slots:
-            # in initialization mode, as the scalar master: the blocks once at t0, their plant inputs written
+        if in_slots or w.param_writes:
+            # in initialization mode, as the scalar master: the blocks once at t0, their plant inputs
+            # and tunable parameters written
             with np.errstate(all="ignore"):
                 Y0 = stepper.read()
                 for j in range(n_out):
@@ -222,10 +224,28 @@ class BatchMaster:
                         except VariableValueError as exc:
                             init_refused(i, exc)
                 stepper.active[:] &= alive
-                try:
-                    stepper.write()
-                except FMUError:
-                    pass  # the first step reports it, with the instance's log
+                if in_slots:
+                    try:
+                        stepper.write()
+                    except FMUError:
+                        pass  # the first step reports it, with the instance's log
+                for p, (slot, var) in enumerate(w.param_writes):
+                    v = sig[slot]
+                    for i in np.nonzero(alive)[0]:
+                        vi = _plain(v[i])
+                        if isinstance(vi, float) and not math.isfinite(vi):
+                            continue  # the loop's checks report it at the first step
+                        try:
+                            insts[i].set_values([var], [var.coerce(vi, check_range=not s0.allow_out_of_range)])
+                        except VariableValueError as exc:
+                            init_refused(i, exc)
+                            continue
+                        except FMUError:
+                            continue  # written again at the first step, which reports it
+                        try:
+                            last_param[p][i] = vi  # not written again at the first step
+                        except (TypeError, ValueError):
+                            pass  # a String parameter: written again, to the same value
         for i, inst in enumerate(insts):
             if alive[i]:
                 try:

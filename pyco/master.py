@@ -585,10 +585,13 @@ class Master:
         all_float = len(w.float_outputs) == n_out
         float_get = _getter(w.float_outputs)
 
+        written_at_start: list = [math.nan] * len(w.param_writes)  # tunable parameters set there
+
         def inputs_at_start() -> None:
-            # in initialization mode: the blocks once at t0, their plant inputs written, so the
-            # first row of a direct-feedthrough plant sees them (states are not advanced)
-            if not w.plant_inputs:
+            # in initialization mode: the blocks once at t0, their plant inputs and tunable
+            # parameters written, so the first row of a direct-feedthrough plant sees them
+            # (states are not advanced)
+            if not w.plant_inputs and not w.param_writes:
                 return
             sig[0:n_out] = stepper.read()
             refresh_params()
@@ -602,11 +605,21 @@ class Master:
             except Exception as exc:  # the block's own failure, not a configuration error: the run's status
                 raise _BlockFailure(exc) from exc
             u0 = in_get(sig)
-            if all(isinstance(v, (int, float)) and math.isfinite(v) for v in u0 if not isinstance(v, (str, bytes))):
+            if w.plant_inputs and all(isinstance(v, (int, float)) and math.isfinite(v)
+                                      for v in u0 if not isinstance(v, (str, bytes))):
                 try:
                     stepper.write(u0)
                 except VariableValueError as exc:  # a block's value the input cannot take: this run's failure
                     raise _BlockFailure(exc) from exc
+            for i, (slot_, var) in enumerate(w.param_writes):
+                v = sig[slot_]
+                if isinstance(v, float) and not math.isfinite(v):
+                    continue  # the loop's checks report it at the first step
+                try:
+                    inst.set_values([var], [var.coerce(_plain(v), check_range=not settings.allow_out_of_range)])
+                except VariableValueError as exc:
+                    raise _BlockFailure(exc) from exc
+                written_at_start[i] = v
 
         try:
             start_instance(self.plant, inst, settings, inputs_at_start)
@@ -623,7 +636,7 @@ class Master:
                                 tag)
 
         refresh_params()
-        last_param = [math.nan] * len(w.param_writes)
+        last_param = written_at_start  # the loop writes a parameter again only when its value changes
         rewritten = False  # parameters written at this step: read back again after it
         rec_get = _getter(rec_slots)
         n_rec = n // dec + (1 if n % dec else 0) + 1

@@ -270,6 +270,26 @@ def test_a_parameter_that_depends_on_a_scheduled_one_follows_it_on_both_interfac
         np.testing.assert_allclose(J[t <= 0.5 + 1e-9], 0.5 * l ** 2, rtol=1e-14)  # the row of the change: before it
 
 
+@pytest.mark.parametrize("interface", ["cs", "me"])
+def test_a_tunable_parameter_a_block_sets_from_t0_holds_in_the_first_row(pendulum_fmu, interface):
+    """A Schedule setting l = 0.6 from t = 0: the first row is the plant with l = 0.6 (x_tip = l sin
+    phi0, modelica/Pendulum.mo), as when l is a start value. The block's write went in only after
+    the first row, so that row showed the signal l = 0.6 beside the old l's x_tip (0.3 sin phi0)."""
+    from pyco.batch import BatchMaster
+
+    settings = RunSettings(stop_time=0.2, step=0.01, record=["x_tip", "l", "J"])
+    with Plant(pendulum_fmu.with_suffix(".toml"), interface=interface) as p:
+        scalar = Master(p, [Schedule({"l": [(0.0, 0.6)]})]).run(settings)
+        batch = BatchMaster(p, [[Schedule({"l": [(0.0, 0.6)]})]] * 2).run([settings] * 2)
+        started = Master(p, []).run(RunSettings(stop_time=0.2, step=0.01, record=["x_tip", "J"], parameters={"l": 0.6}))
+    for res in (scalar, *batch):
+        assert res.ok, res.message
+        first = res.data.iloc[0]
+        assert first["x_tip"] == pytest.approx(0.6 * math.sin(0.5), rel=1e-12)
+        assert first["J"] == pytest.approx(0.5 * 0.6 ** 2, rel=1e-12)
+        np.testing.assert_allclose(res.data["x_tip"].to_numpy(), started.data["x_tip"].to_numpy(), rtol=0, atol=1e-12)
+
+
 def test_a_variable_set_both_as_parameter_and_as_initial_state_is_refused(pendulum_fmu):
     """phi0 as a parameter and the initial-state role phi (which the roles map to phi0): the run
     took the initial state, pyco's LQR linearised at the parameter; now neither guesses."""
