@@ -43,7 +43,7 @@ from .fmi import BatchStepper, FMUError
 from .lockstep import AFTER, DONE
 from .lockstep import plan as lockstep_plan
 from .master import (RunSettings, WiringError, _getter, _plain, _ranged, begin_instance, block_value_message,
-                     diverged_message, record_slots, sized, typed_frame, wire)
+                     check_sample_steps, diverged_message, record_slots, sized, typed_frame, wire)
 from .variables import InexactIntegerError, VariableValueError
 from .record import BatchRecord
 from .plant import Plant
@@ -125,6 +125,7 @@ class BatchMaster:
                 raise ValueError("runs of a batch must share horizon, step, recording, bound and limits")
         tags = list(tags) if tags is not None else [None] * self.n
         n_steps = s0.n_steps()
+        check_sample_steps(self.blocks, s0.step)
         w = self.wiring
         rec_slots = record_slots(w, s0)
         h, t0, bound, dec, limit = s0.step, s0.start_time, s0.bound, s0.decimation, s0.wall_clock_limit

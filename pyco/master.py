@@ -143,6 +143,27 @@ class RunSettings:
         return int(n)
 
 
+def check_sample_steps(blocks: Sequence[Block], step: float) -> None:
+    """Raise :class:`SettingsError` if a block's ``sample_step`` is not the run's ``step``.
+
+    Parameters
+    ----------
+    blocks:
+        The run's blocks (stacked ones carry an array of steps).
+    step:
+        The run's communication step (s).
+    """
+    for blk in blocks:
+        want = getattr(blk, "sample_step", None)
+        if want is None:
+            continue
+        wants = np.atleast_1d(np.asarray(want, float))
+        off = wants[~(np.abs(wants - step) <= 1e-9 * step)]
+        if off.size:
+            raise SettingsError(f"{blk.name} was built for a step of {off[0]:g} s, the run's step is {step:g} s: "
+                                f"build it with step={step:g}")
+
+
 def _real(value) -> bool:
     return isinstance(value, numbers.Real) and not isinstance(value, bool)
 
@@ -541,6 +562,7 @@ class Master:
         """
         settings = settings or RunSettings()
         n = settings.n_steps()
+        check_sample_steps(self.blocks, settings.step)
         rec_slots = record_slots(self.wiring, settings)
         w = self.wiring
         blocks = self.blocks

@@ -50,11 +50,16 @@ class Block:
         parameter schedule), or signals for other blocks.
     states:
         Names of its continuous states, integrated by the master.
+    sample_step:
+        The communication step (s) the block's law was built for, when it has one (a PID's
+        derivative divides by it); the masters refuse a run of another step instead of running a
+        law scaled wrong. None (default): any step.
     """
 
     inputs: Sequence[str] = ()
     outputs: Sequence[str] = ()
     states: Sequence[str] = ()
+    sample_step: float | None = None
 
     @property
     def name(self) -> str:

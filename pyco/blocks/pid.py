@@ -40,7 +40,8 @@ class PID(Block):
     kp, ki, kd:
         Proportional, integral and derivative gains.
     step:
-        The communication step ``h`` of the runs it is used in (s).
+        The communication step ``h`` of the runs it is used in (s); a run of another step is
+        refused (``sample_step``).
     lower, upper:
         Actuator limits (default: none, ``-inf`` and ``inf``).
     """
@@ -57,6 +58,7 @@ class PID(Block):
         self.outputs = (output,)
         self.kp, self.ki, self.kd = float(kp), float(ki), float(kd)
         self.h = float(step)
+        self.sample_step = self.h  # the contract's name for it: the masters check it against the run's
         self.lower, self.upper = float(lower), float(upper)
 
     def _law(self, x, u):

@@ -104,3 +104,26 @@ def test_the_started_flag_is_one_after_the_first_step_and_stays():
     for e in ERRORS:
         x = [xi + h * d for xi, d in zip(x, pid.derivatives_at(0.0, x, [e, 0.0]))]
         assert x[2] == 1.0
+
+
+def test_a_run_of_another_step_than_the_pids_is_refused(pendulum_fmu):
+    """PID(step=0.02) in a 0.01 s run halved its derivative term (status ok); with the default
+    step=1e-3 it diverged. Both masters now refuse the run, naming the step to build it with."""
+    from pyco import SettingsError
+
+    settings = RunSettings(stop_time=0.1, step=0.01)
+    with Plant(pendulum_fmu) as plant:
+        for step in (0.02, 1e-3):
+            blocks = [Step("phi_r", 0.05, 1.0), PID("phi_r", "phi", "tau", kd=0.01, step=step)]
+            with pytest.raises(SettingsError, match=r"PID was built for a step of .* s, the run's step is 0.01 s: "
+                                                    r"build it with step=0.01"):
+                Master(plant, blocks).run(settings)
+            with pytest.raises(SettingsError, match="PID was built for a step of"):
+                BatchMaster(plant, [blocks, [Step("phi_r", 0.05, 1.0),
+                                             PID("phi_r", "phi", "tau", kd=0.01, step=0.01)]]).run([settings] * 2)
+        ok = Master(plant, [Step("phi_r", 0.05, 1.0), PID("phi_r", "phi", "tau", kd=0.01, step=0.01)]).run(settings)
+    assert ok.ok
+    tau = ok.data["tau"].to_numpy()
+    # by hand: e = r - phi jumps by 1 at t = 0.05, so there tau = kd (e_k - e_{k-1}) / h
+    k = int(round(0.05 / 0.01))
+    assert tau[k] == pytest.approx(0.01 * (1.0 + (ok.data["phi"].iloc[k - 1] - ok.data["phi"].iloc[k])) / 0.01, rel=1e-9)
