@@ -23,6 +23,7 @@ simulation that stops early still writes what it computed and exits 1, as does a
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 from importlib.metadata import entry_points
@@ -150,7 +151,10 @@ def _open_loop(args):
                 step = float(auto_interval(stop - start)) if stop > start else 1.0
         settings = RunSettings(stop_time=float(stop), step=float(step), start_time=float(start), parameters=parameters,
                                record=list(plant.roles.outputs), tolerance=args.tolerance,
-                               allow_out_of_range=args.allow_out_of_range)
+                               allow_out_of_range=args.allow_out_of_range,
+                               # open loop: the FMU's own values, however large in SI units (a
+                               # pressure in Pa); only a non-finite one stops the run, unless asked
+                               bound=math.inf if args.bound is None else args.bound)
     except BaseException:
         plant.close()  # a bad value must not leave the extracted FMU behind
         raise
@@ -300,6 +304,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="set a parameter before the run (number, integer, true/false, enumeration item, text)")
         p.add_argument("--input", action="append", default=[], metavar="NAME=VALUE", help="hold an input constant")
         p.add_argument("--tolerance", type=float, help="integrator tolerance (the FMU's, or pyco's for Model Exchange)")
+        p.add_argument("--bound", type=float, help="stop the run as diverged when an output leaves +/- BOUND "
+                                                   "(default: no bound; a non-finite output always stops it)")
         p.add_argument("--interface", choices=["cs", "me"], help="run as Co-Simulation or as Model Exchange "
                                                                   "(default: Co-Simulation when the FMU has it)")
         p.add_argument("--allow-out-of-range", action="store_true",

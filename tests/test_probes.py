@@ -17,6 +17,7 @@ import tempfile
 import zipfile
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from pyco.cli import main
@@ -355,3 +356,22 @@ def test_studies_refuse_bad_paths_and_counts_in_one_line(tmp_path, script, args,
                           cwd=ROOT, timeout=300)
     assert proc.returncode == 2, proc.stderr[-2000:]
     assert "Traceback" not in proc.stderr and words in proc.stderr.strip().splitlines()[-1]
+
+
+def test_open_loop_runs_have_no_bound_unless_asked(capsys, reference_fmus, tmp_path):
+    """Dahlquist with k = -2 grows as e^(2t), past 1e6 at t = 7: a healthy open-loop run that pyco
+    simulate stopped as 'diverged' (exit 1) and crosscheck called DISAGREE against fmpy's correct
+    run, by a bound of 1e6 no option could lift (a pressure of 20 bar in Pa did the same)."""
+    fmu = reference_fmus("Dahlquist")
+    common = ["--set", "k=-2", "--stop-time", 10, "--step", 0.1]
+    code, out, err = run(capsys, "simulate", fmu, *common, "--output-file", tmp_path / "x.csv")
+    assert code == 0, err
+    import pandas as pd
+
+    x = pd.read_csv(tmp_path / "x.csv")["x"].to_numpy()
+    # the Reference FMU's fixed-step forward Euler at the 0.1 s step: x_k = (1 + 2 * 0.1)^k
+    np.testing.assert_allclose(x, 1.2 ** np.arange(101), rtol=1e-12)
+    code, out, err = run(capsys, "crosscheck", fmu, *common)
+    assert code == 0 and out.strip().endswith("agree"), out + err
+    code, out, err = run(capsys, "simulate", fmu, *common, "--bound", "1e6", "--output-file", tmp_path / "y.csv")
+    assert code == 1 and "diverged" in out + err
