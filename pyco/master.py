@@ -130,8 +130,8 @@ class RunSettings:
         span = self.stop_time - self.start_time
         if not (span > 0):
             raise SettingsError(f"stop time {self.stop_time} must be after start time {self.start_time}")
-        n = round(span / self.step)
-        if abs(n * self.step - span) > 1e-9 * max(1.0, abs(span)):
+        n = grid_steps(span, self.step)
+        if n is None:
             raise SettingsError(
                 f"stop time {self.stop_time} is not a whole number of steps of {self.step} after "
                 f"{self.start_time} ({span / self.step:.6g} steps)"
@@ -141,6 +141,26 @@ class RunSettings:
         if self.tolerance is not None and not (math.isfinite(self.tolerance) and self.tolerance > 0):
             raise SettingsError(f"the tolerance must be positive and finite, got {self.tolerance}")
         return int(n)
+
+
+def grid_steps(span: float, step: float) -> int | None:
+    """The number of steps of ``step`` in ``span``, if it is a whole one (at least 1); else None.
+
+    Whole up to 1e-9 of a step per step (the rounding of decimal times such as 15 s / 1 ms): the
+    tolerance is relative to the step, so a tiny step cannot make any span pass.
+
+    Parameters
+    ----------
+    span:
+        A time span (s), e.g. stop time - start time.
+    step:
+        The communication step (s), > 0.
+    """
+    n = span / step
+    k = round(n)
+    if k < 1 or abs(n - k) > 1e-9 * max(1.0, n):
+        return None
+    return int(k)
 
 
 def check_sample_steps(blocks: Sequence[Block], step: float) -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -296,6 +297,18 @@ def test_a_variable_set_both_as_parameter_and_as_initial_state_is_refused(pendul
     with Plant(pendulum_fmu) as p:
         with pytest.raises(SettingsError, match="phi0 is set twice, as parameter 'phi0' and as initial state 'phi'"):
             Master(p, []).run(RunSettings(stop_time=0.1, step=0.01, parameters={"phi0": 0.0}, initial_state={"phi": 0.3}))
+
+
+@pytest.mark.parametrize("stop, step, words", [
+    (3e-10, 1e-9, "stop time 3e-10 is not a whole number of steps of 1e-09"),  # ran 0 steps, exit 0
+    (2.5e-10, 1e-10, "stop time 2.5e-10 is not a whole number of steps of 1e-10"),  # ended at 2e-10
+])
+def test_the_grid_check_is_relative_to_the_step(stop, step, words):
+    """An absolute tolerance of 1e-9 s let any span pass with a tiny step (found by a probe)."""
+    with pytest.raises(SettingsError, match=re.escape(words)):
+        RunSettings(stop_time=stop, step=step).n_steps()
+    assert RunSettings(stop_time=15.0, step=1e-3).n_steps() == 15000
+    assert RunSettings(stop_time=1e4, step=1e-3).n_steps() == 10_000_000
 
 
 @pytest.mark.parametrize("settings, message", [

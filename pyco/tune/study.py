@@ -40,6 +40,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from ..metrics import MEASURES
+from ..master import grid_steps
 
 __all__ = ["StudyError", "PlantSpec", "Reference", "ScenarioSpec", "ControllerSpec", "DesignVariable",
            "OptimiserSpec", "Study", "load_study", "parse_study", "BUDGETS", "ALGORITHMS", "Budget"]
@@ -344,9 +345,9 @@ def parse_study(data: Mapping[str, Any], path: Path) -> Study:
             raise StudyError(f"[scenario] needs {key}")
     stop, step = _number("[scenario] stop_time", s["stop_time"], positive=True), _number("[scenario] step", s["step"],
                                                                                          positive=True)
-    n = stop / step
-    if abs(n - round(n)) > 1e-9 * max(1.0, n) or round(n) < 1:
-        raise StudyError(f"[scenario] stop_time {stop:g} is not a whole number of steps of {step:g} ({n:.6g} steps)")
+    if grid_steps(stop, step) is None:
+        raise StudyError(f"[scenario] stop_time {stop:g} is not a whole number of steps of {step:g} "
+                         f"({stop / step:.6g} steps)")
     r = s["reference"]
     if not isinstance(r, dict):
         raise StudyError("[scenario] reference must be a table, e.g. { output = \"y\", kind = \"step\", value = 1.0 }")
@@ -369,6 +370,17 @@ def parse_study(data: Mapping[str, Any], path: Path) -> Study:
             raise StudyError("[scenario] reference: a step needs value different from its from (default 0)")
         if not (0 <= ref.at < stop):
             raise StudyError(f"[scenario] reference at = {ref.at:g} must be within [0, stop_time = {stop:g})")
+        if ref.at > 0 and grid_steps(ref.at, step) is None:
+            # the sampled loop sees the step at the next grid point, while overshoot and settling
+            # time would be measured from at: every design's metrics off by the difference
+            raise StudyError(f"[scenario] reference at = {ref.at:g} is not a whole number of steps of {step:g}: "
+                             "the step would act at the next communication point")
+        if stop - ref.at < 2 * step:
+            raise StudyError(f"[scenario] reference at = {ref.at:g} leaves less than two steps before stop_time "
+                             f"= {stop:g}: nothing of the response would be measured")
+    elif "from" in r or "at" in r:
+        raise StudyError(f"[scenario] reference: {'from' if 'from' in r else 'at'} applies to kind = \"step\" "
+                         "only (a constant reference is value from t = 0)")
     limit = s.get("wall_clock_limit", 60.0)
     scenario = ScenarioSpec(
         stop_time=stop, step=step, reference=ref,

@@ -167,6 +167,13 @@ BAD.append(("garbage FMU", ('fmu = "fmus/Pendulum.fmu"', 'fmu = "fmus/Garbage.fm
 BAD.append(("set twice", ("parameters = { b = 0.1 }             # optional, set before each run\n[scenario]",
                          "parameters = { b = 0.1, phi0 = 0.0 }\n[scenario]\ninitial_state = { phi = 0.3 }"),
             "phi0 is set twice, as parameter 'phi0' and as initial state 'phi'"))
+# found by a hostile probe: each ran, and measured something else than it said
+BAD.append(("off-grid step time", ('kind = "step", value = 0.5, at = 0.0', 'kind = "step", value = 0.5, at = 0.005'),
+            "at = 0.005 is not a whole number of steps of 0.01"))
+BAD.append(("step at the end", ('kind = "step", value = 0.5, at = 0.0', 'kind = "step", value = 0.5, at = 4.99'),
+            "leaves less than two steps before stop_time"))
+BAD.append(("from on a constant", ('kind = "step", value = 0.5, at = 0.0', 'kind = "constant", value = 0.5, from = 1.0'),
+            'from applies to kind = "step" only'))
 BAD.append(("text parameter", ("parameters = { b = 0.1 }", 'parameters = { b = "high" }'), "parameters.b must be a number"))
 
 
