@@ -52,6 +52,8 @@ def text_pairs(items: Sequence[str], flag: str) -> dict[str, str]:
         name, sep, value = item.partition("=")
         if not sep or not name.strip():
             raise ValueError(f"{flag} takes NAME=VALUE, got {item!r}")
+        if name.strip() in out:  # the last one would win without a word
+            raise ValueError(f"{flag} {name.strip()} is given twice ({out[name.strip()]} and {value}): give it once")
         out[name.strip()] = value
     return out
 

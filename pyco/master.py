@@ -428,6 +428,9 @@ def start_values(plant: Plant, settings: RunSettings) -> tuple[list[Variable], l
     variables, values = [], []
     for name, value in settings.parameters.items():
         v = plant.variable(name)
+        twice = [other for other, p in zip(settings.parameters, variables) if p.name == v.name]
+        if twice:  # a role and the FMU's name (or two roles) of one variable: the later write would win
+            raise SettingsError(f"{v.name} is set twice, as parameters {twice[0]!r} and {name!r}: set it once")
         if not v.settable_at_start:
             # an FMU may ignore such a value (fmi2SetReal on an output can return OK), so the run
             # would quietly use the model's own: refused here, as fmpy refuses it

@@ -299,6 +299,18 @@ def test_a_variable_set_both_as_parameter_and_as_initial_state_is_refused(pendul
             Master(p, []).run(RunSettings(stop_time=0.1, step=0.01, parameters={"phi0": 0.0}, initial_state={"phi": 0.3}))
 
 
+def test_a_variable_named_twice_among_the_parameters_is_refused(pendulum_fmu, tmp_path):
+    """A role and the FMU's own name of one variable (mass -> m): the later write won silently."""
+    import shutil
+
+    shutil.copy(pendulum_fmu, tmp_path / "Pendulum.fmu")
+    (tmp_path / "Pendulum.toml").write_text('fmu = "Pendulum.fmu"\n[inputs]\ntau = "tau"\n[outputs]\nphi = "phi"\n'
+                                            '[parameters]\nmass = "m"\n')
+    with Plant(tmp_path / "Pendulum.toml") as p:
+        with pytest.raises(SettingsError, match="m is set twice, as parameters 'mass' and 'm': set it once"):
+            Master(p, []).run(RunSettings(stop_time=0.1, step=0.01, parameters={"mass": 1.0, "m": 2.0}))
+
+
 @pytest.mark.parametrize("stop, step, words", [
     (3e-10, 1e-9, "stop time 3e-10 is not a whole number of steps of 1e-09"),  # ran 0 steps, exit 0
     (2.5e-10, 1e-10, "stop time 2.5e-10 is not a whole number of steps of 1e-10"),  # ended at 2e-10

@@ -375,3 +375,15 @@ def test_open_loop_runs_have_no_bound_unless_asked(capsys, reference_fmus, tmp_p
     assert code == 0 and out.strip().endswith("agree"), out + err
     code, out, err = run(capsys, "simulate", fmu, *common, "--bound", "1e6", "--output-file", tmp_path / "y.csv")
     assert code == 1 and "diverged" in out + err
+
+
+@pytest.mark.parametrize("flag, pair", [("--set", "e="), ("--input", "u=")])
+def test_an_option_given_twice_for_one_name_is_refused(capsys, reference_fmus, tmp_path, flag, pair):
+    """--set e=0.6 --set e=0.9 ran with e = 0.9 (the last won, exit 0); now one line, exit 2."""
+    fmu = reference_fmus("BouncingBall") if flag == "--set" else reference_fmus("Feedthrough")
+    name = "e" if flag == "--set" else "Float64_continuous_input"
+    code, out, err = run(capsys, "simulate", fmu, flag, f"{name}=0.6", flag, f"{name}=0.9", "--stop-time", 0.1,
+                         "--output-file", tmp_path / "x.csv")
+    assert code == 2 and out == ""
+    one_line(err, f"{flag} {name} is given twice (0.6 and 0.9): give it once")
+    assert not (tmp_path / "x.csv").exists()
