@@ -8,6 +8,9 @@ the integrator's tolerance for Model Exchange, where both use CVode with the sam
 
 from __future__ import annotations
 
+import contextlib
+import io
+import re
 from dataclasses import dataclass, field
 from typing import Mapping
 
@@ -83,15 +86,28 @@ def _fmpy_arguments(plant: Plant, inputs: Mapping[str, object], settings: RunSet
             kind = plant.variable(n).kind
             if kind in ("str", "bytes"):
                 raise ValueError(f"crosscheck cannot hand the {kind} input {n} to fmpy.simulate_fmu")
-            dtypes.append((plant.variable(n).name, {"float": float, "int": np.int64, "bool": bool}[kind]))
-        signals = np.array([(settings.start_time, *inputs.values()), (settings.stop_time, *inputs.values())],
-                           dtype=[("time", float), *dtypes])
+            integer = np.uint64 if plant.variable(n).type == "UInt64" else np.int64  # the range of each
+            dtypes.append((plant.variable(n).name, {"float": float, "int": integer, "bool": bool}[kind]))
+        try:
+            signals = np.array([(settings.start_time, *inputs.values()), (settings.stop_time, *inputs.values())],
+                               dtype=[("time", float), *dtypes])
+        except OverflowError as exc:
+            raise ValueError(f"crosscheck cannot hand these inputs to fmpy.simulate_fmu: {exc}") from None
     outputs = [plant.variable(r).name for r in plant.roles.outputs]
     return dict(filename=str(plant.fmu.path), start_time=settings.start_time, stop_time=settings.stop_time,
                 output_interval=settings.step, relative_tolerance=settings.tolerance,
                 fmi_type="CoSimulation" if plant.fmu.interface == "cs" else "ModelExchange",
                 start_values={plant.variable(k).name: v for k, v in settings.parameters.items()},
                 input=signals, output=outputs, **({} if plant.fmu.interface == "cs" else {"record_events": False}))
+
+
+def _fmpy_notes(printed: str) -> list[str]:
+    """What fmpy printed during its run, as the report's notes (its per-input warnings as one)."""
+    missing = re.findall(r'^Warning: missing input for variable "([^"]+)"', printed, flags=re.M)
+    others = [line.strip() for line in printed.splitlines()
+              if line.strip() and not line.startswith("Warning: missing input for variable")]
+    notes = [f"inputs not given ({', '.join(missing)}) are held at their start values by both"] if missing else []
+    return notes + [f"fmpy: {line}" for line in others]
 
 
 def fmpy_reference(plant: Plant, inputs: Mapping[str, object], settings: RunSettings) -> np.ndarray:
@@ -128,8 +144,10 @@ def crosscheck(plant: Plant, inputs: Mapping[str, object], settings: RunSettings
         settings = replace(settings, tolerance=default)
     arguments = _fmpy_arguments(plant, inputs, settings)  # what fmpy cannot take: refused before any run
     res = Master(plant, [Constant(n, v) for n, v in inputs.items()]).run(settings)
+    said = io.StringIO()  # fmpy prints a warning per input not given: a note of the report instead
     try:
-        ref = fmpy.simulate_fmu(**arguments)
+        with contextlib.redirect_stdout(said):
+            ref = fmpy.simulate_fmu(**arguments)
     except Exception as exc:  # fmpy's run failed (an FMU error, CVode): reported, nothing to compare with
         first = (str(exc).strip().splitlines() or [""])[0]
         report = CrosscheckReport(plant.fmu.path.name, plant.fmu.interface, res.status.value, (len(res.data), 0),
@@ -140,6 +158,7 @@ def crosscheck(plant: Plant, inputs: Mapping[str, object], settings: RunSettings
         return report
     report = CrosscheckReport(plant.fmu.path.name, plant.fmu.interface, res.status.value, (len(res.data), len(ref)),
                               rtol, atol)
+    report.notes += _fmpy_notes(said.getvalue())
     if res.status.value not in ("ok", "terminated"):
         report.problems.append(f"pyco's run stopped: {res.message}")
     n = min(len(res.data), len(ref))

@@ -387,3 +387,14 @@ def test_an_option_given_twice_for_one_name_is_refused(capsys, reference_fmus, t
     assert code == 2 and out == ""
     one_line(err, f"{flag} {name} is given twice (0.6 and 0.9): give it once")
     assert not (tmp_path / "x.csv").exists()
+
+
+def test_crosscheck_hands_a_uint64_beyond_int64_to_fmpy_and_keeps_its_warnings_as_notes(capsys, reference_fmus):
+    """UInt64_input = 2**63 was an OverflowError traceback (the input array was int64); fmpy's
+    'Warning: missing input' lines went to the terminal between the report's."""
+    fmu = reference_fmus("Feedthrough", fmi_version=3)
+    code, out, err = run(capsys, "crosscheck", fmu, "--stop-time", 0.1, "--step", 0.05,
+                         "--input", f"UInt64_input={2 ** 63}")
+    assert code == 0 and out.strip().endswith("agree"), out + err
+    assert "Warning" not in out + err and "Traceback" not in err
+    assert "inputs not given (Float32_continuous_input," in out and "held at their start values by both" in out
