@@ -398,3 +398,20 @@ def test_crosscheck_hands_a_uint64_beyond_int64_to_fmpy_and_keeps_its_warnings_a
     assert code == 0 and out.strip().endswith("agree"), out + err
     assert "Warning" not in out + err and "Traceback" not in err
     assert "inputs not given (Float32_continuous_input," in out and "held at their start values by both" in out
+
+
+def test_a_float32_value_beyond_its_range_is_refused(capsys, reference_fmus, tmp_path):
+    """1e39 into a Float32 input became inf in the C call (exit 1, 'diverged'), where an Int8 of 200
+    was refused: the same one line, exit 2, now; the largest float32 still passes."""
+    fmu = reference_fmus("Feedthrough", fmi_version=3)
+    code, out, err = run(capsys, "simulate", fmu, "--stop-time", 0.01, "--step", 0.01,
+                         "--input", "Float32_continuous_input=1e39", "--output-file", tmp_path / "x.csv")
+    assert code == 2
+    one_line(err, "Float32_continuous_input (Float32): 1e+39 is outside the type's range")
+    big = float(np.finfo(np.float32).max)
+    code, out, err = run(capsys, "simulate", fmu, "--stop-time", 0.01, "--step", 0.01,
+                         "--input", f"Float32_continuous_input={big!r}", "--output-file", tmp_path / "y.csv")
+    assert code == 0, err
+    import pandas as pd
+
+    assert pd.read_csv(tmp_path / "y.csv")["Float32_continuous_output"].iloc[-1] == big
