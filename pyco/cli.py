@@ -171,6 +171,17 @@ def _run_open_loop(plant, inputs, settings):
         return master.run(settings)
 
 
+def _check_plot_format(path: Path) -> None:
+    """ValueError unless matplotlib can write ``path``'s format (checked before the run, not after)."""
+    from matplotlib.figure import Figure
+
+    formats = Figure().canvas.get_supported_filetypes()
+    fmt = path.suffix.lstrip(".").lower()
+    if fmt not in formats:
+        raise ValueError(f"--plot {path}: matplotlib cannot write {'.' + fmt if fmt else 'a file without a suffix'}; "
+                         f"use one of {', '.join('.' + f for f in sorted(formats))}")
+
+
 def _cmd_simulate(args) -> int:
     from .outputs import check_outputs, write_atomic
     from .result import Status, plot_results
@@ -178,6 +189,8 @@ def _cmd_simulate(args) -> int:
     fmu_path = Path(args.fmu)
     # checked before anything runs: a long simulation must not end in an unwritable path
     check_outputs({"--output-file": args.output_file, "--plot": args.plot}, [fmu_path, fmu_path.with_suffix(".toml")])
+    if args.plot:
+        _check_plot_format(Path(args.plot))
     plant, inputs, settings = _open_loop(args)
     try:
         result = _run_open_loop(plant, inputs, settings)
@@ -195,7 +208,8 @@ def _cmd_simulate(args) -> int:
                                                          title=f"{plant.name}: open loop"))
     print(f"{result.status.value}: {len(result.data)} rows to {out}" + (f", plot {args.plot}" if args.plot else ""))
     if result.status is Status.TERMINATED:
-        print(f"the FMU ended the simulation at t = {result.stop_time:g}: {result.message}", file=sys.stderr)
+        said = f"the FMU ended the simulation at t = {result.stop_time:g}"
+        print(result.message if result.message.startswith(said) else f"{said}: {result.message}", file=sys.stderr)
         return 0
     if not result.ok:
         print(f"stopped early at t = {result.stop_time:g}: {result.message}", file=sys.stderr)
@@ -340,6 +354,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     from .fmi import FMUError, FMUFormatError, UnknownVariableError
+    from .linearize import LinearizeFailed
     from .master import SettingsError, WiringError
     from .plant import PlantConfigError
 
@@ -354,7 +369,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             ValueError) as exc:
         print(f"pyco {args.command}: error: {exc}", file=sys.stderr)
         return 2
-    except OSError as exc:  # the disk is full, a file went away during the run: the run failed
+    except (OSError, LinearizeFailed) as exc:  # the disk is full, a file went away, the FMU failed: the run failed
         print(f"pyco {args.command}: error: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:

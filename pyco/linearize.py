@@ -30,7 +30,7 @@ from typing import Mapping
 
 import numpy as np
 
-__all__ = ["LinearModel", "LinearizeError", "linearize", "format_model", "EQUILIBRIUM_TOLERANCE"]
+__all__ = ["LinearModel", "LinearizeError", "LinearizeFailed", "linearize", "format_model", "EQUILIBRIUM_TOLERANCE"]
 
 EQUILIBRIUM_TOLERANCE = 1e-8  # |dx/dt| <= this * max(1, |x|) for every state
 _REL_STEP = 1e-6  # central-difference step, relative to max(1, |z|)
@@ -38,6 +38,11 @@ _REL_STEP = 1e-6  # central-difference step, relative to max(1, |z|)
 
 class LinearizeError(ValueError):
     """The FMU cannot be linearised (no Model Exchange interface, unknown names, ...)."""
+
+
+class LinearizeFailed(RuntimeError):
+    """The FMU failed while being simulated to the operating point or evaluated there (an FMI call
+    returned an error, the FMU ended the simulation): a failed run, not bad input."""
 
 
 @dataclass(frozen=True)
@@ -153,7 +158,7 @@ def linearize(fmu: str | Path, parameters: Mapping[str, float] | None = None, in
     """
     from .fmi import FMUError
     from .master import RunSettings, SettingsError, start_instance
-    from .variables import VariableValueError
+    from .variables import RANGE_ADVICE, VariableValueError
 
     path = Path(fmu)
     if not path.exists():
@@ -240,9 +245,10 @@ def linearize(fmu: str | Path, parameters: Mapping[str, float] | None = None, in
             else:
                 A, B, C, D = fd
         except (VariableValueError, SettingsError) as exc:
-            raise LinearizeError(f"{path.name}: {exc}") from None
+            # no allow_out_of_range here: the advice to pass it does not apply
+            raise LinearizeError(f"{path.name}: {str(exc).replace(RANGE_ADVICE, '')}") from None
         except FMUError as exc:
-            raise LinearizeError(f"{path.name}: an FMI call failed while linearising: {exc}") from exc
+            raise LinearizeFailed(f"{path.name}: an FMI call failed while linearising: {exc}") from exc
     finally:
         plant.close()
     if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B)) and np.all(np.isfinite(C)) and np.all(np.isfinite(D))):

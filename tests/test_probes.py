@@ -415,3 +415,31 @@ def test_a_float32_value_beyond_its_range_is_refused(capsys, reference_fmus, tmp
     import pandas as pd
 
     assert pd.read_csv(tmp_path / "y.csv")["Float32_continuous_output"].iloc[-1] == big
+
+
+def test_a_plot_format_matplotlib_cannot_write_is_refused_before_the_run(capsys, reference_fmus, tmp_path):
+    """--plot o.xyz was refused after the run, its CSV already written."""
+    code, out, err = run(capsys, "simulate", reference_fmus("BouncingBall"), "--output-file", tmp_path / "o.csv",
+                         "--plot", tmp_path / "o.xyz")
+    assert code == 2 and out == ""
+    one_line(err, "--plot", "matplotlib cannot write .xyz; use one of", ".png")
+    assert not (tmp_path / "o.csv").exists()
+
+
+def test_linearize_says_a_failing_fmu_is_a_failed_run_and_gives_no_advice_it_has_no_option_for(
+        capsys, reference_fmus):
+    """Stair ends the simulation at t = 9: --at-time 20 exited 2 (bad input) for a failed run; an
+    out-of-range --set advised --allow-out-of-range, which linearize does not have."""
+    code, out, err = run(capsys, "linearize", reference_fmus("Stair"), "--at-time", 20)
+    assert code == 1
+    one_line(err, "the FMU ended the simulation at t = 9")
+    code, out, err = run(capsys, "linearize", reference_fmus("BouncingBall"), "--set", "e=0.4")
+    assert code == 2
+    assert "allow" not in one_line(err, "e (Real): 0.4 is outside its declared range [0.5, 1]")
+
+
+def test_a_run_the_fmu_ends_says_so_once(capsys, reference_fmus, tmp_path):
+    code, out, err = run(capsys, "simulate", reference_fmus("Stair"), "--stop-time", 20, "--output-file",
+                         tmp_path / "s.csv")
+    assert code == 0 and out.startswith("terminated:")
+    assert one_line(err, "the FMU ended the simulation at t = 9").count("ended the simulation") == 1
