@@ -372,6 +372,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (OSError, LinearizeFailed) as exc:  # the disk is full, a file went away, the FMU failed: the run failed
         print(f"pyco {args.command}: error: {exc}", file=sys.stderr)
         return 1
+    except MemoryError:  # asked for more than this machine holds: the run failed, in one line
+        print(f"pyco {args.command}: error: out of memory", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print(f"pyco {args.command}: interrupted", file=sys.stderr)
         return 130

@@ -274,12 +274,19 @@ def _number(where: str, v: Any, positive: bool = False, finite: bool = True) -> 
     return v
 
 
-def _integer(where: str, v: Any, least: int) -> int:
+def _integer(where: str, v: Any, least: int, most: int | None = None) -> int:
     if isinstance(v, bool) or not isinstance(v, int):
         raise StudyError(f"{where} must be a whole number, got {v!r}")
     if v < least:
         raise StudyError(f"{where} must be at least {least}, got {v}")
+    if most is not None and v > most:
+        raise StudyError(f"{where} must be at most {most}, got {v}")
     return v
+
+
+# a generation's designs, results and pymoo's arrays are held in memory at once: 10^11 asked for
+# terabytes (a MemoryError deep in pymoo); a million runs a generation is beyond any sensible search
+MAX_POPULATION = 1_000_000
 
 
 def _table(data: Mapping, name: str, required: bool = True) -> dict:
@@ -451,13 +458,13 @@ def parse_study(data: Mapping[str, Any], path: Path) -> Study:
     if algorithm in SINGLE_OBJECTIVE and len(objectives) != 1:
         raise StudyError(f"[optimiser] algorithm {algorithm} minimises one objective; the study has "
                          f"{len(objectives)}: use nsga2")
-    pop = _integer("[optimiser] population", opt.get("population", 40), 2)
+    pop = _integer("[optimiser] population", opt.get("population", 40), 2, MAX_POPULATION)
     gens = _integer("[optimiser] generations", opt.get("generations", 30), 1)
     seed = _integer("[optimiser] seed", opt.get("seed", 1), 0)
     smoke = opt.get("smoke", {"population": SMOKE[0], "generations": SMOKE[1]})
     if not isinstance(smoke, dict) or set(smoke) - {"population", "generations"}:
         raise StudyError("[optimiser] smoke must be { population = N, generations = M }")
-    smoke = (_integer("[optimiser] smoke population", smoke.get("population", SMOKE[0]), 2),
+    smoke = (_integer("[optimiser] smoke population", smoke.get("population", SMOKE[0]), 2, MAX_POPULATION),
              _integer("[optimiser] smoke generations", smoke.get("generations", SMOKE[1]), 1))
     optimiser = OptimiserSpec(algorithm=algorithm, population=pop, generations=gens, seed=seed, smoke=smoke)
     return Study(path=path.resolve(), plant=plant, scenario=scenario, controller=controller,

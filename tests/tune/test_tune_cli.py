@@ -174,6 +174,8 @@ BAD.append(("step at the end", ('kind = "step", value = 0.5, at = 0.0', 'kind = 
             "leaves less than two steps before stop_time"))
 BAD.append(("from on a constant", ('kind = "step", value = 0.5, at = 0.0', 'kind = "constant", value = 0.5, from = 1.0'),
             'from applies to kind = "step" only'))
+BAD.append(("huge population", ("population = 40", "population = 100000000000"),
+            "population must be at most 1000000, got 100000000000"))  # was a MemoryError traceback in pymoo
 BAD.append(("text parameter", ("parameters = { b = 0.1 }", 'parameters = { b = "high" }'), "parameters.b must be a number"))
 
 
