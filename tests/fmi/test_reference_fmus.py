@@ -194,7 +194,7 @@ def test_fmi3_clocks_and_arrays_are_refused_by_name(reference_fmus, capsys, tmp_
     # info still describes it, and says why pyco cannot run it
     assert main(["info", str(reference_fmus(model, 3))]) == 0
     out = capsys.readouterr().out
-    assert "pyco runs it as not at all" in out and {"Clocks": "inClock1", "StateSpace": "x0"}[model] in out
+    assert "pyco cannot run it: " in out and {"Clocks": "inClock1", "StateSpace": "x0"}[model] in out
 
 
 # -- done when: every CS Reference FMU as fmpy runs it ------------------------------------------------
