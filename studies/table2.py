@@ -381,8 +381,23 @@ def front_statistics(per_seed: dict[int, dict[str, pd.DataFrame]]) -> dict:
             "mean": table.mean().to_dict(), "sd": sd.to_dict()}
 
 
+def strict_json(data) -> str:
+    """``data`` as strict JSON, indented: a number that is not finite (a measure of an empty front)
+    is null, never the NaN that JSON readers refuse."""
+    def clean(v):
+        if isinstance(v, float) and not math.isfinite(v):
+            return None
+        if isinstance(v, dict):
+            return {k: clean(x) for k, x in v.items()}
+        if isinstance(v, (list, tuple)):
+            return [clean(x) for x in v]
+        return v
+
+    return json.dumps(clean(data), indent=2, allow_nan=False)
+
+
 def write_statistics(out: Path, stats: dict) -> None:
-    (out / "statistics.json").write_text(json.dumps(stats, indent=2) + "\n")
+    (out / "statistics.json").write_text(strict_json(stats) + "\n")
     keys = list(stats["mean"])
     lines = ["| measure | mean +/- sd | " + " | ".join(f"seed {s}" for s in stats["seeds"]) + " |",
              "|---|---:|" + "---:|" * len(stats["seeds"])]
@@ -530,7 +545,7 @@ def run_study(args, budget: Budget, out: Path, progress: Progress, seeds: list[i
                "evaluations": {c: p.n_evaluated for c, p in problems.items()},
                "failed": {c: p.n_failed for c, p in problems.items()},
                "seconds": round(time.time() - t_start, 1), "speed": speed}
-    (stage / "hypervolume.json").write_text(json.dumps(summary, indent=2) + "\n")
+    (stage / "hypervolume.json").write_text(strict_json(summary) + "\n")
     write_manifest(stage, "table2", t_start, {"budget": args.budget, "population": budget.pop,
                                             "generations": budget.gens, "seeds": seeds, "readings": readings,
                                             "g": args.g, "workers": args.workers, "speed": speed},
@@ -545,6 +560,10 @@ def run_study(args, budget: Budget, out: Path, progress: Progress, seeds: list[i
             print(f"coverage over {len(seeds)} seed(s): C({c}, FBL) = {m[f'C({c}, fbl)']:.2f} +/- "
                   f"{sd[f'C({c}, fbl)']:.2f}, C(FBL, {c}) = {m[f'C(fbl, {c})']:.2f} +/- {sd[f'C(fbl, {c})']:.2f}")
     print("(nested design spaces: lam = K0 = gamma1 = 0 is FBL, so ARSMC-FBL covering FBL is expected)")
+    empty = [c for c, df in fronts.items() if not len(df)]
+    if empty:
+        print(f"no front for {', '.join(empty)}: every run of {'that search' if len(empty) == 1 else 'those searches'} "
+              "failed (see the status rows of the table)")
     print(speed["line"])
     print(f"done in {summary['seconds']} s; results in {out}")
     return 0
@@ -585,7 +604,7 @@ def tuning_speed(problems, seconds: float, args, resumed: bool) -> dict:
         return speed
     speed["fmu_c_loop_us"] = round(floor_us, 4)
     closed_us = closed_loop_floor_us(problems, plant)
-    speed["fmu_c_loop_closed_us"] = round(closed_us, 4)
+    speed["fmu_c_loop_closed_us"] = round(closed_us, 4) if math.isfinite(closed_us) else None
     if args.scheduler:
         speed["line"] = (f"speed: {runs} runs, {steps} steps in {seconds:.1f} s on the cluster; fmu_c_loop "
                          f"{floor_us:.3f} us here (no floor: the cluster's cores are not known)")
@@ -595,13 +614,17 @@ def tuning_speed(problems, seconds: float, args, resumed: bool) -> dict:
     floor_s = steps * floor_us * 1e-6 / lanes
     closed_s = steps * closed_us * 1e-6 / lanes
     g5 = lambda x: float(f"{x:.5g}")  # noqa: E731 (5 significant digits, whatever the scale)
-    speed |= {"floor_seconds": g5(floor_s), "ratio_to_floor": g5(seconds / floor_s),
-              "closed_floor_seconds": g5(closed_s), "ratio_to_closed_floor": g5(seconds / closed_s)}
-    speed["line"] = (f"speed: the searches took {seconds:.1f} s for {runs} runs ({steps:.3g} steps) = "
-                     f"{seconds / floor_s:.2f}x their FMU-bound floor of {floor_s:.1f} s ({steps:.3g} steps x "
-                     f"fmu_c_loop {floor_us:.3f} us measured in this run / {_lanes_text(args.workers, lanes)}), "
-                     f"{seconds / closed_s:.2f}x the floor of their own closed loops ({closed_s:.1f} s: the FMU "
-                     f"with {CLOSED_SAMPLE} evaluated designs' inputs replayed costs {closed_us:.3f} us a step)")
+    speed |= {"floor_seconds": g5(floor_s), "ratio_to_floor": g5(seconds / floor_s)}
+    line = (f"speed: the searches took {seconds:.1f} s for {runs} runs ({steps:.3g} steps) = "
+            f"{seconds / floor_s:.2f}x their FMU-bound floor of {floor_s:.1f} s ({steps:.3g} steps x "
+            f"fmu_c_loop {floor_us:.3f} us measured in this run / {_lanes_text(args.workers, lanes)}), ")
+    if math.isfinite(closed_s):
+        speed |= {"closed_floor_seconds": g5(closed_s), "ratio_to_closed_floor": g5(seconds / closed_s)}
+        line += (f"{seconds / closed_s:.2f}x the floor of their own closed loops ({closed_s:.1f} s: the FMU "
+                 f"with {CLOSED_SAMPLE} evaluated designs' inputs replayed costs {closed_us:.3f} us a step)")
+    else:
+        line += "no closed-loop floor (no evaluated design ran long enough to replay its inputs)"
+    speed["line"] = line
     return speed
 
 

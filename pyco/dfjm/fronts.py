@@ -38,8 +38,13 @@ def strict_dominated_share(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def bounds_of(*fronts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Ideal (componentwise min) and nadir (max) of the union of ``fronts``."""
-    union = np.vstack([np.atleast_2d(f) for f in fronts if np.size(f)])
+    """Ideal (componentwise min) and nadir (max) of the union of ``fronts``; NaN when they hold no
+    point (every run of a search failed: nothing to normalise by)."""
+    points = [np.atleast_2d(f) for f in fronts if np.size(f)]
+    if not points:
+        width = max((np.shape(f)[-1] for f in fronts if np.ndim(f) == 2), default=2)
+        return np.full(width, np.nan), np.full(width, np.nan)
+    union = np.vstack(points)
     return union.min(axis=0), union.max(axis=0)
 
 

@@ -291,6 +291,25 @@ def test_results_are_one_finished_runs_never_a_mix(tmp_path):
     assert not any("gradient" in c for c in table.columns)
 
 
+def test_a_study_whose_every_run_fails_ends_with_its_table_and_says_so(tmp_path):
+    """g = 1e5 (gravity no design holds): every run diverges. The study ended in a traceback from
+    the statistics of two empty fronts; it now writes its table of statuses, strict JSON (null, not
+    NaN) and one line naming the searches without a front."""
+    proc = subprocess.run([sys.executable, str(ROOT / "studies" / "table2.py"), "--budget", "smoke", "--out",
+                           str(tmp_path), "--workers", "1", "--population", "4", "--generations", "1", "--g", "1e5"],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "no front for arsmc-fbl, fbl: every run of those searches failed" in proc.stdout
+
+    def refuse(name):
+        raise AssertionError(f"not strict JSON: {name}")
+
+    for name in ("statistics.json", "hypervolume.json"):
+        json.loads((tmp_path / name).read_text(), parse_constant=refuse)
+    table = pd.read_csv(tmp_path / "table2.csv", index_col=0)
+    assert set(table.loc["status"].dropna()) <= {"diverged", "-"} and "u = 0" in table.columns
+
+
 def test_a_second_study_in_the_same_directory_is_refused(small_checkpoint):
     from pyco.optim.checkpoint import DirectoryLock
 
