@@ -43,7 +43,7 @@ from .fmi import BatchStepper, FMUError
 from .lockstep import AFTER, DONE
 from .lockstep import plan as lockstep_plan
 from .master import (RunSettings, WiringError, _getter, _plain, _ranged, begin_instance, block_value_message,
-                     check_sample_steps, diverged_message, record_slots, sized, typed_frame, wire)
+                     check_sample_steps, diverged_message, record_slots, sized, typed_frame, wire, write_parameter)
 from .variables import InexactIntegerError, VariableValueError
 from .record import BatchRecord
 from .plant import Plant
@@ -235,14 +235,15 @@ class BatchMaster:
                     for i in np.nonzero(alive)[0]:
                         vi = _plain(v[i])
                         if isinstance(vi, float) and not math.isfinite(vi):
-                            continue  # the loop's checks report it at the first step
+                            continue  # the loop's check of block outputs stops the run at its first step
                         try:
-                            insts[i].set_values([var], [var.coerce(vi, check_range=not s0.allow_out_of_range)])
+                            write_parameter(insts[i], var, vi, check_range=not s0.allow_out_of_range)
                         except VariableValueError as exc:
                             init_refused(i, exc)
                             continue
-                        except FMUError:
-                            continue  # written again at the first step, which reports it
+                        except FMUError as exc:  # as the scalar master: the initialization failed
+                            init_failed(i, exc)
+                            continue
                         try:
                             last_param[p][i] = vi  # not written again at the first step
                         except (TypeError, ValueError):

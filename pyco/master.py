@@ -143,6 +143,28 @@ class RunSettings:
         return int(n)
 
 
+def write_parameter(inst, var: Variable, value, check_range: bool) -> None:
+    """Write a block's ``value`` for the tunable parameter ``var``, the same way at t0 and in the
+    loop, in both masters: a Real without a declared range straight (``fmi2SetReal``), anything
+    else checked for its type and range first (:class:`~pyco.variables.VariableValueError`).
+
+    Parameters
+    ----------
+    inst:
+        The FMU instance (:class:`pyco.fmi.Instance`).
+    var:
+        The parameter.
+    value:
+        The block's value (a float, or the variable's own type).
+    check_range:
+        Refuse a value outside the declared min/max (not ``allow_out_of_range``).
+    """
+    if var.kind == "float" and not _ranged(var):
+        inst.set_real([var.value_reference], [value])
+    else:
+        inst.set_values([var], [var.coerce(_plain(value), check_range=check_range)])
+
+
 def grid_steps(span: float, step: float) -> int | None:
     """The number of steps of ``step`` in ``span``, if it is a whole one (at least 1); else None.
 
@@ -177,11 +199,14 @@ def check_sample_steps(blocks: Sequence[Block], step: float) -> None:
         want = getattr(blk, "sample_step", None)
         if want is None:
             continue
-        wants = np.atleast_1d(np.asarray(want, float))
+        try:
+            wants = np.atleast_1d(np.asarray(want, float))
+        except (TypeError, ValueError):
+            raise SettingsError(f"{blk.name}.sample_step must be a number of seconds or None, got {want!r}") from None
         off = wants[~(np.abs(wants - step) <= 1e-9 * step)]
         if off.size:
-            raise SettingsError(f"{blk.name} was built for a step of {off[0]:g} s, the run's step is {step:g} s: "
-                                f"build it with step={step:g}")
+            raise SettingsError(f"{blk.name} was built for a step of {float(off[0])!r} s, the run's step is "
+                                f"{float(step)!r} s: build it with step={float(step)!r}")
 
 
 def _real(value) -> bool:
@@ -428,8 +453,8 @@ def start_values(plant: Plant, settings: RunSettings) -> tuple[list[Variable], l
     variables, values = [], []
     for name, value in settings.parameters.items():
         v = plant.variable(name)
-        twice = [other for other, p in zip(settings.parameters, variables) if p.name == v.name]
-        if twice:  # a role and the FMU's name (or two roles) of one variable: the later write would win
+        twice = [other for other, p in zip(settings.parameters, variables) if _same_variable(p, v)]
+        if twice:  # a role and the FMU's name (two roles, FMI 2 aliases) of one variable: the later write would win
             raise SettingsError(f"{v.name} is set twice, as parameters {twice[0]!r} and {name!r}: set it once")
         if not v.settable_at_start:
             # an FMU may ignore such a value (fmi2SetReal on an output can return OK), so the run
@@ -444,7 +469,7 @@ def start_values(plant: Plant, settings: RunSettings) -> tuple[list[Variable], l
                 f"no initial-state role {role!r}; the plant has: {', '.join(plant.roles.initial_state) or 'none'}"
             )
         v = plant.variable(plant.roles.initial_state[role])
-        twice = [name for name, p in zip(settings.parameters, variables) if p.name == v.name]
+        twice = [name for name, p in zip(settings.parameters, variables) if _same_variable(p, v)]
         if twice:
             # the later write would win (the initial state), and pyco's LQR linearised at the other
             raise SettingsError(f"{v.name} is set twice, as parameter {twice[0]!r} and as initial state {role!r}: "
@@ -461,6 +486,12 @@ def _start(v: Variable, value, check_range: bool, given_as: str):
     if isinstance(coerced, float) and math.isnan(coerced):
         raise VariableValueError(f"{given_as} = nan: a start value must be a number")
     return coerced
+
+
+def _same_variable(a: Variable, b: Variable) -> bool:
+    """One variable of the FMU: the same name, or the same value reference of the same kind (an
+    FMI 2.0 alias: two names, one value)."""
+    return a.name == b.name or (a.value_reference == b.value_reference and a.kind == b.kind)
 
 
 def _what(v: Variable) -> str:
@@ -626,6 +657,10 @@ class Master:
             plan.append((b, blk._outputs, blk._derivatives if blk.states else None, _getter(w.block_in[b]),
                          w.block_out[b], xb, constrain))
         in_get = _getter([s for s, _ in w.plant_inputs])
+        # float block outputs the plant-input check does not see, checked as the batch checks them
+        in_slot_set = {s for s, _ in w.plant_inputs}
+        watch = [j for b in w.order for j in w.block_out[b] if j not in in_slot_set and w.kinds[j] == "float"]
+        watch_get = _getter(watch)
         n_out = w.n_out
         all_float = len(w.float_outputs) == n_out
         float_get = _getter(w.float_outputs)
@@ -659,9 +694,9 @@ class Master:
             for i, (slot_, var) in enumerate(w.param_writes):
                 v = sig[slot_]
                 if isinstance(v, float) and not math.isfinite(v):
-                    continue  # the loop's checks report it at the first step
+                    continue  # the loop's check of block outputs stops the run at its first step
                 try:
-                    inst.set_values([var], [var.coerce(_plain(v), check_range=not settings.allow_out_of_range)])
+                    write_parameter(inst, var, v, check_range=not settings.allow_out_of_range)
                 except VariableValueError as exc:
                     raise _BlockFailure(exc) from exc
                 written_at_start[i] = v
@@ -725,6 +760,12 @@ class Master:
                             break
                 if status is not Status.OK:
                     break
+                if watch:  # every float block output no plant input reads (diagnostics, parameter writes)
+                    ws = sum(watch_get(sig))
+                    if ws - ws != 0:
+                        status = Status.DIVERGED
+                        message = self._nonfinite_output_message(t, sig, watch)
+                        break
                 if k % dec == 0 or k == n or ended is not None:
                     times[r] = t
                     rec[r] = rec_get(sig)
@@ -739,10 +780,7 @@ class Master:
                     for i, (slot_, var) in enumerate(w.param_writes):
                         v = sig[slot_]
                         if v != last_param[i]:
-                            if var.kind == "float" and not _ranged(var):
-                                inst.set_real([var.value_reference], [v])
-                            else:
-                                inst.set_values([var], [var.coerce(_plain(v), check_range=not settings.allow_out_of_range)])
+                            write_parameter(inst, var, v, check_range=not settings.allow_out_of_range)
                             last_param[i] = v
                             changed = True
                     if changed:
@@ -805,6 +843,13 @@ class Master:
                 if not math.isfinite(v):
                     bad.append(f"{blk.name} gave {name} = {v}")
         return f"non-finite plant input at t = {t:.6g}: {'; '.join(bad)}"
+
+    def _nonfinite_output_message(self, t: float, sig: list, watch: Sequence[int]) -> str:
+        watched = set(watch)
+        bad = [f"{blk.name} gave {name} = {sig[j]}" for b, blk in enumerate(self.blocks)
+               for name, j in zip(blk.outputs, self.wiring.block_out[b])
+               if j in watched and not math.isfinite(sig[j])]
+        return f"a block output became non-finite at t = {t:.6g}: {'; '.join(bad)}"
 
     def close(self) -> None:
         """Free the plant if this master opened it from a path (a shared :class:`Plant` stays open)."""

@@ -299,6 +299,87 @@ def test_a_variable_set_both_as_parameter_and_as_initial_state_is_refused(pendul
             Master(p, []).run(RunSettings(stop_time=0.1, step=0.01, parameters={"phi0": 0.0}, initial_state={"phi": 0.3}))
 
 
+class _Diagnostic(Block):
+    """tau = 0 and a diagnostic output that turns NaN at t = 0.05; or, with ``length``, a value for
+    the Pendulum's tunable l (True: a bool where a Real goes)."""
+
+    inputs = ("phi",)
+
+    def __init__(self, length=None):
+        self.length = length
+        self.outputs = ("tau", "diag") if length is None else ("tau", "l")
+
+    def _outputs(self, t, x, u):
+        if self.length is not None:
+            return (u[0] * 0.0, self.length)
+        v = np.where(t >= 0.05, math.nan, 0.0)
+        return (u[0] * 0.0, float(v) if np.ndim(v) == 0 else v)
+
+
+def test_a_non_finite_diagnostic_output_stops_the_run_in_both_masters(pendulum_fmu):
+    """The batch stopped it as diverged, the scalar master ran on to 'ok' (found by review)."""
+    from pyco.batch import BatchMaster
+
+    s = RunSettings(stop_time=0.1, step=0.01, record=["phi", "diag"])
+    with Plant(pendulum_fmu) as p:
+        scalar = Master(p, [_Diagnostic()]).run(s)
+        batch = BatchMaster(p, [[_Diagnostic()], [_Diagnostic()]]).run([s, s], kernels=False)
+    for res in (scalar, *batch):
+        assert (res.status, res.stop_time, len(res.data)) == (Status.DIVERGED, pytest.approx(0.05), 5), res.message
+    assert scalar.message == "a block output became non-finite at t = 0.05: _Diagnostic gave diag = nan"
+
+
+def test_a_bool_for_a_real_parameter_is_written_alike_at_t0_and_later(pendulum_fmu):
+    """True for the Real l: the loop writes it as 1.0 (fmi2SetReal); the new write at t0 coerced it
+    and failed the scalar run only (found by review). Both masters: l = 1 from the first row."""
+    from pyco.batch import BatchMaster
+
+    s = RunSettings(stop_time=0.05, step=0.01, record=["x_tip", "l"])
+    with Plant(pendulum_fmu) as p:
+        scalar = Master(p, [_Diagnostic(length=True)]).run(s)
+        batch = BatchMaster(p, [[_Diagnostic(length=True)]] * 2).run([s, s])
+    for res in (scalar, *batch):
+        assert res.ok, res.message
+        assert res.data["x_tip"].iloc[0] == pytest.approx(1.0 * math.sin(0.5), rel=1e-12)
+
+
+def test_a_parameter_write_refused_at_t0_fails_the_run_alike_in_both_masters(pendulum_fmu, monkeypatch):
+    """An FMU that refuses a tunable write in initialization mode (fault injected into the real
+    instance's fmi2SetReal): the scalar master failed the run, the batch went on with an instance
+    that had returned an error (found by review). Both: fmu_error, initialization failed."""
+    import pyco.fmi as fmi
+    from pyco.batch import BatchMaster
+    from pyco.fmi import FMUError
+
+    initializing: dict[int, bool] = {}
+    enter, leave, set_real = fmi.Instance.enter_initialization_mode, fmi.Instance.exit_initialization_mode, \
+        fmi.Instance.set_real
+
+    def entering(self):
+        initializing[id(self)] = True
+        enter(self)
+
+    def leaving(self):
+        initializing[id(self)] = False
+        leave(self)
+
+    def refusing(self, vrs, values):
+        if initializing.get(id(self)) and len(vrs) == 1 and values[0] == 0.6:
+            raise FMUError("fmi2SetReal", 3, ["refused in initialization mode"])
+        set_real(self, vrs, values)
+
+    monkeypatch.setattr(fmi.Instance, "enter_initialization_mode", entering)
+    monkeypatch.setattr(fmi.Instance, "exit_initialization_mode", leaving)
+    monkeypatch.setattr(fmi.Instance, "set_real", refusing)
+    s = RunSettings(stop_time=0.05, step=0.01, record=["x_tip"])
+    with Plant(pendulum_fmu) as p:
+        scalar = Master(p, [Schedule({"l": [(0.0, 0.6)]})]).run(s)
+        batch = BatchMaster(p, [[Schedule({"l": [(0.0, 0.6)]})]] * 2).run([s, s], kernels=False)
+    for res in (scalar, *batch):
+        assert res.status is Status.FMU_ERROR and len(res.data) == 0, (res.status, res.message)
+        assert res.message.startswith("initialization failed: ")
+
+
 def test_a_variable_named_twice_among_the_parameters_is_refused(pendulum_fmu, tmp_path):
     """A role and the FMU's own name of one variable (mass -> m): the later write won silently."""
     import shutil
