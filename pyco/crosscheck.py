@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import io
 import re
+import threading
 from dataclasses import dataclass, field
 from typing import Mapping
 
@@ -101,6 +102,9 @@ def _fmpy_arguments(plant: Plant, inputs: Mapping[str, object], settings: RunSet
                 input=signals, output=outputs, **({} if plant.fmu.interface == "cs" else {"record_events": False}))
 
 
+_CAPTURE = threading.Lock()
+
+
 def _fmpy_notes(printed: str) -> list[str]:
     """What fmpy printed during its run, as the report's notes (its per-input warnings as one)."""
     missing = re.findall(r'^Warning: missing input for variable "([^"]+)"', printed, flags=re.M)
@@ -146,7 +150,8 @@ def crosscheck(plant: Plant, inputs: Mapping[str, object], settings: RunSettings
     res = Master(plant, [Constant(n, v) for n, v in inputs.items()]).run(settings)
     said = io.StringIO()  # fmpy prints a warning per input not given: a note of the report instead
     try:
-        with contextlib.redirect_stdout(said):
+        # sys.stdout is the process's: one capture at a time, or two threads' would tangle it
+        with _CAPTURE, contextlib.redirect_stdout(said):
             ref = fmpy.simulate_fmu(**arguments)
     except Exception as exc:  # fmpy's run failed (an FMU error, CVode): reported, nothing to compare with
         first = (str(exc).strip().splitlines() or [""])[0]
@@ -155,6 +160,7 @@ def crosscheck(plant: Plant, inputs: Mapping[str, object], settings: RunSettings
         if res.status.value not in ("ok", "terminated"):
             report.problems.append(f"pyco's run stopped: {res.message}")
         report.problems.append(f"fmpy's run failed: {type(exc).__name__}: {first}")
+        report.notes += _fmpy_notes(said.getvalue())
         return report
     report = CrosscheckReport(plant.fmu.path.name, plant.fmu.interface, res.status.value, (len(res.data), len(ref)),
                               rtol, atol)

@@ -39,6 +39,7 @@ KIND = {
 
 # the integer types' own ranges: a value outside would wrap around in the C call
 _FLOAT32_MAX = float(np.finfo(np.float32).max)  # 3.4028234663852886e38
+_FLOAT32_OVERFLOW = 2.0 ** 128 - 2.0 ** 103  # from here on a float64 rounds to float32 inf (below: to at most max)
 _INT_RANGE = {
     "Integer": (-2**31, 2**31 - 1), "Int32": (-2**31, 2**31 - 1), "UInt32": (0, 2**32 - 1),
     "Int8": (-2**7, 2**7 - 1), "UInt8": (0, 2**8 - 1), "Int16": (-2**15, 2**15 - 1), "UInt16": (0, 2**16 - 1),
@@ -147,7 +148,7 @@ class Variable:
             if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
                 raise VariableValueError(f"{where} takes a number, got {value!r}")
             v = float(value)
-            if self.type == "Float32" and math.isfinite(v) and abs(v) > _FLOAT32_MAX:
+            if self.type == "Float32" and math.isfinite(v) and abs(v) >= _FLOAT32_OVERFLOW:
                 # the C call would round it to inf: a finite value the type cannot hold
                 raise VariableValueError(f"{where}: {v!r} is outside the type's range [-{_FLOAT32_MAX!r}, "
                                          f"{_FLOAT32_MAX!r}]")

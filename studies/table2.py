@@ -417,8 +417,9 @@ def write_statistics(out: Path, stats: dict) -> None:
 
 
 # each search's files (every reading's ARSMC-FBL and FBL, the first seed's in OUT, the others' in
-# seed_N/): its checkpoint, its front
-SEARCH_FILES = ("{kind}_arsmc-fbl*.{ext}", "{kind}_fbl.{ext}", "seed_*/{kind}_arsmc-fbl*.{ext}", "seed_*/{kind}_fbl.{ext}")
+# seed_N/): its checkpoint, its front; exact names (a user's front_arsmc-fbl-backup.csv is not one)
+SEARCH_FILES = tuple(f"{where}{{kind}}_{label}.{{ext}}" for where in ("", "seed_*/")
+                     for label in (*(arsmc_label(r) for r in READINGS), "fbl"))
 # every result file a Table 2 study writes, and only those (what a finished re-run may replace or remove)
 RESULT_FILES = (*(p.format(kind="front", ext="csv") for p in SEARCH_FILES), "table2.csv", "table2.md",
                 "statistics.json", "statistics.md", "hypervolume.json", "manifest.json", "fig7_pareto.png",

@@ -408,6 +408,11 @@ def test_a_float32_value_beyond_its_range_is_refused(capsys, reference_fmus, tmp
                          "--input", "Float32_continuous_input=1e39", "--output-file", tmp_path / "x.csv")
     assert code == 2
     one_line(err, "Float32_continuous_input (Float32): 1e+39 is outside the type's range")
+    # numpy prints float32's max as 3.4028235e38, a float64 a little above it that the C call rounds
+    # down to max: accepted (review)
+    code, out, err = run(capsys, "simulate", fmu, "--stop-time", 0.01, "--step", 0.01,
+                         "--input", "Float32_continuous_input=3.4028235e38", "--output-file", tmp_path / "z.csv")
+    assert code == 0, err
     big = float(np.finfo(np.float32).max)
     code, out, err = run(capsys, "simulate", fmu, "--stop-time", 0.01, "--step", 0.01,
                          "--input", f"Float32_continuous_input={big!r}", "--output-file", tmp_path / "y.csv")

@@ -58,8 +58,12 @@ class PID(Block):
         self.outputs = (output,)
         self.kp, self.ki, self.kd = float(kp), float(ki), float(kd)
         self.h = float(step)
-        self.sample_step = self.h  # the contract's name for it: the masters check it against the run's
         self.lower, self.upper = float(lower), float(upper)
+
+    @property
+    def sample_step(self):
+        """The step the law is built for (the contract's name for ``h``: the masters check it)."""
+        return self.h
 
     def _law(self, x, u):
         I, e_prev, started = x

@@ -108,7 +108,7 @@ def _signals_held() -> Iterator[None]:
         yield
     finally:
         for s, handler in before.items():
-            signal.signal(s, handler)
+            signal.signal(s, signal.SIG_DFL if handler is None else handler)  # None: set outside Python
         for n in caught[:1]:
             signal.raise_signal(n)  # now, to the handler the study had
 

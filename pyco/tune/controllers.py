@@ -185,7 +185,7 @@ def make_design(study: Study, plant=None) -> ControllerDesign:
 
 
 def _linearise(study: Study, plant):
-    from ..linearize import LinearizeError, linearize
+    from ..linearize import LinearizeError, LinearizeFailed, linearize
 
     c = study.controller
     md_inputs = {v.name for v in plant.fmu.variables.values() if v.causality == "input"}
@@ -203,6 +203,8 @@ def _linearise(study: Study, plant):
         model = linearize(plant.fmu.path, parameters=start, inputs=inputs)
     except LinearizeError as exc:
         raise StudyError(f"[controller] kind lqr: {exc}") from None
+    except LinearizeFailed as exc:  # the FMU failed: the study could not be prepared (exit 1), said where
+        raise LinearizeFailed(f"[controller] kind lqr: {exc}") from None
     measured_vars = tuple(plant.variable(m).name for m in c.measure)
     missing = [m for m, n in zip(c.measure, measured_vars) if n not in model.outputs and n not in model.states]
     if missing:

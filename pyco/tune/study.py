@@ -382,10 +382,10 @@ def parse_study(data: Mapping[str, Any], path: Path) -> Study:
             # time would be measured from at: every design's metrics off by the difference
             raise StudyError(f"[scenario] reference at = {ref.at:g} is not a whole number of steps of {step:g}: "
                              "the step would act at the next communication point")
-        if stop - ref.at < 2 * step:
+        if (grid_steps(stop - ref.at, step) or 0) < 2:
             raise StudyError(f"[scenario] reference at = {ref.at:g} leaves less than two steps before stop_time "
                              f"= {stop:g}: nothing of the response would be measured")
-    elif "from" in r or "at" in r:
+    elif "from" in r or ref.at != 0:
         raise StudyError(f"[scenario] reference: {'from' if 'from' in r else 'at'} applies to kind = \"step\" "
                          "only (a constant reference is value from t = 0)")
     limit = s.get("wall_clock_limit", 60.0)

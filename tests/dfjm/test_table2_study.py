@@ -271,7 +271,8 @@ def test_results_are_one_finished_runs_never_a_mix(tmp_path):
                      if p.is_file() and not p.name.startswith((".", "checkpoint_")))
     assert listed == on_disk
     before = {f: (out / f).read_bytes() for f in listed}
-    (out / "notes.txt").write_text("mine")  # the user's own file: never touched
+    (out / "notes.txt").write_text("mine")  # the user's own files: never touched, even named like a front
+    (out / "front_arsmc-fbl-mybackup.csv").write_text("mine")
 
     stopped = subprocess.run([sys.executable, str(ROOT / "studies" / "table2.py"), "--budget", "smoke", "--out",
                               str(out), *SMALL, "--stop-after", "1"], capture_output=True, text=True, timeout=600)
@@ -283,6 +284,7 @@ def test_results_are_one_finished_runs_never_a_mix(tmp_path):
     assert "front_arsmc-fbl-gradient.csv" not in now and not (out / "front_arsmc-fbl-gradient.csv").exists()
     assert not (out / "seed_2").exists()  # its fronts removed, its checkpoints by the fresh start
     assert (out / "notes.txt").read_text() == "mine" and (out / "checkpoint_fbl.pkl").exists()
+    assert (out / "front_arsmc-fbl-mybackup.csv").read_text() == "mine"
     assert not (out / ".pyco-incomplete").exists()
     import table2  # every file it published is named in its own list of results (what re-runs replace)
 

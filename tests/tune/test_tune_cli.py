@@ -340,3 +340,17 @@ def test_a_model_exchange_study_agrees_with_scipy(tmp_path):
                         r_value=0.5, stop=5.0, h=0.01)
         assert row.iae == pytest.approx(ref["iae"], rel=1e-7)
         assert row.effort == pytest.approx(ref["effort"], rel=1e-7)
+
+
+@pytest.mark.parametrize("stop, step, at", [(1.0, 0.1, 0.8), (5.0, 0.01, 4.98), (0.3, 0.1, 0.1)])
+def test_a_step_exactly_two_steps_before_the_end_is_accepted(tmp_path, stop, step, at):
+    """'at least two steps': compared without a tolerance, 1 - 0.8 < 2 * 0.1 refused it (review)."""
+    from pyco.tune.study import load_study
+
+    (tmp_path / "fmus").mkdir()
+    for f in ("Pendulum.fmu", "Pendulum.toml"):
+        shutil.copy(ROOT / "fmus" / f, tmp_path / "fmus")
+    text = (ISSUE_STUDY.replace("stop_time = 5.0", f"stop_time = {stop}").replace("step = 0.01", f"step = {step}")
+            .replace('kind = "step", value = 0.5, at = 0.0', f'kind = "step", value = 0.5, at = {at}'))
+    study = load_study(_study(tmp_path, text))
+    assert study.scenario.reference.at == at
