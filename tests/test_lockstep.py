@@ -228,6 +228,21 @@ def test_a_wall_clock_limit_times_out_on_both_paths(dfjm):
         assert all(0 < r.stop_time < 50.0 for r in res)
 
 
+def test_a_generous_wall_clock_limit_changes_nothing_on_the_compiled_path(dfjm):
+    """The loop that charges the clock (a limit set, as in every study) against the one that does
+    not: the same results, none timed out (a variable of the fused loop once shadowed the clock
+    reading, and every study run timed out at its first charge)."""
+    runs = [[c, SineBurst("d", start=0.3, duration=0.2)] for c in _arsmc_population(6, 3)]
+    free = BatchMaster(dfjm, runs).run([RunSettings(stop_time=1.0, step=1e-3, bound=50.0)] * 6, kernels=True)
+    timed = BatchMaster(dfjm, runs).run([RunSettings(stop_time=1.0, step=1e-3, bound=50.0, wall_clock_limit=60.0)] * 6,
+                                        kernels=True)
+    assert not any(r.status is Status.TIMEOUT for r in timed)
+    _same(free, timed)
+    interpreted = BatchMaster(dfjm, runs).run([RunSettings(stop_time=1.0, step=1e-3, bound=50.0,
+                                                           wall_clock_limit=60.0)] * 6, kernels=False)
+    _same(interpreted, timed)
+
+
 def test_blocks_without_kernels_fall_back_with_the_reason(dfjm):
     runs = [[c] for c in _arsmc_population(2, 3, online=False)]
     from pyco.blocks import Schedule
