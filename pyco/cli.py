@@ -122,7 +122,7 @@ def _open_loop(args):
     from fmpy.util import auto_interval
 
     from .fmi import UnknownVariableError
-    from .master import RunSettings
+    from .master import RunSettings, grid_steps
     from .plant import Plant
 
     check = not args.allow_out_of_range
@@ -143,11 +143,13 @@ def _open_loop(args):
         if args.step is not None:
             step = args.step
         else:
-            # fmpy's default output interval, so `simulate` and fmpy.simulate_fmu meet on one grid
+            # fmpy's default output interval (the FMU's step, doubled while the run has more than
+            # 1000 of them), but only doubled while it still divides the run: fmpy's 0.016 s for
+            # the DFJM's 1 ms over 15 s is no grid (crosscheck hands fmpy pyco's step anyway)
             fixed = getattr(plant.fmu.kind, "fixedInternalStepSize", None)
             step = float(fixed) if plant.fmu.interface == "cs" and fixed else ex.step if ex.step else None
             if step is not None and step > 0:
-                while (stop - start) / step > 1000:
+                while (stop - start) / step > 1000 and grid_steps(stop - start, 2 * step) is not None:
                     step *= 2
             else:
                 step = float(auto_interval(stop - start)) if stop > start else 1.0
@@ -314,8 +316,9 @@ def build_parser() -> argparse.ArgumentParser:
     def open_loop_args(p, what: str) -> None:
         p.add_argument("fmu", help="an FMI 2.0 or 3.0 FMU (Co-Simulation or Model Exchange)")
         p.add_argument("--stop-time", type=float, help="end time (default: the FMU's default experiment, else start + 1)")
-        p.add_argument("--step", type=float, help="communication step (default: fmpy's: the FMU's step size, else about "
-                                                  "1/500 of the run)")
+        p.add_argument("--step", type=float, help="communication step (default: the FMU's step size, doubled while the "
+                                                  "run has more than 1000 steps and it still divides the run; else "
+                                                  "about 1/500 of the run)")
         p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                        help="set a parameter before the run (number, integer, true/false, enumeration item, text)")
         p.add_argument("--input", action="append", default=[], metavar="NAME=VALUE", help="hold an input constant")

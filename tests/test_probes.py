@@ -448,3 +448,18 @@ def test_a_run_the_fmu_ends_says_so_once(capsys, reference_fmus, tmp_path):
                          tmp_path / "s.csv")
     assert code == 0 and out.startswith("terminated:")
     assert one_line(err, "the FMU ended the simulation at t = 9").count("ended the simulation") == 1
+
+
+def test_the_default_step_divides_the_run(capsys, dfjm_fmu, tmp_path):
+    """fmpy's rule doubles the DFJM's 1 ms to 16 ms, which does not divide its 15 s: `pyco simulate
+    fmus/DFJM.fmu` and `crosscheck` exited 2 without --step (found by a new user). The step is
+    doubled only while it still divides the run: 8 ms, 1875 steps."""
+    import pandas as pd
+
+    code, out, err = run(capsys, "simulate", dfjm_fmu, "--output-file", tmp_path / "d.csv")
+    assert code == 0, err
+    t = pd.read_csv(tmp_path / "d.csv")["time"].to_numpy()
+    assert len(t) == 1876 and t[-1] == pytest.approx(15.0)
+    np.testing.assert_allclose(np.diff(t), 0.008, rtol=1e-9)
+    code, out, err = run(capsys, "crosscheck", dfjm_fmu)
+    assert code == 0 and out.strip().endswith("agree"), out + err
