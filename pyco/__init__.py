@@ -5,7 +5,7 @@ The public API, re-exported::
     from pyco import Plant, Master, RunSettings, run_many, RunSpec, BatchMaster
 """
 
-from .blocks import Block, BlockContractError, Constant, Gain, Schedule, SineBurst, StateFeedback, Step
+from .blocks import LQR, PID, Block, BlockContractError, Constant, Gain, Schedule, SineBurst, StateFeedback, Step
 from .fmi import FMUError, FMUFormatError, FMUTerminated, UnknownVariableError
 from .variables import VariableValueError
 from .master import AlgebraicLoopError, Master, RunSettings, SettingsError, WiringError
@@ -15,7 +15,7 @@ from .batch import BatchMaster  # noqa: E402  (after the master it builds on)
 from .runners import ProcessRunner, RunSpec, SerialRunner, run_many  # noqa: E402
 
 __all__ = [
-    "Block", "BlockContractError", "Constant", "Gain", "Schedule", "SineBurst", "StateFeedback", "Step",
+    "Block", "BlockContractError", "Constant", "Gain", "Schedule", "SineBurst", "StateFeedback", "Step", "PID", "LQR",
     "FMUError", "FMUFormatError", "FMUTerminated", "UnknownVariableError", "VariableValueError",
     "AlgebraicLoopError", "Master", "RunSettings", "SettingsError", "WiringError",
     "Plant", "PlantConfigError", "PlantRoles",

@@ -206,8 +206,9 @@ def _cmd_simulate(args) -> int:
     write_atomic(out, lambda tmp: data.to_csv(tmp, index=False, float_format="%.17g"))
     if args.plot:
         numeric = [c for c in result.data.columns[1:] if result.data[c].dtype != object]
+        units = {n: plant.variable(n).unit for n in numeric if plant.variable(n).unit}  # from the model description
         write_atomic(args.plot, lambda tmp: plot_results(result, numeric, labels=[plant.name], path=tmp,
-                                                         title=f"{plant.name}: open loop"))
+                                                         title=f"{plant.name}: open loop", units=units))
     print(f"{result.status.value}: {len(result.data)} rows to {out}" + (f", plot {args.plot}" if args.plot else ""))
     if result.status is Status.TERMINATED:
         said = f"the FMU ended the simulation at t = {result.stop_time:g}"
@@ -256,9 +257,9 @@ def _cmd_tune(args) -> int:
         return 0
     files = write_report(outcome, out)
     n, failed = len(outcome.evaluations), int((outcome.evaluations["status"] != "ok").sum())
-    print(f"{n} runs, {failed} failed, front of {len(outcome.front)} designs in {outcome.seconds:.1f} s")
-    print(f"results in {out}: {files['report.md'].name}, {files['front.csv'].name}, {files['evaluations.csv'].name}"
-          + (", front.png, response.png" if "front.png" in files else ""))
+    k = len(outcome.front)
+    print(f"{n} runs, {failed} failed, front of {k} design{'' if k == 1 else 's'} in {outcome.seconds:.1f} s")
+    print(f"results in {out}: {', '.join(sorted(files))}")
     if not len(outcome.front):
         print("no design finished: see evaluations.csv for why the runs failed", file=sys.stderr)
         return 1
@@ -294,7 +295,7 @@ def _cmd_linearize(args) -> int:
 
 def _add_linearize_parser(sub) -> None:
     ln = sub.add_parser("linearize", help="A, B, C, D of an FMU (Model Exchange) at an operating point")
-    ln.add_argument("fmu", help="an FMI 2.0 FMU with a Model Exchange interface")
+    ln.add_argument("fmu", help="an FMI 2.0 FMU with a Model Exchange interface (linearize takes FMI 2.0 only)")
     ln.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                     help="a start value (parameter, initial state parameter) set before initialisation")
     ln.add_argument("--input", action="append", default=[], metavar="NAME=VALUE", help="an input at the point")
