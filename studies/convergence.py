@@ -26,7 +26,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from pyco.arguments import Parser  # noqa: E402
-from pyco.optim.session import writable_directory  # noqa: E402
+from pyco.optim.session import exit_quietly_on_interrupt, writable_directory  # noqa: E402
 from pyco.outputs import OutputPathError  # noqa: E402
 from pyco.dfjm import DESIGN_VARIABLES  # noqa: E402
 from pyco.dfjm.continuous import continuous_run  # noqa: E402
@@ -136,4 +136,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(exit_quietly_on_interrupt(main, "convergence"))

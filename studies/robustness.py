@@ -30,7 +30,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from pyco.arguments import Parser  # noqa: E402
-from pyco.optim.session import writable_directory  # noqa: E402
+from pyco.optim.session import exit_quietly_on_interrupt, seed, writable_directory  # noqa: E402
 from pyco.outputs import OutputPathError  # noqa: E402
 from pyco.dfjm import DESIGN_VARIABLES  # noqa: E402
 from pyco.dfjm.model import NOMINAL  # noqa: E402
@@ -129,7 +129,7 @@ def main(argv=None) -> int:
     parser = Parser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--budget", choices=list(BUDGETS), default="default")
     parser.add_argument("--samples", type=int, help="override the budget's number of plants")
-    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--seed", type=seed, default=1)
     parser.add_argument("--table2", type=Path, default=ROOT / "results" / "table2" / "table2.csv",
                         help="a Table 2 study's table2.csv, for our points A-D (skipped if missing)")
     parser.add_argument("--g", type=float, help="gravity of plant and model (9.81: the inverted link)")
@@ -145,6 +145,8 @@ def main(argv=None) -> int:
         parser.error(str(exc))
     if args.g is not None and not math.isfinite(args.g):
         parser.error(f"--g must be finite, got {args.g}")
+    if args.g is not None and args.g == NOMINAL.g:
+        args.g = None  # Table 1's own value: the same study as without --g (its checkpoints, its tables)
     try:
         ds = designs(args.table2, args.g)
     except ValueError as exc:
@@ -213,4 +215,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(exit_quietly_on_interrupt(main, "robustness"))

@@ -57,11 +57,11 @@ sys.path.insert(0, str(ROOT))
 
 from pyco.arguments import Parser  # noqa: E402
 from pyco import Plant  # noqa: E402
-from pyco.dfjm import DESIGN_VARIABLES, READINGS  # noqa: E402
+from pyco.dfjm import DESIGN_VARIABLES, NOMINAL, READINGS  # noqa: E402
 from pyco.dfjm.figures import time_plot  # noqa: E402
 from pyco.dfjm.fronts import bounds_of, coverage, normalised_hypervolume, strict_dominated_share  # noqa: E402
 from pyco.optim import ControllerProblem, run_checkpointed  # noqa: E402
-from pyco.optim.checkpoint import identity, plant_identity  # noqa: E402
+from pyco.optim.checkpoint import CheckpointError, identity, plant_identity  # noqa: E402
 from pyco.optim.session import StopStudy, positive, run_session  # noqa: E402
 from pyco.optim.together import run_together  # noqa: E402
 from pyco.optim.staging import check_stage, publish, stage_directory  # noqa: E402
@@ -221,6 +221,10 @@ def optimise(controller: str, budget: Budget, runner, out: Path, seed: int, resu
     bar = bar or SearchBar([label], budget.gens, seed)
 
     def resumed(alg, done):
+        if stop_after is not None and done >= stop_after and done < budget.gens:
+            # it would run one more generation and say it stopped 'as asked' after it
+            raise CheckpointError(f"--stop-after {stop_after}: {label}'s checkpoint has {done} generations done "
+                                  f"already; give more than {done}, or leave it out")
         progress.searches[label] = (done, budget.gens)
         progress.resumed.add(label)
         bar.show(label, done, alg.problem.n_failed)  # the failed runs the checkpoint counted
@@ -455,6 +459,8 @@ def main(argv=None) -> int:
         parser.error(f"--plant {args.plant}: no such FMU")
     if args.g is not None and not math.isfinite(args.g):
         parser.error(f"--g must be finite, got {args.g}")
+    if args.g is not None and args.g == NOMINAL.g:
+        args.g = None  # Table 1's own value: the same study as without --g (its checkpoints, its tables)
     try:
         args.workers = runner_choice(args.workers, args.scheduler, default=2)
         check_dfjm_plant(args.plant)
@@ -528,7 +534,8 @@ def run_study(args, budget: Budget, out: Path, progress: Progress, seeds: list[i
     stage = stage_directory(out)
     for k, seed in enumerate(seeds):
         write_fronts(stage if k == 0 else stage / f"seed_{seed}", per_seed[seed])
-    columns = write_table(stage, ours, results, readings)
+    under = made_under(readings, args.g, args.plant)
+    columns = write_table(stage, ours, results, readings, under)
     write_figures(stage, fronts, ours, results, readings,
                   note="" if args.g is None else f"g = {args.g:+g} in plant and model (the published points are for "
                                                  "Table 1's g = -9.81)")
@@ -553,6 +560,7 @@ def run_study(args, budget: Budget, out: Path, progress: Progress, seeds: list[i
                    staged_for=out, resumed=bool(progress.resumed))
     publish(stage, out, own=RESULT_FILES)
     print_table(out, columns)
+    print(under)
     print("normalised hypervolume (ref 5 % beyond the union's nadir): "
           + ", ".join(f"{c} {v:.4g}" for c, v in summary["hypervolume_normalised"].items()))
     for c in fronts:
@@ -687,8 +695,18 @@ def _column(values: dict | None, result, paper: dict | None) -> dict:
     return col
 
 
-def write_table(out: Path, ours: dict, results: dict, readings: list[str]) -> list[str]:
-    """``table2.csv`` / ``table2.md``; returns the column labels (for the terminal print)."""
+def made_under(readings: list[str], g: float | None, plant: Path) -> str:
+    """What the table's numbers were computed under, in one sentence (for table2.md and the terminal)."""
+    gravity = ("Table 1's g = -9.81 (the hanging link)" if g is None else
+               f"g = {g:+g} in plant and model ({'the inverted link' if g > 0 else 'not Table 1'}; the paper's "
+               "values are for g = -9.81)")
+    return (f"Made under the {readings[0]} reading of the phi law (the unmarked columns), {gravity}, "
+            f"plant {plant.name}.")
+
+
+def write_table(out: Path, ours: dict, results: dict, readings: list[str], under: str = "") -> list[str]:
+    """``table2.csv`` / ``table2.md``; returns the column labels (for the terminal print). ``under``:
+    :func:`made_under`'s sentence, printed at the head of table2.md."""
     columns = {}
     for n in ("A", "B", "C", "D"):
         label = f"{n} (ours)"
@@ -713,6 +731,7 @@ def write_table(out: Path, ours: dict, results: dict, readings: list[str]) -> li
     body = [f"| {r} | " + " | ".join(_fmt(table.at[r, c], r) for c in table.columns) + " |" for r in ROWS]
     (out / "table2.md").write_text(
         "# Table 2: optimum points of ARSMC-FBL (A, B, C) and FBL (D)\n\n"
+        + (f"{under}\n\n" if under else "") +
         "A = least f1, B = least f2, C = compromise (nearest the utopia point, objectives normalised over "
         "the front) on our ARSMC-FBL front; D = the same compromise on our FBL front. f2 is on beta*u "
         "(y'''' units; 'f2 integral' + 'f2 peak' = f2), f2_volts on the armature voltage. '(paper)' is the "

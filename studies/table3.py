@@ -45,7 +45,7 @@ sys.path.insert(0, str(ROOT))
 
 from pyco.arguments import Parser  # noqa: E402
 from pyco.blocks import EstimatorBlock, Schedule, SineBurst  # noqa: E402
-from pyco.optim.session import writable_directory  # noqa: E402
+from pyco.optim.session import exit_quietly_on_interrupt, writable_directory  # noqa: E402
 from pyco.outputs import OutputPathError  # noqa: E402
 from pyco.dfjm import DESIGN_VARIABLES, ARSMCController  # noqa: E402
 from pyco.dfjm.metrics import metrics  # noqa: E402
@@ -263,4 +263,4 @@ def write_condition(out: Path, rows: dict, results: dict, model: str, n_replicat
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(exit_quietly_on_interrupt(main, "table3"))

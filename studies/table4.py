@@ -42,7 +42,7 @@ from pyco.dfjm.estimate import ANFISPSO, ANNF, OnProduct, WeightingFunction, rms
 from pyco.dfjm.samples import optimise_samples  # noqa: E402
 from pyco.runners import make_runner, runner_choice  # noqa: E402
 from pyco.dfjm.scenario import Scenario  # noqa: E402
-from pyco.optim.session import StopStudy, positive, run_session  # noqa: E402
+from pyco.optim.session import StopStudy, positive, run_session, seed  # noqa: E402
 from pyco.runners import run_many  # noqa: E402
 from table2 import BOUNDS, PAPER  # noqa: E402
 from manifest import write_manifest  # noqa: E402
@@ -205,7 +205,7 @@ def main(argv=None) -> int:
     parser.add_argument("--scheduler", help="Dask scheduler address: evaluate on that cluster instead")
     parser.add_argument("--resume", action="store_true")
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "table4")
-    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--seed", type=seed, default=1)
     parser.add_argument("--stop-after", type=positive, metavar="N",
                         help="stop after iteration N of the searches, as if interrupted (continue with --resume)")
     parser.add_argument("--replicates", type=positive, help="GA-PSO runs per (m, h) (default: the budget's)")

@@ -331,6 +331,13 @@ def test_a_default_tolerance_that_is_no_tolerance_counts_as_none(capsys, referen
     # the controller reads the measured m: the model's m was ignored without a word
     (["--controller", "fbl", *design_fbl(), "--measured", "m", "--model", "m=0.5"],
      "m is both measured and in the controller's model"),
+    # found by the third probe: each ran, and measured something else than it said
+    (["--controller", "fbl", *design_fbl(), "--set", "K_s=1.0", "--measured", "K_s"],
+     "measuring K_s without N1: the controller's N1 = -K_s (J_eq + J_l) / (J_eq J_l) would stay the model's"),
+    (["--controller", "fbl", *design_fbl(), "--reading", "gradient"], "--reading and --phi-min apply to --controller arsmc-fbl"),
+    (["--controller", "none", "--phi-min", "1e-3"], "--reading and --phi-min apply to --controller arsmc-fbl"),
+    (["--controller", "none", "--disturbance", "eq75"], "--disturbance eq75 pushes at t = 8 s: a run to --stop-time 1"),
+    (["--controller", "none", "--model", "m=nan"], "--model m=nan: not a finite number"),
 ])
 def test_evaluate_refuses_settings_it_would_ignore(capsys, args, words):
     code, out, err = run(capsys, "evaluate", *args, "--stop-time", "1")

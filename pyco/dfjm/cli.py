@@ -27,11 +27,22 @@ def _cmd_evaluate(args) -> int:
     from .scenario import DEFAULT_PLANT, Scenario, controller_variables
 
     values = pairs(args.set, "--set")
+    for flag, given in (("--set", values), ("--model", pairs(args.model, "--model"))):
+        bad = [k for k, v in given.items() if not math.isfinite(v)]
+        if bad:  # a NaN gain ran as a 'diverged' run (exit 1): it is the input that is wrong
+            raise ValueError(f"{flag} {bad[0]}={given[bad[0]]}: not a finite number")
+    if not (math.isfinite(args.phi_min) and args.phi_min > 0):
+        raise ValueError(f"--phi-min must be a positive finite number, got {args.phi_min}")
+    if args.controller != "arsmc-fbl" and (args.reading is not None or isinstance(args.phi_min, _PhiMin)):
+        raise ValueError(f"--reading and --phi-min apply to --controller arsmc-fbl, not {args.controller}")
+    if args.disturbance == "eq75" and args.stop_time <= 8.0:
+        raise ValueError(f"--disturbance eq75 pushes at t = 8 s: a run to --stop-time {args.stop_time:g} never sees it")
     design = {k: v for k, v in values.items() if k in controller_variables(args.controller)}
     plant_params = {k: v for k, v in values.items() if k not in design}
     model, measured = _model_arguments(args)
     scenario = Scenario(controller=args.controller, plant=str(args.plant or DEFAULT_PLANT), stop_time=args.stop_time,
-                        step=args.step, disturbance=args.disturbance, parameters=plant_params, reading=args.reading,
+                        step=args.step, disturbance=args.disturbance, parameters=plant_params,
+                        reading=args.reading or "errata",
                         wall_clock_limit=None, model=model, measured=measured, phi_min=args.phi_min)
     try:
         spec = scenario.spec(design, keep_data=True)
@@ -95,6 +106,17 @@ def _model_arguments(args) -> tuple[dict[str, float], tuple[str, ...]]:
     return model, measured
 
 
+class _PhiMin(float):
+    """--phi-min's value, marked as given on the command line (the default is a plain float)."""
+
+
+def _phi_min(text: str) -> float:
+    return _PhiMin(text)
+
+
+_phi_min.__name__ = "float"  # argparse names the type in its refusal: "invalid float value"
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``evaluate`` to the ``pyco`` command's subparsers ``sub``."""
     ev = sub.add_parser("evaluate", help="run the DFJM closed loop with a controller and print its metrics")
@@ -107,11 +129,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                     help="what the controller believes (Table 1 names: m, h, g, J_l, K_s, B_eq, ...); default nominal")
     ev.add_argument("--measured", metavar="NAMES",
                     help="comma-separated plant constants the controller reads from the plant instead (e.g. m,h)")
-    ev.add_argument("--phi-min", type=float, default=1e-9, help="ARSMC-FBL's floor of the boundary layer phi")
+    ev.add_argument("--phi-min", type=_phi_min, default=1e-9, help="ARSMC-FBL's floor of the boundary layer phi")
     ev.add_argument("--stop-time", type=float, default=15.0)
     ev.add_argument("--step", type=float, default=1e-3)
     ev.add_argument("--disturbance", choices=["eq75"], help="add the Eq. 75 push on the link at 8 s")
-    ev.add_argument("--reading", default="errata", choices=list(READINGS),
-                    help="which reading of the paper's ARSMC equations (gradient: the sign of phi' Eqs. 55-59 give)")
+    ev.add_argument("--reading", choices=list(READINGS),
+                    help="which reading of the paper's ARSMC equations (default errata; gradient: the sign of phi' "
+                         "Eqs. 55-59 give)")
     ev.add_argument("--json", action="store_true", help="print one JSON object")
     ev.set_defaults(func=_cmd_evaluate)

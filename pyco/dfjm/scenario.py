@@ -52,6 +52,12 @@ def make_controller(name: str, values: Mapping[str, float], reading: str = "erra
     if both:  # the controller reads the measured value; the model's would be ignored without a word
         raise ValueError(f"{both[0]} is both measured and in the controller's model: the measured value is what it "
                          f"uses, so model {both[0]}={model[both[0]]} would be ignored: drop one")
+    for primary in ("K_s", "J_l"):
+        if primary in measured and "N1" not in measured:
+            # N1 = -K_s (J_eq + J_l) / (J_eq J_l) would stay the nominal model's while K_s or J_l is
+            # the plant's: a belief no plant has (and worse than measuring neither)
+            raise ValueError(f"measuring {primary} without N1: the controller's N1 = -K_s (J_eq + J_l) / (J_eq J_l) "
+                             f"would stay the model's: measure N1 too ({', '.join((*measured, 'N1'))})")
     belief = parse_model(model)
     if name == "fbl":
         return [FBLController(*(values[k] for k in _FBL_VARS), model=belief, measured=measured)]

@@ -46,6 +46,36 @@ def positive(text: str) -> int:
     return value
 
 
+def seed(text: str) -> int:
+    """An argparse type: a random seed, a whole number >= 0 (numpy's generators take no other)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"a seed is 0 or more, got {value}")
+    return value
+
+
+def exit_quietly_on_interrupt(main: Callable[[], int], label: str) -> int:
+    """Run a study's ``main`` that has no checkpoint; Ctrl-C or SIGTERM ends it in one line, exit 130
+    (nothing to resume: run it again).
+
+    Parameters
+    ----------
+    main:
+        The study's entry point.
+    label:
+        The prefix of the line (``"robustness"``).
+    """
+    interrupt_on_sigterm()
+    try:
+        return main()
+    except KeyboardInterrupt:
+        print(f"\n{label}: interrupted (nothing is saved to resume; run it again)", file=sys.stderr)
+        return 130
+
+
 def writable_directory(path: Path) -> None:
     """Refuse (:class:`~pyco.outputs.OutputPathError`, one line) an output directory that is a file or cannot be written."""
     if path.exists() and not path.is_dir():

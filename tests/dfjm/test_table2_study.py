@@ -121,6 +121,14 @@ def test_the_speed_line_is_the_searches_own_steps_against_floors_measured_in_the
     assert "FMU-bound floor" in (study / "stdout.txt").read_text()
 
 
+def test_table2_says_what_it_was_made_under(study):
+    """--readings gradient or --g 9.81 changed every number of the unmarked columns, and the table
+    never said so (third probe)."""
+    md = (study / "table2.md").read_text()
+    assert ("Made under the errata reading of the phi law (the unmarked columns), Table 1's g = -9.81 "
+            "(the hanging link), plant DFJM.fmu.") in md
+
+
 def test_the_end_of_the_study_prints_table2(study):
     out = (study / "stdout.txt").read_text()
     table = pd.read_csv(study / "table2.csv", index_col=0)
@@ -220,6 +228,18 @@ def _refused(out, *args):
 def test_resume_with_another_seed_is_refused_naming_it(small_checkpoint):
     line = _refused(small_checkpoint, *SMALL, "--seed", "2", "--resume")
     assert line.startswith("table2: error: checkpoint ") and "seed 1 there, 2 here" in line, line
+
+
+def test_a_stop_the_checkpoint_has_passed_is_refused_and_tables_g_is_the_default(small_checkpoint):
+    """--stop-after 1 on a checkpoint at generation 1 ran generation 2 and said it stopped 'as asked'
+    after it; --g -9.81 (Table 1's own) was refused as another study's setting (both: third probe)."""
+    line = _refused(small_checkpoint, *SMALL, "--stop-after", "1", "--resume")
+    assert "--stop-after 1: arsmc-fbl's checkpoint has 1 generations done already" in line or \
+        "--stop-after 1: fbl's checkpoint has 1 generations done already" in line, line
+    proc = subprocess.run([sys.executable, str(ROOT / "studies" / "table2.py"), "--budget", "smoke", "--out",
+                           str(small_checkpoint), *SMALL, "--g", "-9.81", "--stop-after", "1"],
+                          capture_output=True, text=True, timeout=600)  # a fresh start of the same study
+    assert proc.returncode == 0, proc.stderr[-2000:]
 
 
 def test_resume_of_another_budget_is_refused(small_checkpoint):
