@@ -179,6 +179,8 @@ def grid_steps(span: float, step: float) -> int | None:
         The communication step (s), > 0.
     """
     n = span / step
+    if not math.isfinite(n):
+        return None
     k = round(n)
     if k < 1 or abs(n - k) > 1e-9 * max(1.0, n):
         return None

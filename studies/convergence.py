@@ -32,7 +32,7 @@ from pyco.dfjm import DESIGN_VARIABLES  # noqa: E402
 from pyco.dfjm.continuous import continuous_run  # noqa: E402
 from pyco.dfjm.scenario import Scenario, make_controller  # noqa: E402
 from pyco.runners import run_many  # noqa: E402
-from manifest import write_manifest  # noqa: E402
+from manifest import check_study_directory, write_manifest  # noqa: E402
 from table2 import PAPER, our_designs  # noqa: E402
 
 STEPS = {"smoke": (1e-3, 5e-3), "default": (2.5e-4, 5e-4, 1e-3, 2e-3, 5e-3)}
@@ -69,6 +69,7 @@ def main(argv=None) -> int:
     out = args.out
     try:
         writable_directory(out)
+        check_study_directory(out, "convergence")
     except OutputPathError as exc:
         parser.error(str(exc))
     steps = STEPS[args.budget]
@@ -130,7 +131,8 @@ def main(argv=None) -> int:
             + "\n".join(lines) + "\n")
     (out / "convergence.md").write_text(text)
     write_manifest(out, "convergence", t0, {"budget": args.budget, "steps": steps, "points": list(pts),
-                                            "table2": str(args.table2) if args.table2.exists() else None})
+                                            # what was read: our points only beyond the smoke budget
+                                            "table2": str(args.table2) if any("ours" in p for p in pts) else None})
     print(text)
     return 0
 

@@ -24,6 +24,30 @@ def _git(*args: str) -> str:
         return ""
 
 
+def check_study_directory(out: Path, study: str) -> None:
+    """Refuse (:class:`~pyco.outputs.OutputPathError`) an output directory whose ``manifest.json``
+    is another study's: the two would overwrite each other's manifest (the provenance of the
+    results beside it) and readers that check it (robustness of a Table 2 study) would be misled.
+
+    Parameters
+    ----------
+    out:
+        The output directory.
+    study:
+        This study's name as its manifest records it (``"table2"``).
+    """
+    from pyco.outputs import OutputPathError
+
+    path = Path(out) / "manifest.json"
+    try:
+        other = json.loads(path.read_text()).get("study")
+    except (OSError, ValueError, AttributeError):
+        return  # none, or not a study's: nothing of another study's to overwrite
+    if other is not None and other != study:
+        raise OutputPathError(f"{out} holds a {other} study's results (its manifest.json): give this {study} study "
+                              "a directory of its own (--out)")
+
+
 def write_manifest(out: Path, study: str, started: float, settings: Mapping[str, Any],
                    staged_for: Path | None = None, resumed: bool | None = None) -> Path:
     """Write ``out/manifest.json``: study, settings, commit (and whether the tree was dirty), times.

@@ -36,7 +36,7 @@ from pyco.dfjm import DESIGN_VARIABLES  # noqa: E402
 from pyco.dfjm.model import NOMINAL  # noqa: E402
 from pyco.dfjm.scenario import Scenario  # noqa: E402
 from pyco.runners import make_runner, run_many, runner_choice  # noqa: E402
-from manifest import write_manifest  # noqa: E402
+from manifest import check_study_directory, write_manifest  # noqa: E402
 from table2 import PAPER, POINT_CONTROLLER, our_designs  # noqa: E402
 
 SPREAD = {"m": 0.20, "h": 0.20, "K_s": 0.10, "B_eq": 0.10, "J_l": 0.10}
@@ -155,6 +155,7 @@ def main(argv=None) -> int:
     out = args.out
     try:
         writable_directory(out)
+        check_study_directory(out, "robustness")
     except OutputPathError as exc:
         parser.error(str(exc))
     plants = draw_plants(n, args.seed)

@@ -67,7 +67,7 @@ from pyco.optim.together import run_together  # noqa: E402
 from pyco.optim.staging import check_stage, publish, stage_directory  # noqa: E402
 from pyco.runners import make_runner, run_many, runner_choice  # noqa: E402
 from pyco.dfjm.scenario import DEFAULT_PLANT, Scenario, controller_variables  # noqa: E402
-from manifest import write_manifest  # noqa: E402
+from manifest import check_study_directory, write_manifest  # noqa: E402
 
 # Section 7: k in [0, 1000], gamma in [0, 400], lambda in [0, 10]. The paper gives none for K0 and
 # phi0: K0 in [0, 10000] is about twice its largest published value (5214); phi0 in [0.01, 100]
@@ -495,6 +495,7 @@ def main(argv=None) -> int:
 def run_study(args, budget: Budget, out: Path, progress: Progress, seeds: list[int], readings: list[str]) -> int:
     t_start = time.time()
     check_stage(out)  # a folder in the way of the results: refused now, not after the searches
+    check_study_directory(out, "table2")
     print(f"Table 2 study, budget {args.budget}: population {budget.pop}, {budget.gens} generations ({budget.note}); "
           f"seeds {seeds}, readings {readings}" + (f", g = {args.g}" if args.g is not None else ""))
 
@@ -556,7 +557,8 @@ def run_study(args, budget: Budget, out: Path, progress: Progress, seeds: list[i
     (stage / "hypervolume.json").write_text(strict_json(summary) + "\n")
     write_manifest(stage, "table2", t_start, {"budget": args.budget, "population": budget.pop,
                                             "generations": budget.gens, "seeds": seeds, "readings": readings,
-                                            "g": args.g, "workers": args.workers, "speed": speed},
+                                            "g": args.g, "workers": args.workers, "speed": speed,
+                                            "plant": str(args.plant), **plant_identity(str(args.plant))},
                    staged_for=out, resumed=bool(progress.resumed))
     publish(stage, out, own=RESULT_FILES)
     print_table(out, columns)

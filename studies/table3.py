@@ -53,7 +53,7 @@ from pyco.dfjm.figures import time_plot  # noqa: E402
 from pyco.runners import ProcessRunner, RunSpec, run_many  # noqa: E402
 from pyco.dfjm.scenario import Scenario  # noqa: E402
 from table2 import PAPER  # noqa: E402
-from manifest import write_manifest  # noqa: E402
+from manifest import check_study_directory, write_manifest  # noqa: E402
 
 # m and h in steps within the paper's +/-5 %, while the link moves: in the first transient (0.2-0.5 s)
 # and during the 8.0-8.2 s push, and once more at rest (11-12 s)
@@ -104,16 +104,11 @@ def main(argv=None) -> int:
 
     t0 = time.time()
     models = [m for m in args.models.split(",") if m]
-    if not models or any(m not in MODELS for m in models):
-        parser.error(f"--models takes a comma-separated subset of {', '.join(MODELS)}")
+    if not models or any(m not in MODELS for m in models) or len(set(models)) != len(models):
+        parser.error(f"--models takes a comma-separated subset of {', '.join(MODELS)}, each once")
     if not args.estimators.exists():
         print(f"error: {args.estimators} not found: run `make study-table4` (or studies/table4.py) first",
               file=sys.stderr)
-        return 2
-    made = _estimator_budget(args.estimators)
-    if made is not None and made != args.budget:
-        print(f"error: {args.estimators} was built at budget {made!r}, not {args.budget!r}: run "
-              f"`make study-table4 BUDGET={args.budget}` (make study-table3 does it for you)", file=sys.stderr)
         return 2
     try:
         with open(args.estimators, "rb") as f:
@@ -125,9 +120,23 @@ def main(argv=None) -> int:
               f"{str(exc).splitlines()[0] if str(exc) else ''}): run `make study-table4` (or studies/table4.py)",
               file=sys.stderr)
         return 2
+    made = _estimator_budget(args.estimators)
+    missing = [n for n in ("summary.json", "samples.csv") if not args.estimators.with_name(n).exists()]
+    if missing:
+        # without them the budget cannot be checked and the constant design's row at the nominal
+        # sample would be left out without a word
+        print(f"error: {args.estimators}: its Table 4 study's {' and '.join(missing)} "
+              f"{'is' if len(missing) == 1 else 'are'} not beside it: point --estimators into the whole "
+              "Table 4 directory", file=sys.stderr)
+        return 2
+    if made is not None and made != args.budget:
+        print(f"error: {args.estimators} was built at budget {made!r}, not {args.budget!r}: run "
+              f"`make study-table4 BUDGET={args.budget}` (make study-table3 does it for you)", file=sys.stderr)
+        return 2
     out = args.out
     try:
         writable_directory(out)
+        check_study_directory(out, "table3")
     except OutputPathError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -45,7 +45,7 @@ from pyco.dfjm.scenario import Scenario  # noqa: E402
 from pyco.optim.session import StopStudy, positive, run_session, seed  # noqa: E402
 from pyco.runners import run_many  # noqa: E402
 from table2 import BOUNDS, PAPER  # noqa: E402
-from manifest import write_manifest  # noqa: E402
+from manifest import check_study_directory, write_manifest  # noqa: E402
 
 M_RANGE = (0.38285, 0.42315)
 H_RANGE = (0.057, 0.063)
@@ -226,6 +226,7 @@ def main(argv=None) -> int:
 def run_study(args, progress: dict) -> int:
     budget = BUDGETS[args.budget]
     out = args.out
+    check_study_directory(out, "table4")
     t0 = time.time()
     replicates = args.replicates or budget.replicates
     points = np.repeat(grid(budget.grid), replicates, axis=0)  # row i has its own GA-PSO seed

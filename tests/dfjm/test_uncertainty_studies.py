@@ -247,11 +247,36 @@ def test_table3_refuses_estimators_of_another_budget(table4, tmp_path):
     import shutil
 
     shutil.copy(table4 / "estimators.pkl", tmp_path / "estimators.pkl")
+    shutil.copy(table4 / "samples.csv", tmp_path / "samples.csv")
     (tmp_path / "summary.json").write_text(json.dumps({"budget": "default"}))
     proc = subprocess.run([sys.executable, str(ROOT / "studies" / "table3.py"), "--budget", "smoke", "--estimators",
                            str(tmp_path / "estimators.pkl"), "--out", str(tmp_path / "t3")], capture_output=True,
                           text=True, timeout=120)
     assert proc.returncode == 2 and "built at budget 'default'" in proc.stderr
+
+
+@pytest.mark.parametrize("missing", ["summary.json", "samples.csv"])
+def test_table3_refuses_estimators_without_their_study_beside_them(table4, tmp_path, missing):
+    """Without summary.json the budget check was skipped (smoke estimators ran as the default
+    budget's); without samples.csv the constant design's nominal row was dropped (third probe)."""
+    import shutil
+
+    for name in ("estimators.pkl", "summary.json", "samples.csv"):
+        if name != missing:
+            shutil.copy(table4 / name, tmp_path / name)
+    proc = subprocess.run([sys.executable, str(ROOT / "studies" / "table3.py"), "--budget", "smoke", "--estimators",
+                           str(tmp_path / "estimators.pkl"), "--out", str(tmp_path / "t3")], capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 2 and f"its Table 4 study's {missing} is not beside it" in proc.stderr
+    assert not (tmp_path / "t3").exists()
+
+
+def test_two_studies_in_one_directory_are_refused(table4, tmp_path):
+    """Table 3 into Table 4's directory overwrote its manifest (the provenance of its estimators)."""
+    proc = subprocess.run([sys.executable, str(ROOT / "studies" / "table3.py"), "--budget", "smoke", "--estimators",
+                           str(table4 / "estimators.pkl"), "--out", str(table4)], capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 2 and "holds a table4 study's results (its manifest.json)" in proc.stderr
 
 
 def test_table3_without_estimators_says_what_to_run(tmp_path):
