@@ -54,6 +54,7 @@ from pyco.runners import ProcessRunner, RunSpec, run_many  # noqa: E402
 from pyco.dfjm.scenario import Scenario  # noqa: E402
 from table2 import PAPER  # noqa: E402
 from manifest import check_study_directory, write_manifest  # noqa: E402
+from pyco.optim.staging import check_stage, publish, stage_directory  # noqa: E402
 
 # m and h in steps within the paper's +/-5 %, while the link moves: in the first transient (0.2-0.5 s)
 # and during the 8.0-8.2 s push, and once more at rest (11-12 s)
@@ -136,6 +137,7 @@ def main(argv=None) -> int:
     out = args.out
     try:
         writable_directory(out)
+        check_stage(out)
         check_study_directory(out, "table3")
     except OutputPathError as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -148,6 +150,9 @@ def main(argv=None) -> int:
         nominal = s.loc[d.idxmin()].to_dict()
     scenario = Scenario(controller="none")
     by_replicate = saved.get("by_replicate", [])
+    # every result goes to out/.pyco-incomplete and into out at once at the end (pyco.optim.staging):
+    # a re-run with other --models must not leave the earlier run's model_* folder looking current
+    stage = stage_directory(out)
     for model in models:
         rows = cases(saved["estimators"], saved["names"], nominal, model)
         # the estimator rows again with each GA-PSO replicate's estimators: their spread is the noise
@@ -165,14 +170,23 @@ def main(argv=None) -> int:
                                          tag=(label, disturbed, r)))
         with ProcessRunner(workers=2) as runner:  # worker processes: a crashing or hanging run fails alone
             results = {r.tag: r for r in run_many(specs, runner, progress=True)}
-        where = out if model == models[0] else out / f"model_{model}"
+        where = stage if model == models[0] else stage / f"model_{model}"
         where.mkdir(parents=True, exist_ok=True)
         write_condition(where, rows, results, model, len(replicate_rows))
-    write_manifest(out, "table3", t0, {"budget": args.budget, "estimators": str(args.estimators),
-                                       "estimators_budget": made, "estimator_names": list(saved["estimators"]),
-                                       "models": models, "schedule": SCHEDULE,
-                                       "nominal_sample": nominal and {k: nominal[k] for k in ("m", "h")}})
+    write_manifest(stage, "table3", t0, {"budget": args.budget, "estimators": str(args.estimators),
+                                         "estimators_budget": made, "estimator_names": list(saved["estimators"]),
+                                         "models": models, "schedule": SCHEDULE,
+                                         "nominal_sample": nominal and {k: nominal[k] for k in ("m", "h")}},
+                   staged_for=out)
+    publish(stage, out, own=RESULT_FILES)
+    print(f"results in {out}")
     return 0
+
+
+# every result file a Table 3 study writes (the first model's in OUT, the others' in model_<name>/)
+_CONDITION_FILES = ("table3.csv", "table3.md", *(f"{n}.png" for n in ("fig13_theta", "fig14_alpha", "fig15_control",
+                                                                     "fig16_phi", "fig17_K")))
+RESULT_FILES = ("manifest.json", *_CONDITION_FILES, *(f"model_{m}/{f}" for m in MODELS for f in _CONDITION_FILES))
 
 
 def _estimator_budget(path: Path) -> str | None:

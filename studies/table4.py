@@ -46,6 +46,7 @@ from pyco.optim.session import StopStudy, positive, run_session, seed  # noqa: E
 from pyco.runners import run_many  # noqa: E402
 from table2 import BOUNDS, PAPER  # noqa: E402
 from manifest import check_study_directory, write_manifest  # noqa: E402
+from pyco.optim.staging import check_stage, publish, stage_directory  # noqa: E402
 
 M_RANGE = (0.38285, 0.42315)
 H_RANGE = (0.057, 0.063)
@@ -223,9 +224,16 @@ def main(argv=None) -> int:
                        where=lambda: f"iteration {progress['step']} of {progress['total']}")
 
 
+# every result file a Table 4 study writes, and only those (what a finished re-run may replace or remove)
+RESULT_FILES = ("replicates.csv", "samples.csv", "replicate_noise.csv", "replicate_noise.md", "estimators.pkl",
+                "closed_loop.csv", "closed_loop.md", "table4.csv", "table4.md", "summary.json", "manifest.json",
+                "fig4_k.png", "fig5_lam_K0_phi0.png", "fig6_gamma.png")
+
+
 def run_study(args, progress: dict) -> int:
     budget = BUDGETS[args.budget]
     out = args.out
+    check_stage(out)  # a folder in the way of the results: refused now, not after the searches
     check_study_directory(out, "table4")
     t0 = time.time()
     replicates = args.replicates or budget.replicates
@@ -262,6 +270,9 @@ def run_study(args, progress: dict) -> int:
     finally:
         runner.close()
         bar.close()
+    # every result goes to out/.pyco-incomplete and into out at once at the end (pyco.optim.staging):
+    # a re-run stopped while fitting must not leave its samples beside the earlier run's estimators
+    final, out = out, stage_directory(out)
     rows = []
     for i, ((m, h), s) in enumerate(zip(points, searches)):
         x, f3 = s.best
@@ -356,8 +367,10 @@ def run_study(args, progress: dict) -> int:
                                        "grid": budget.grid, "replicates": replicates,
                                        "gapso": {"pop": budget.pop, "ga": budget.ga,
                                                                       "pso": budget.pso},
-                                       "controller_model": "told the sample's m, h (measured)"})
-    print(f"done in {time.time() - t0:.1f} s; results in {out}")
+                                       "controller_model": "told the sample's m, h (measured)"},
+                   staged_for=final)
+    publish(out, final, own=RESULT_FILES)
+    print(f"done in {time.time() - t0:.1f} s; results in {final}")
     return 0
 
 

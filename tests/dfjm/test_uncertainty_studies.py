@@ -150,6 +150,24 @@ def table3(table4, tmp_path_factory):
     return out
 
 
+def test_a_table3_rerun_with_one_model_leaves_no_other_models_folder(table3, table4, tmp_path):
+    """Re-run with --models measured, the earlier run's model_nominal/ stayed beside the new table,
+    looking current (third probe): results are published at once, the earlier ones replaced."""
+    import shutil
+
+    out = tmp_path / "t3"
+    shutil.copytree(table3, out)
+    (out / "mine.txt").write_text("mine")
+    proc = subprocess.run([sys.executable, str(ROOT / "studies" / "table3.py"), "--budget", "smoke", "--models",
+                           "measured", "--estimators", str(table4 / "estimators.pkl"), "--out", str(out)],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert not (out / "model_nominal").exists() and (out / "mine.txt").read_text() == "mine"
+    assert not (out / ".pyco-incomplete").exists()
+    assert json.loads((out / "manifest.json").read_text())["settings"]["models"] == ["measured"]
+    assert (out / "table3.csv").read_bytes() == (table3 / "table3.csv").read_bytes()  # the same first model
+
+
 def test_table3_runs_on_the_estimators(table3):
     t = pd.read_csv(table3 / "table3.csv")
     assert list(t["method"]) == ["ANFIS-PSO", "ANNF", "W.F.", "ANFIS-PSO (m*h)", "ANNF (m*h)", "ARSMC-FBL (point B)",
