@@ -80,6 +80,11 @@ BUDGETS = {
 }
 
 
+def _cell(v, fmt: str) -> str:
+    """A number for a markdown table; '-' where there is none (NaN: no run of that kind finished)."""
+    return "-" if v is None or (isinstance(v, float) and not np.isfinite(v)) else format(v, fmt)
+
+
 def write_report(path: Path, head: str, columns: list[str], rows) -> None:
     """A markdown report: ``head``, then a table (first column left-aligned, the rest right), printed too."""
     path.write_text(head + "| " + " | ".join(columns) + " |\n|---|" + "---:|" * (len(columns) - 1) + "\n"
@@ -346,8 +351,9 @@ def run_study(args, progress: dict) -> int:
                    "constant's.\n\n",
                  ["method", "median f3", "mean f3", "median regret", "mean regret", "regret within replicate sd",
                   "did not finish"],
-                 [[r["method"], *(f"{r[c]:.4g}" for c in ("median f3", "mean f3", "median regret", "mean regret")),
-                   f"{r['regret within replicate sd']:.2f}", str(r["did not finish"])] for _, r in scores.iterrows()])
+                 [[r["method"], *(_cell(r[c], ".4g") for c in ("median f3", "mean f3", "median regret", "mean regret")),
+                   _cell(r["regret within replicate sd"], ".2f"), str(r["did not finish"])]
+                  for _, r in scores.iterrows()])
     t4 = pd.DataFrame(table)[["method", "measure", *ORDER]]
     t4.to_csv(out / "table4.csv", index=False, float_format="%.6g")
     spread = dict(zip(DESIGN_VARIABLES, Y.std(axis=0)))

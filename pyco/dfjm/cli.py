@@ -77,8 +77,11 @@ def _cmd_evaluate(args) -> int:
     out["stop_time"] = result.stop_time
     if result.message:
         out["message"] = result.message
-    # a metric that is not a number (a run that did not finish) is null in strict JSON, never NaN, and '-'
+    # a metric that is not a number (a run that did not finish) is null in strict JSON, never NaN, and '-';
+    # times are grid points, printed without the float noise of k * h (2.5100000000000002)
     out = {k: None if isinstance(v, float) and not math.isfinite(v) else v for k, v in out.items()}
+    out |= {k: float(f"{out[k]:.12g}") for k in ("settling_time_theta", "settling_time_alpha", "stop_time")
+            if isinstance(out.get(k), float)}
     if args.json:
         print(json.dumps(out, allow_nan=False))
     else:
