@@ -106,6 +106,19 @@ def identity(**fields: Any) -> dict[str, Any]:
     return _plain({**fields, "pyco_version": _pyco_version()})
 
 
+def _differences(theirs: Any, ours: Any, path: str = "") -> list[tuple[str, Any, Any]]:
+    """Where two identities differ, down to the innermost keys (a scenario's g, not the whole scenario
+    cut off at 60 characters before the part that differs): (dotted key, theirs, ours)."""
+    if isinstance(theirs, dict) and isinstance(ours, dict):
+        out = []
+        for k in sorted(set(theirs) | set(ours), key=str):
+            a, b = theirs.get(k), ours.get(k)
+            if a != b:
+                out += _differences(a, b, f"{path}.{k}" if path else str(k))
+        return out
+    return [(path, theirs, ours)]
+
+
 def _describe(value: Any) -> str:
     text = json.dumps(value)
     return text if len(text) <= 60 else text[:57] + "..."
@@ -156,8 +169,8 @@ def load_checkpoint(path: str | Path, ident: Mapping[str, Any], ignore: tuple[st
     theirs, ours = data["identity"], _plain(dict(ident))
     theirs, ours = ({k: v for k, v in d.items() if k not in ignore} for d in (theirs, ours))
     if theirs != ours:
-        diff = [f"{k} {_describe(theirs.get(k))} there, {_describe(ours.get(k))} here"
-                for k in sorted(set(theirs) | set(ours)) if theirs.get(k) != ours.get(k)]
+        diff = [f"{k} {_describe(a)} there, {_describe(b)} here"
+                for k, a, b in _differences(theirs, ours)]
         raise CheckpointMismatch(f"checkpoint {path} belongs to other settings ({'; '.join(diff)}): resume with the "
                                  f"settings it was written with, or {hint}")
     return data["state"]

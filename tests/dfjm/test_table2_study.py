@@ -242,6 +242,12 @@ def test_a_stop_the_checkpoint_has_passed_is_refused_and_tables_g_is_the_default
     assert proc.returncode == 0, proc.stderr[-2000:]
 
 
+def test_a_refused_resume_names_the_innermost_difference(small_checkpoint):
+    """Another g was shown as the whole scenario cut off at 60 characters, before g (third probe)."""
+    line = _refused(small_checkpoint, *SMALL, "--g", "9.81", "--resume")
+    assert "scenario.parameters.g null there, 9.81 here" in line and "scenario.model.g null there, 9.81 here" in line
+
+
 def test_resume_of_another_budget_is_refused(small_checkpoint):
     line = _refused(small_checkpoint, "--workers", "1", "--budget", "default", "--resume")
     assert 'budget "smoke" there, "default" here' in line and "population 4 there, 100 here" in line
