@@ -149,6 +149,8 @@ def main(argv=None) -> int:
         args.g = None  # Table 1's own value: the same study as without --g (its checkpoints, its tables)
     try:
         ds = designs(args.table2, args.g)
+        if not args.table2.exists():  # documented ("skipped if missing"), but a typo should not pass unseen
+            print(f"no Table 2 table at {args.table2}: our points A-D are left out (the paper's are simulated)")
     except ValueError as exc:
         parser.error(str(exc))
     t0 = time.time()
@@ -206,7 +208,7 @@ def main(argv=None) -> int:
     (out / "robustness.md").write_text(text)
     summary[cols].to_csv(out / "robustness_summary.csv", index=False, float_format="%.6g")
     figure(runs, summary, out / "fig_robustness.png",
-           f"Robustness over {n} plants, controller model nominal" + (f", g = {args.g}" if args.g else ""))
+           f"Robustness over {n} plants, controller model nominal" + (f", g = {args.g}" if args.g is not None else ""))
     write_manifest(out, "robustness", t0, {"budget": args.budget, "samples": n, "seed": args.seed,
                                            "spread": SPREAD, "theta0_deg": THETA0_DEG, "g": args.g,
                                            "designs": list(ds), "table2": str(args.table2) if
