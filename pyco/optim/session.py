@@ -169,7 +169,12 @@ def run_session(body: Callable[[], int], *, script: str, argv: Sequence[str] | N
         print(f"stopped after {where()} as asked; continue with: {resume_command(script, argv)}", file=sys.stderr)
         return 0
     except KeyboardInterrupt:
-        print(f"\ninterrupted at {where()}; resume with: {resume_command(script, argv)}", file=sys.stderr)
+        patterns = [checkpoints] if isinstance(checkpoints, str) else list(checkpoints)
+        if any(next(Path(out).glob(p), None) for p in patterns):
+            print(f"\ninterrupted at {where()}; resume with: {resume_command(script, argv)}", file=sys.stderr)
+        else:  # before the first checkpoint: a resume would start afresh, so say so
+            print(f"\ninterrupted at {where()}, before the first checkpoint: nothing to resume; run it again",
+                  file=sys.stderr)
         return 130
     except (CheckpointError, DirectoryLocked, OutputPathError) as exc:  # bad input: nothing ran
         print(f"{label}: error: {exc}", file=sys.stderr)

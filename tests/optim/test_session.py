@@ -118,14 +118,25 @@ def test_a_session_returns_its_bodys_status_in_a_locked_directory(tmp_path, caps
 @pytest.mark.parametrize("exc, status, line", [
     (StopStudy(), 0, "stopped after generation 3 of 9 (fbl) as asked; continue with: "
                      "python studies/t.py --budget smoke --resume\n"),
-    (KeyboardInterrupt(), 130, "\ninterrupted at generation 3 of 9 (fbl); resume with: "
-                               "python studies/t.py --budget smoke --resume\n"),
+    (KeyboardInterrupt(), 130, "\ninterrupted at generation 3 of 9 (fbl), before the first checkpoint: nothing to "
+                               "resume; run it again\n"),
     (CheckpointError("checkpoint c.pkl cannot be read"), 2, "t: error: checkpoint c.pkl cannot be read\n"),
     (OutputPathError("output directory x is a file"), 2, "t: error: output directory x is a file\n"),
     (OSError(28, "No space left on device"), 1, "t: error: [Errno 28] No space left on device\n"),
 ])
 def test_a_session_ends_in_one_line_and_its_status(tmp_path, capsys, sigterm, exc, status, line):
     assert _session(tmp_path, _raise(exc), capsys) == (status, line)
+
+
+def test_an_interrupt_after_a_checkpoint_says_how_to_resume(tmp_path, capsys, sigterm):
+    """Before the first checkpoint the line said 'resume with ... --resume', and that resume started
+    afresh (third probe); once one is written it says how to continue."""
+    def body():
+        (tmp_path / "out" / "checkpoint_a.pkl").write_bytes(b"x")
+        raise KeyboardInterrupt
+
+    assert _session(tmp_path, body, capsys) == (130, "\ninterrupted at generation 3 of 9 (fbl); resume with: "
+                                                     "python studies/t.py --budget smoke --resume\n")
 
 
 def test_a_locked_directory_is_bad_input(tmp_path, capsys, sigterm):
