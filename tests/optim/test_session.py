@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import signal
 import sys
 
@@ -158,3 +159,26 @@ def test_a_fresh_session_removes_earlier_checkpoints_and_says_so(tmp_path, capsy
     (tmp_path / "out" / "checkpoint_a.pkl").write_text("old")
     assert _session(tmp_path, lambda: 0, capsys, resume=True) == (0, "")
     assert (tmp_path / "out" / "checkpoint_a.pkl").exists()
+
+
+def test_a_study_without_checkpoints_ends_an_interrupt_in_one_line(capsys, sigterm):
+    """robustness, table3 and convergence ended Ctrl-C in a traceback (third probe)."""
+    from pyco.optim.session import exit_quietly_on_interrupt
+
+    def body():
+        raise KeyboardInterrupt
+
+    assert exit_quietly_on_interrupt(body, "robustness") == 130
+    assert capsys.readouterr().err == "\nrobustness: interrupted (nothing is saved to resume; run it again)\n"
+    assert exit_quietly_on_interrupt(lambda: 3, "robustness") == 3
+
+
+def test_a_seed_is_a_whole_number_of_zero_or_more():
+    import argparse
+
+    from pyco.optim.session import seed
+
+    assert seed("0") == 0 and seed("7") == 7
+    for bad, words in (("-1", "a seed is 0 or more, got -1"), ("1.5", "'1.5' is not a whole number")):
+        with pytest.raises(argparse.ArgumentTypeError, match=re.escape(words)):
+            seed(bad)
