@@ -375,9 +375,9 @@ class BatchMaster:
                             bad = alive & ~finite
                             stop(bad, Status.DIVERGED, t, f"a block state became non-finite at t = {t:.6g}", r)
                 if watch:
-                    total = sig[watch[0]]
+                    total = sig[watch[0]] - sig[watch[0]]
                     for j in watch[1:]:
-                        total = total + sig[j]  # NaN or inf in any of them shows in the sum
+                        total = total + (sig[j] - sig[j])  # 0 for finite values, NaN otherwise: cannot overflow
                     finite = np.isfinite(total.astype(float, copy=False))
                     if not finite[alive].all():
                         stop(alive & ~finite, Status.DIVERGED, t, f"a block output became non-finite at t = {t:.6g}", r)

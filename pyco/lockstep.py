@@ -255,7 +255,7 @@ def _source(layout, clocked: bool) -> str:
     outs_all = [s for (_, _, _, _, _, outs, _) in layout for s in outs]
     if outs_all:
         lines.append("            acc = 0.0")
-        lines += [f"            acc = acc + S[i, {s}]" for s in outs_all]
+        lines += [f"            acc = acc + (S[i, {s}] - S[i, {s}])" for s in outs_all]  # no overflow of finite ones
         lines += ["            if not np.isfinite(acc):", "                return k, r, q, 0"]
     lines += [
         "            if k < n_steps and n_in:",

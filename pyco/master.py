@@ -763,10 +763,13 @@ class Master:
                 if status is not Status.OK:
                     break
                 if watch:  # every float block output no plant input reads (diagnostics, parameter writes)
-                    ws = sum(watch_get(sig))
-                    if ws - ws != 0:
+                    try:  # v - v: 0 for a finite value, NaN otherwise; a sum of the values could overflow
+                        ws = sum(v - v for v in watch_get(sig))
+                    except TypeError:  # a non-number passed between blocks: not this check's business
+                        ws = 0.0
+                    if ws != 0:
                         status = Status.DIVERGED
-                        message = self._nonfinite_output_message(t, sig, watch)
+                        message = self._nonfinite_output_message(t, sig)
                         break
                 if k % dec == 0 or k == n or ended is not None:
                     times[r] = t
@@ -846,11 +849,11 @@ class Master:
                     bad.append(f"{blk.name} gave {name} = {v}")
         return f"non-finite plant input at t = {t:.6g}: {'; '.join(bad)}"
 
-    def _nonfinite_output_message(self, t: float, sig: list, watch: Sequence[int]) -> str:
-        watched = set(watch)
+    def _nonfinite_output_message(self, t: float, sig: list) -> str:
+        # every non-finite block output, plant inputs among them: the root cause is often one of those
         bad = [f"{blk.name} gave {name} = {sig[j]}" for b, blk in enumerate(self.blocks)
                for name, j in zip(blk.outputs, self.wiring.block_out[b])
-               if j in watched and not math.isfinite(sig[j])]
+               if isinstance(sig[j], float) and not math.isfinite(sig[j])]
         return f"a block output became non-finite at t = {t:.6g}: {'; '.join(bad)}"
 
     def close(self) -> None:

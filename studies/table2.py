@@ -61,10 +61,11 @@ from pyco.dfjm import DESIGN_VARIABLES, NOMINAL, READINGS  # noqa: E402
 from pyco.dfjm.figures import time_plot  # noqa: E402
 from pyco.dfjm.fronts import bounds_of, coverage, normalised_hypervolume, strict_dominated_share  # noqa: E402
 from pyco.optim import ControllerProblem, run_checkpointed  # noqa: E402
-from pyco.optim.checkpoint import CheckpointError, identity, plant_identity  # noqa: E402
+from pyco.optim.checkpoint import identity, plant_identity  # noqa: E402
 from pyco.optim.session import StopStudy, positive, run_session  # noqa: E402
 from pyco.optim.together import run_together  # noqa: E402
 from pyco.optim.staging import check_stage, publish, stage_directory  # noqa: E402
+from pyco.outputs import OutputPathError  # noqa: E402
 from pyco.runners import make_runner, run_many, runner_choice  # noqa: E402
 from pyco.dfjm.scenario import DEFAULT_PLANT, Scenario, controller_variables  # noqa: E402
 from manifest import check_study_directory, write_manifest  # noqa: E402
@@ -109,7 +110,8 @@ def our_designs(table2_csv: Path, reading: str = "errata", g: float | None = Non
     manifest = Path(table2_csv).with_name("manifest.json")
     try:
         settings = json.loads(manifest.read_text())["settings"]
-        theirs = (settings["readings"][0], settings.get("g"))
+        g_there = settings.get("g")
+        theirs = (settings["readings"][0], None if g_there == NOMINAL.g else g_there)  # Table 1's g is the default
     except (OSError, ValueError, KeyError, IndexError, TypeError):
         raise ValueError(f"{table2_csv}: no readable manifest.json beside it says which reading and g its designs "
                          "were tuned under: point --table2 at a Table 2 study's own table2.csv") from None
@@ -221,11 +223,11 @@ def optimise(controller: str, budget: Budget, runner, out: Path, seed: int, resu
     bar = bar or SearchBar([label], budget.gens, seed)
 
     def resumed(alg, done):
-        if stop_after is not None and done >= stop_after and done < budget.gens:
-            # it would run one more generation and say it stopped 'as asked' after it
-            raise CheckpointError(f"--stop-after {stop_after}: {label}'s checkpoint has {done} generations done "
-                                  f"already; give more than {done}, or leave it out")
         progress.searches[label] = (done, budget.gens)
+        if stop_after is not None and done >= stop_after and done < budget.gens:
+            # already there: stop now (it ran one more generation and said it stopped 'as asked');
+            # the other searches go on to their own generation N
+            raise StopStudy
         progress.resumed.add(label)
         bar.show(label, done, alg.problem.n_failed)  # the failed runs the checkpoint counted
         bar.write(f"{label}: resumed at generation {done} of {budget.gens}")
@@ -483,6 +485,10 @@ def main(argv=None) -> int:
         parser.error(f"--stop-after {args.stop_after}: the searches end after generation {budget.gens} anyway; "
                      f"give fewer than {budget.gens}")
     out = args.out
+    try:  # before the session, which removes a fresh study's stale checkpoints
+        check_study_directory(out, "table2")
+    except OutputPathError as exc:
+        parser.error(str(exc))
     progress = Progress()
     return run_session(lambda: run_study(args, budget, out, progress, seeds, readings), script="studies/table2.py",
                        argv=argv, label="table2", what="Table 2 study", out=out, resume=args.resume,
@@ -495,7 +501,6 @@ def main(argv=None) -> int:
 def run_study(args, budget: Budget, out: Path, progress: Progress, seeds: list[int], readings: list[str]) -> int:
     t_start = time.time()
     check_stage(out)  # a folder in the way of the results: refused now, not after the searches
-    check_study_directory(out, "table2")
     print(f"Table 2 study, budget {args.budget}: population {budget.pop}, {budget.gens} generations ({budget.note}); "
           f"seeds {seeds}, readings {readings}" + (f", g = {args.g}" if args.g is not None else ""))
 
@@ -558,7 +563,7 @@ def run_study(args, budget: Budget, out: Path, progress: Progress, seeds: list[i
     write_manifest(stage, "table2", t_start, {"budget": args.budget, "population": budget.pop,
                                             "generations": budget.gens, "seeds": seeds, "readings": readings,
                                             "g": args.g, "workers": args.workers, "speed": speed,
-                                            "plant": str(args.plant), **plant_identity(str(args.plant))},
+                                            **plant_identity(str(args.plant)), "plant_path": str(args.plant)},
                    staged_for=out, resumed=bool(progress.resumed))
     publish(stage, out, own=RESULT_FILES)
     print_table(out, columns)

@@ -47,6 +47,7 @@ from pyco.runners import run_many  # noqa: E402
 from table2 import BOUNDS, PAPER  # noqa: E402
 from manifest import check_study_directory, write_manifest  # noqa: E402
 from pyco.optim.staging import check_stage, publish, stage_directory  # noqa: E402
+from pyco.outputs import OutputPathError  # noqa: E402
 
 M_RANGE = (0.38285, 0.42315)
 H_RANGE = (0.057, 0.063)
@@ -220,6 +221,10 @@ def main(argv=None) -> int:
         args.workers = runner_choice(args.workers, args.scheduler, default=2)
     except ValueError as exc:
         parser.error(str(exc))
+    try:  # before the session, which removes a fresh study's stale checkpoints
+        check_study_directory(args.out, "table4")
+    except OutputPathError as exc:
+        parser.error(str(exc))
     progress = {"step": 0, "total": 1 + BUDGETS[args.budget].ga + BUDGETS[args.budget].pso}
     if args.stop_after is not None and args.stop_after >= progress["total"]:
         parser.error(f"--stop-after {args.stop_after}: the searches end after iteration {progress['total']} anyway; "
@@ -239,7 +244,6 @@ def run_study(args, progress: dict) -> int:
     budget = BUDGETS[args.budget]
     out = args.out
     check_stage(out)  # a folder in the way of the results: refused now, not after the searches
-    check_study_directory(out, "table4")
     t0 = time.time()
     replicates = args.replicates or budget.replicates
     points = np.repeat(grid(budget.grid), replicates, axis=0)  # row i has its own GA-PSO seed

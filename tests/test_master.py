@@ -329,6 +329,28 @@ def test_a_non_finite_diagnostic_output_stops_the_run_in_both_masters(pendulum_f
     assert scalar.message == "a block output became non-finite at t = 0.05: _Diagnostic gave diag = nan"
 
 
+class _Huge(Block):
+    """Two finite diagnostics whose sum overflows."""
+
+    inputs = ("phi",)
+    outputs = ("tau", "d1", "d2")
+
+    def _outputs(self, t, x, u):
+        return (u[0] * 0.0, 1e308 + 0.0 * u[0], 1e308 + 0.0 * u[0])
+
+
+def test_finite_diagnostics_whose_sum_overflows_do_not_stop_a_run(pendulum_fmu):
+    """The check summed the values, so 1e308 + 1e308 = inf stopped a healthy run (review)."""
+    from pyco.batch import BatchMaster
+
+    s = RunSettings(stop_time=0.05, step=0.01, record=["phi", "d1", "d2"])
+    with Plant(pendulum_fmu) as p:
+        scalar = Master(p, [_Huge()]).run(s)
+        batch = BatchMaster(p, [[_Huge()], [_Huge()]]).run([s, s], kernels=False)
+    for res in (scalar, *batch):
+        assert res.ok and len(res.data) == 6, res.message
+
+
 def test_a_bool_for_a_real_parameter_is_written_alike_at_t0_and_later(pendulum_fmu):
     """True for the Real l: the loop writes it as 1.0 (fmi2SetReal); the new write at t0 coerced it
     and failed the scalar run only (found by review). Both masters: l = 1 from the first row."""

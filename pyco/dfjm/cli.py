@@ -35,7 +35,7 @@ def _cmd_evaluate(args) -> int:
         raise ValueError(f"--phi-min must be a positive finite number, got {args.phi_min}")
     if args.controller != "arsmc-fbl" and (args.reading is not None or isinstance(args.phi_min, _PhiMin)):
         raise ValueError(f"--reading and --phi-min apply to --controller arsmc-fbl, not {args.controller}")
-    if args.disturbance == "eq75" and args.stop_time <= 8.0:
+    if args.disturbance == "eq75" and args.stop_time <= 8.0 + args.step:  # its first nonzero value acts from 8 + step
         raise ValueError(f"--disturbance eq75 pushes at t = 8 s: a run to --stop-time {args.stop_time:g} never sees it")
     design = {k: v for k, v in values.items() if k in controller_variables(args.controller)}
     plant_params = {k: v for k, v in values.items() if k not in design}

@@ -112,14 +112,26 @@ def _differences(theirs: Any, ours: Any, path: str = "") -> list[tuple[str, Any,
     if isinstance(theirs, dict) and isinstance(ours, dict):
         out = []
         for k in sorted(set(theirs) | set(ours), key=str):
-            a, b = theirs.get(k), ours.get(k)
+            a, b = theirs.get(k, _ABSENT), ours.get(k, _ABSENT)
             if a != b:
                 out += _differences(a, b, f"{path}.{k}" if path else str(k))
         return out
     return [(path, theirs, ours)]
 
 
+class _Absent:
+    """A key one identity has and the other has not (shown as 'absent', never equal to None)."""
+
+    def __repr__(self) -> str:
+        return "absent"
+
+
+_ABSENT = _Absent()
+
+
 def _describe(value: Any) -> str:
+    if value is _ABSENT:
+        return "absent"
     text = json.dumps(value)
     return text if len(text) <= 60 else text[:57] + "..."
 

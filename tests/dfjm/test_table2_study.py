@@ -230,12 +230,18 @@ def test_resume_with_another_seed_is_refused_naming_it(small_checkpoint):
     assert line.startswith("table2: error: checkpoint ") and "seed 1 there, 2 here" in line, line
 
 
-def test_a_stop_the_checkpoint_has_passed_is_refused_and_tables_g_is_the_default(small_checkpoint):
+def test_a_stop_the_checkpoint_has_reached_runs_nothing_and_tables_g_is_the_default(small_checkpoint):
     """--stop-after 1 on a checkpoint at generation 1 ran generation 2 and said it stopped 'as asked'
-    after it; --g -9.81 (Table 1's own) was refused as another study's setting (both: third probe)."""
-    line = _refused(small_checkpoint, *SMALL, "--stop-after", "1", "--resume")
-    assert "--stop-after 1: arsmc-fbl's checkpoint has 1 generations done already" in line or \
-        "--stop-after 1: fbl's checkpoint has 1 generations done already" in line, line
+    after it (now: stops at once, the checkpoint untouched; a review: refusing it blocked a search
+    still behind); --g -9.81 (Table 1's own) was refused as another study's setting (third probe)."""
+    before = {c: (small_checkpoint / f"checkpoint_{c}.pkl").read_bytes() for c in ("arsmc-fbl", "fbl")}
+    proc = subprocess.run([sys.executable, str(ROOT / "studies" / "table2.py"), "--budget", "smoke", "--out",
+                           str(small_checkpoint), *SMALL, "--stop-after", "1", "--resume"],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    last = proc.stderr.strip().splitlines()[-1]
+    assert last.startswith("stopped after generation 1 of 2 (arsmc-fbl), generation 1 of 2 (fbl) as asked"), last
+    assert before == {c: (small_checkpoint / f"checkpoint_{c}.pkl").read_bytes() for c in ("arsmc-fbl", "fbl")}
     proc = subprocess.run([sys.executable, str(ROOT / "studies" / "table2.py"), "--budget", "smoke", "--out",
                            str(small_checkpoint), *SMALL, "--g", "-9.81", "--stop-after", "1"],
                           capture_output=True, text=True, timeout=600)  # a fresh start of the same study
@@ -245,7 +251,7 @@ def test_a_stop_the_checkpoint_has_passed_is_refused_and_tables_g_is_the_default
 def test_a_refused_resume_names_the_innermost_difference(small_checkpoint):
     """Another g was shown as the whole scenario cut off at 60 characters, before g (third probe)."""
     line = _refused(small_checkpoint, *SMALL, "--g", "9.81", "--resume")
-    assert "scenario.parameters.g null there, 9.81 here" in line and "scenario.model.g null there, 9.81 here" in line
+    assert "scenario.parameters.g absent there, 9.81 here" in line and "scenario.model.g absent there, 9.81 here" in line
 
 
 def test_resume_of_another_budget_is_refused(small_checkpoint):

@@ -275,3 +275,15 @@ def test_a_fresh_study_removes_only_its_own_checkpoints(tmp_path):
     with study_directory(tmp_path, "study", resume=False, checkpoints=own):
         left = sorted(str(p.relative_to(tmp_path)) for p in tmp_path.rglob("*.pkl"))
     assert left == ["checkpoint_samples.pkl"]
+
+
+def test_a_mismatch_names_the_innermost_key_and_a_key_one_side_lacks():
+    from pyco.optim.checkpoint import _differences
+
+    assert _differences({"s": {"g": None, "m": 1}}, {"s": {"m": 2}}) == [("s.g", None, _absent()), ("s.m", 1, 2)]
+
+
+def _absent():
+    from pyco.optim.checkpoint import _ABSENT
+
+    return _ABSENT
