@@ -35,26 +35,24 @@ def interrupt_on_sigterm() -> None:
     signal.signal(signal.SIGTERM, _interrupt)
 
 
-def positive(text: str) -> int:
-    """An argparse type: a whole number >= 1."""
+def _whole(text: str, least: int, too_small: str) -> int:
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    if value < least:
+        raise argparse.ArgumentTypeError(f"{too_small}, got {value}")
     return value
+
+
+def positive(text: str) -> int:
+    """An argparse type: a whole number >= 1."""
+    return _whole(text, 1, "must be at least 1")
 
 
 def seed(text: str) -> int:
     """An argparse type: a random seed, a whole number >= 0 (numpy's generators take no other)."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"a seed is 0 or more, got {value}")
-    return value
+    return _whole(text, 0, "a seed is 0 or more")
 
 
 def exit_quietly_on_interrupt(main: Callable[[], int], label: str) -> int:
