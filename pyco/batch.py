@@ -42,7 +42,7 @@ from .blocks.stack import stack_blocks
 from .fmi import BatchStepper, FMUError
 from .lockstep import AFTER, DONE
 from .lockstep import plan as lockstep_plan
-from .master import (RunSettings, WiringError, _getter, _plain, _ranged, begin_instance, block_value_message,
+from .master import (RunSettings, WiringError, _getter, _plain, begin_instance, block_value_message,
                      check_sample_steps, diverged_message, record_slots, sized, typed_frame, wire, write_parameter)
 from .variables import InexactIntegerError, VariableValueError
 from .record import BatchRecord
@@ -202,7 +202,7 @@ class BatchMaster:
         typed_in = [(c, v) for c, (_, v) in enumerate(w.plant_inputs) if v.kind != "float"]
         # float block outputs the plant-input check does not see (diagnostics, parameter writes, signals
         # between blocks): on arrays a division by zero there gives inf where the scalar path raises
-        watch = [j for b in w.order for j in w.block_out[b] if j not in in_slots and w.kinds[j] == "float"]
+        watch = w.unread_float_outputs
         if in_slots or w.param_writes:
             # in initialization mode, as the scalar master: the blocks once at t0, their plant inputs
             # and tunable parameters written
@@ -395,15 +395,10 @@ class BatchMaster:
                     changed = alive & (v != last_param[p])
                     if changed.any():
                         for i in np.nonzero(changed)[0]:
-                            if var.kind == "float" and not _ranged(var):
-                                insts[i].set_real([var.value_reference], [float(v[i])])
-                                continue
                             try:
-                                value = var.coerce(_plain(v[i]), check_range=not s0.allow_out_of_range)
+                                write_parameter(insts[i], var, _plain(v[i]), check_range=not s0.allow_out_of_range)
                             except VariableValueError as exc:  # this run's value: this run's failure
                                 refuse(i, exc, t)
-                                continue
-                            insts[i].set_values([var], [value])
                         last_param[p] = np.where(changed, v, last_param[p])
                         refresh_params(changed)
                         rewritten |= changed

@@ -149,24 +149,22 @@ def crosscheck(plant: Plant, inputs: Mapping[str, object], settings: RunSettings
     arguments = _fmpy_arguments(plant, inputs, settings)  # what fmpy cannot take: refused before any run
     res = Master(plant, [Constant(n, v) for n, v in inputs.items()]).run(settings)
     said = io.StringIO()  # fmpy prints a warning per input not given: a note of the report instead
+    ref, failed = None, None
     try:
         # sys.stdout is the process's: one capture at a time, or two threads' would tangle it
         with _CAPTURE, contextlib.redirect_stdout(said):
             ref = fmpy.simulate_fmu(**arguments)
     except Exception as exc:  # fmpy's run failed (an FMU error, CVode): reported, nothing to compare with
-        first = (str(exc).strip().splitlines() or [""])[0]
-        report = CrosscheckReport(plant.fmu.path.name, plant.fmu.interface, res.status.value, (len(res.data), 0),
-                                  rtol, atol)
-        if res.status.value not in ("ok", "terminated"):
-            report.problems.append(f"pyco's run stopped: {res.message}")
-        report.problems.append(f"fmpy's run failed: {type(exc).__name__}: {first}")
-        report.notes += _fmpy_notes(said.getvalue())
-        return report
-    report = CrosscheckReport(plant.fmu.path.name, plant.fmu.interface, res.status.value, (len(res.data), len(ref)),
-                              rtol, atol)
+        failed = exc
+    report = CrosscheckReport(plant.fmu.path.name, plant.fmu.interface, res.status.value,
+                              (len(res.data), 0 if ref is None else len(ref)), rtol, atol)
     report.notes += _fmpy_notes(said.getvalue())
     if res.status.value not in ("ok", "terminated"):
         report.problems.append(f"pyco's run stopped: {res.message}")
+    if failed is not None:
+        first = (str(failed).strip().splitlines() or [""])[0]
+        report.problems.append(f"fmpy's run failed: {type(failed).__name__}: {first}")
+        return report
     n = min(len(res.data), len(ref))
     if res.status.value == "terminated" and len(res.data) == len(ref) + 1:
         report.notes.append("pyco keeps the row at which the FMU ended the run; fmpy's Model Exchange loop drops it")

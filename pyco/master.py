@@ -257,6 +257,14 @@ class _Wiring:
         return [v.value_reference for v in self.outputs]
 
     @property
+    def unread_float_outputs(self) -> list[int]:
+        """Slots of the float block outputs no plant input reads (diagnostics, parameter writes,
+        signals between blocks): the plant-input check does not see them, so both masters check
+        them for non-finite values on their own."""
+        inputs = {s for s, _ in self.plant_inputs}
+        return [j for b in self.order for j in self.block_out[b] if j not in inputs and self.kinds[j] == "float"]
+
+    @property
     def float_outputs(self) -> list[int]:
         """Indices of the plant outputs that are floats (the ones the bound applies to)."""
         return [i for i, v in enumerate(self.outputs) if v.kind == "float"]
@@ -659,9 +667,7 @@ class Master:
             plan.append((b, blk._outputs, blk._derivatives if blk.states else None, _getter(w.block_in[b]),
                          w.block_out[b], xb, constrain))
         in_get = _getter([s for s, _ in w.plant_inputs])
-        # float block outputs the plant-input check does not see, checked as the batch checks them
-        in_slot_set = {s for s, _ in w.plant_inputs}
-        watch = [j for b in w.order for j in w.block_out[b] if j not in in_slot_set and w.kinds[j] == "float"]
+        watch = w.unread_float_outputs
         watch_get = _getter(watch)
         n_out = w.n_out
         all_float = len(w.float_outputs) == n_out
@@ -840,21 +846,18 @@ class Master:
                       block_states={b: list(x) for b, x in states.items()}, wall_time=time.perf_counter() - wall0,
                       tag=tag)
 
+    def _nonfinite_outputs(self, sig: list) -> str:
+        """Every non-finite block output, ``"Block gave name = nan; ..."`` (plant inputs among them:
+        the root cause is often one of those)."""
+        return "; ".join(f"{blk.name} gave {name} = {sig[j]}" for b, blk in enumerate(self.blocks)
+                         for name, j in zip(blk.outputs, self.wiring.block_out[b])
+                         if isinstance(sig[j], float) and not math.isfinite(sig[j]))
+
     def _nonfinite_input_message(self, t: float, sig: list) -> str:
-        bad = []
-        for b, blk in enumerate(self.blocks):
-            for name, j in zip(blk.outputs, self.wiring.block_out[b]):
-                v = sig[j]
-                if not math.isfinite(v):
-                    bad.append(f"{blk.name} gave {name} = {v}")
-        return f"non-finite plant input at t = {t:.6g}: {'; '.join(bad)}"
+        return f"non-finite plant input at t = {t:.6g}: {self._nonfinite_outputs(sig)}"
 
     def _nonfinite_output_message(self, t: float, sig: list) -> str:
-        # every non-finite block output, plant inputs among them: the root cause is often one of those
-        bad = [f"{blk.name} gave {name} = {sig[j]}" for b, blk in enumerate(self.blocks)
-               for name, j in zip(blk.outputs, self.wiring.block_out[b])
-               if isinstance(sig[j], float) and not math.isfinite(sig[j])]
-        return f"a block output became non-finite at t = {t:.6g}: {'; '.join(bad)}"
+        return f"a block output became non-finite at t = {t:.6g}: {self._nonfinite_outputs(sig)}"
 
     def close(self) -> None:
         """Free the plant if this master opened it from a path (a shared :class:`Plant` stays open)."""

@@ -37,7 +37,7 @@ from pyco.dfjm.model import NOMINAL  # noqa: E402
 from pyco.dfjm.scenario import Scenario  # noqa: E402
 from pyco.runners import make_runner, run_many, runner_choice  # noqa: E402
 from manifest import check_study_directory, write_manifest  # noqa: E402
-from table2 import PAPER, POINT_CONTROLLER, our_designs  # noqa: E402
+from table2 import PAPER, POINT_CONTROLLER, our_designs, table1_g  # noqa: E402
 
 SPREAD = {"m": 0.20, "h": 0.20, "K_s": 0.10, "B_eq": 0.10, "J_l": 0.10}
 THETA0_DEG = (0.5, 3.0)
@@ -145,8 +145,7 @@ def main(argv=None) -> int:
         parser.error(str(exc))
     if args.g is not None and not math.isfinite(args.g):
         parser.error(f"--g must be finite, got {args.g}")
-    if args.g is not None and args.g == NOMINAL.g:
-        args.g = None  # Table 1's own value: the same study as without --g (its checkpoints, its tables)
+    args.g = table1_g(args.g)
     try:
         ds = designs(args.table2, args.g)
         if not args.table2.exists():  # documented ("skipped if missing"), but a typo should not pass unseen

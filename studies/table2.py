@@ -92,6 +92,12 @@ PAPER = {
 POINT_CONTROLLER = {"A": "arsmc-fbl", "B": "arsmc-fbl", "C": "arsmc-fbl", "D": "fbl"}
 
 
+def table1_g(g: float | None) -> float | None:
+    """``--g`` as the studies key it: Table 1's own value (-9.81) is the default study (None), the
+    same checkpoints and tables as without --g."""
+    return None if g == NOMINAL.g else g
+
+
 def our_designs(table2_csv: Path, reading: str = "errata", g: float | None = None) -> dict[str, tuple[str, dict]]:
     """Our A-D from a written ``table2.csv``: ``"A (ours)" -> (controller, design values)``.
 
@@ -110,8 +116,7 @@ def our_designs(table2_csv: Path, reading: str = "errata", g: float | None = Non
     manifest = Path(table2_csv).with_name("manifest.json")
     try:
         settings = json.loads(manifest.read_text())["settings"]
-        g_there = settings.get("g")
-        theirs = (settings["readings"][0], None if g_there == NOMINAL.g else g_there)  # Table 1's g is the default
+        theirs = (settings["readings"][0], table1_g(settings.get("g")))
     except (OSError, ValueError, KeyError, IndexError, TypeError):
         raise ValueError(f"{table2_csv}: no readable manifest.json beside it says which reading and g its designs "
                          "were tuned under: point --table2 at a Table 2 study's own table2.csv") from None
@@ -461,8 +466,7 @@ def main(argv=None) -> int:
         parser.error(f"--plant {args.plant}: no such FMU")
     if args.g is not None and not math.isfinite(args.g):
         parser.error(f"--g must be finite, got {args.g}")
-    if args.g is not None and args.g == NOMINAL.g:
-        args.g = None  # Table 1's own value: the same study as without --g (its checkpoints, its tables)
+    args.g = table1_g(args.g)
     try:
         args.workers = runner_choice(args.workers, args.scheduler, default=2)
         check_dfjm_plant(args.plant)
@@ -535,7 +539,7 @@ def run_study(args, budget: Budget, out: Path, progress: Progress, seeds: list[i
         runner.close()
 
     speed = tuning_speed(searched, t_tune, args, resumed=bool(progress.resumed))
-    # every result goes to out/.incomplete and then into out at once: a run stopped from here on
+    # every result goes to out/.pyco-incomplete and then into out at once: a run stopped from here on
     # leaves the earlier run's results whole, never its table beside these fronts
     stage = stage_directory(out)
     for k, seed in enumerate(seeds):

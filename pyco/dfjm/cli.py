@@ -7,6 +7,7 @@ the generic CLI never imports the case.
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 from ..cli import pairs
@@ -21,16 +22,12 @@ METRIC_SIGNALS = ("theta", "alpha")
 
 def _cmd_evaluate(args) -> int:
     import json
-    import math
 
     from ..runners import PlantCache, execute
     from .scenario import DEFAULT_PLANT, Scenario, controller_variables
 
     values = pairs(args.set, "--set")
-    for flag, given in (("--set", values), ("--model", pairs(args.model, "--model"))):
-        bad = [k for k, v in given.items() if not math.isfinite(v)]
-        if bad:  # a NaN gain ran as a 'diverged' run (exit 1): it is the input that is wrong
-            raise ValueError(f"{flag} {bad[0]}={given[bad[0]]}: not a finite number")
+    _finite("--set", values)
     if not (math.isfinite(args.phi_min) and args.phi_min > 0):
         raise ValueError(f"--phi-min must be a positive finite number, got {args.phi_min}")
     if args.controller != "arsmc-fbl" and (args.reading is not None or isinstance(args.phi_min, _PhiMin)):
@@ -90,13 +87,22 @@ def _cmd_evaluate(args) -> int:
     return 0 if result.ok else 1
 
 
+def _finite(flag: str, given: dict[str, float]) -> dict[str, float]:
+    """``given`` unless a value is not finite (a NaN gain ran as a 'diverged' run, exit 1: it is the
+    input that is wrong)."""
+    bad = [k for k, v in given.items() if not math.isfinite(v)]
+    if bad:
+        raise ValueError(f"{flag} {bad[0]}={given[bad[0]]}: not a finite number")
+    return given
+
+
 def _model_arguments(args) -> tuple[dict[str, float], tuple[str, ...]]:
     """``--model NAME=VALUE`` (what the controller believes) and ``--measured m,h``, checked here so a
     typo is refused in one line instead of silently leaving the model nominal."""
     from .lie import PLANT_PARAMETERS
     from .model import PRIMARY_PARAMETERS
 
-    model = pairs(args.model, "--model")
+    model = _finite("--model", pairs(args.model, "--model"))
     unknown = [k for k in model if k not in PRIMARY_PARAMETERS]
     if unknown:
         raise ValueError(f"--model {unknown[0]}: not a model parameter; choose from {', '.join(PRIMARY_PARAMETERS)}")

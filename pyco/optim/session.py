@@ -86,6 +86,10 @@ def writable_directory(path: Path) -> None:
         raise OutputPathError(f"output directory {path} is not writable")
 
 
+def _patterns(checkpoints: str | Sequence[str]) -> list[str]:
+    return [checkpoints] if isinstance(checkpoints, str) else list(checkpoints)
+
+
 @contextmanager
 def study_directory(out: Path, what: str, resume: bool, checkpoints: str | Sequence[str]) -> Iterator[Path]:
     """Hold ``out`` for one study: checked, locked, stale checkpoints removed unless ``resume``.
@@ -107,7 +111,7 @@ def study_directory(out: Path, what: str, resume: bool, checkpoints: str | Seque
     """
     out = Path(out)
     writable_directory(out)
-    patterns = [checkpoints] if isinstance(checkpoints, str) else list(checkpoints)
+    patterns = _patterns(checkpoints)
     with DirectoryLock(out, what):
         if not resume:
             stale = sorted({p for pattern in patterns for p in out.glob(pattern)})
@@ -167,8 +171,7 @@ def run_session(body: Callable[[], int], *, script: str, argv: Sequence[str] | N
         print(f"stopped after {where()} as asked; continue with: {resume_command(script, argv)}", file=sys.stderr)
         return 0
     except KeyboardInterrupt:
-        patterns = [checkpoints] if isinstance(checkpoints, str) else list(checkpoints)
-        if any(next(Path(out).glob(p), None) for p in patterns):
+        if any(next(Path(out).glob(p), None) for p in _patterns(checkpoints)):
             print(f"\ninterrupted at {where()}; resume with: {resume_command(script, argv)}", file=sys.stderr)
         else:  # before the first checkpoint: a resume would start afresh, so say so
             print(f"\ninterrupted at {where()}, before the first checkpoint: nothing to resume; run it again",
