@@ -328,6 +328,9 @@ class BatchMaster:
                     continue
                 t = t0 + k * h
                 if fast is not None and k != blocked and alive.any() and not ending.any():
+                    # a kernel of the user's against its block, here and at every return of the loop
+                    # (KernelMismatch: the run's result would depend on its batch-mates)
+                    fast.check_kernels(t, sig, states, alive)
                     if fast.clocked and limit is not None:  # the loop charges from its own start on
                         last_clock = _charge(charged, alive, last_clock)
                     k_at, r, phase = fast.advance(k, r, sig, states, alive, rec, times, rec_slots, n_steps, charged)

@@ -53,7 +53,10 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-__all__ = ["Kernel", "register_kernel", "kernel_for", "plan", "CompiledLoop", "available", "BEFORE", "AFTER", "DONE"]
+from .blocks.base import BlockContractError
+
+__all__ = ["Kernel", "KernelMismatch", "register_kernel", "kernel_for", "plan", "CompiledLoop", "available", "BEFORE",
+           "AFTER", "DONE"]
 
 # what the compiled loop returns with the step k it stopped at
 BEFORE = 0  # step k not taken: something at k stops an instance; the interpreted loop runs step k
@@ -88,6 +91,19 @@ class Kernel:
     params: np.ndarray
     constrain: Callable | None = None
 
+
+class KernelMismatch(BlockContractError):
+    """A block's lockstep kernel computes other values than the block's own Python methods.
+
+    Which path a run takes depends on its batch (a run alone is never compiled), so a kernel that
+    disagrees with its block would make the same run's result depend on its batch-mates: the
+    batch refuses instead (:meth:`CompiledLoop.check_kernels`).
+    """
+
+
+# how far a kernel's value may be from its block's (relative, and absolute near zero): rounding of
+# the same arithmetic in another order passes, a wrong term or sign does not
+KERNEL_RTOL, KERNEL_ATOL = 1e-9, 1e-12
 
 _REGISTRY: dict[type, Callable] = {}
 _LOOPS: dict[tuple, Callable] = {}  # compiled loops of this process (a compile cache, not state of any run)
@@ -408,7 +424,7 @@ def _fingerprint(fn, _seen: frozenset = frozenset()) -> str | None:
     py = getattr(fn, "py_func", fn)
     code = getattr(py, "__code__", None)
     module = getattr(py, "__module__", None) or ""
-    if code is None or id(py) in _seen or not (module == "pyco" or module.startswith("pyco.")):
+    if code is None or id(py) in _seen or not _pyco_function(py):
         return None  # not a Python function, a recursion numba would refuse anyway, or not pyco's
     options = getattr(fn, "targetoptions", {})
     plain = set(options) <= {"inline", "nopython", "boundscheck"} and options.get("boundscheck") is None \
@@ -589,6 +605,17 @@ def _compile(layout, kernels: Sequence[Kernel], clocked: bool) -> tuple[Callable
     return loop, key
 
 
+def _pyco_function(fn) -> bool:
+    module = getattr(getattr(fn, "py_func", fn), "__module__", None) or ""
+    return module == "pyco" or module.startswith("pyco.")
+
+
+def _trusted(block, kernel: Kernel) -> bool:
+    """A block of pyco's own with pyco's own kernel (the tests hold those to the block's Python)."""
+    return (_pyco_function(type(block)) and getattr(block, "lockstep_kernel", None) is None
+            and _pyco_function(kernel.step) and (kernel.constrain is None or _pyco_function(kernel.constrain)))
+
+
 def _caches_in(loop, where: Path) -> bool:
     """Whether numba keeps ``loop``'s cache in ``where`` (False if it cannot be told)."""
     try:
@@ -634,6 +661,78 @@ class CompiledLoop:
         self.in_slots = np.array([s for s, _ in w.plant_inputs], dtype=np.int64)
         self.in_vr = st._in_vr[: st.n_in].copy()
         self.out_vr = st._out_vr[: st.n_out].copy()
+
+    def check_kernels(self, t: float, sig: list, states: dict, alive: np.ndarray) -> None:
+        """Raise :class:`KernelMismatch` if a kernel that is not pyco's own gives other outputs,
+        state derivatives or constrained states than its block's Python methods at this point.
+
+        Called by the batch master before each call of the loop (its start, and every
+        :data:`SLICE` seconds): each instance still running, at time ``t``, from the plant's
+        outputs it last read and the blocks' states (``states``, the batch master's), each block
+        fed the Python outputs of the blocks before it; ``sig`` gives the plant parameters read.
+        Nothing of the run changes (the values are computed apart and dropped). pyco's own blocks
+        with pyco's own kernels are held to their Python by the tests and not checked here.
+
+        Parameters
+        ----------
+        t:
+            The time of the step about to be taken.
+        sig:
+            The batch master's signal values, by slot (only the plant parameters' slots are read).
+        states:
+            The blocks' states, by block index: lists of ``(N,)`` arrays.
+        alive:
+            Which instances are still running.
+        """
+        w, h = self.wiring, self.settings.step
+        todo = [not _trusted(self.blocks[b], k) for b, k in zip(w.order, self.kernels)]
+        if not any(todo) or not alive.any():
+            return
+        values = list(sig)
+        y = self.stepper.y
+        for j in range(w.n_out):
+            values[j] = y[:, j].astype(float)
+        n = len(alive)
+        rows = np.nonzero(alive)[0]
+        for b, k, check in zip(w.order, self.kernels, todo):
+            blk = self.blocks[b]
+            xb = [np.asarray(x, float) for x in states.get(b, ())]
+            u = [np.broadcast_to(np.asarray(values[s], float), (n,)) for s in w.block_in[b]]
+            try:
+                with np.errstate(all="ignore"):
+                    out = [np.broadcast_to(np.asarray(v, float), (n,)) for v in blk._outputs(t, list(xb), list(u))]
+                    dx = [np.broadcast_to(np.asarray(v, float), (n,)) for v in blk._derivatives(t, list(xb), list(u))] \
+                        if blk.states else []
+                    nxt = [x + h * d for x, d in zip(xb, dx)]
+                    if blk.states and k.constrain is not None:
+                        nxt = [np.broadcast_to(np.asarray(v, float), (n,)) for v in blk._constrain(nxt)]
+            except Exception:  # noqa: BLE001 -- the block's Python fails on arrays: the batch's own loop says so
+                return
+            if len(out) != len(w.block_out[b]) or len(dx) != len(blk.states):
+                return  # the contract's own error, raised where the interpreted loop calls the block
+            for j, v in zip(w.block_out[b], out):
+                values[j] = v
+            if not check:
+                continue
+            names = [*(f"output {o!r}" for o in blk.outputs), *(f"derivative of state {x!r}" for x in blk.states),
+                     *(f"state {x!r} after the Euler step and _constrain" for x in (blk.states if k.constrain else ()))]
+            for i in rows:
+                ky, kdx = np.full(len(out), np.nan), np.full(len(xb), np.nan)  # an output the kernel leaves unwritten shows
+                kx = np.array([x[i] for x in xb])
+                with np.errstate(all="ignore"):
+                    k.step(t, h, kx, np.array([v[i] for v in u]), k.params[i], ky, kdx)
+                    kn = kx + h * kdx
+                    if k.constrain is not None and len(kn):
+                        k.constrain(kn, k.params[i])
+                mine = [*ky, *kdx, *(kn if k.constrain else ())]
+                theirs = [*(v[i] for v in out), *(v[i] for v in dx), *(v[i] for v in (nxt if k.constrain else ()))]
+                for name, a, c in zip(names, mine, theirs):
+                    same = (np.isnan(a) and np.isnan(c)) or a == c or abs(a - c) <= KERNEL_ATOL + KERNEL_RTOL * max(abs(a), abs(c))
+                    if not same:
+                        raise KernelMismatch(
+                            f"{blk.name}'s lockstep kernel disagrees with the block's Python at t = {t:.6g} (run {i} of "
+                            f"the batch): {name} is {float(a)!r} from the kernel and {float(c)!r} from the block; fix the kernel "
+                            "(docs/lockstep.md, \"Writing a kernel\") or remove it to run the block interpreted")
 
     def last_reading(self) -> float:
         """The compiled loop's last clock reading (s, the clock of ``time.perf_counter``)."""

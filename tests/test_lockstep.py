@@ -296,3 +296,94 @@ def test_a_kernel_that_allocates_runs_on_the_loop_with_reference_counting(pendul
     # the recorded control is the hand-typed law on the recorded state: u = -k x(t), x(t) = 0.01 (1 - h)^k
     x = 0.01 * (1 - 1e-3) ** np.arange(201)
     np.testing.assert_allclose(res[1].data["tau"].to_numpy(), -2.0 * x, rtol=1e-12)
+
+
+class Lead(Block):
+    """u = -k (phi + x) with dx/dt = phi - x, x kept at or below ``cap``; ``bug`` picks what its kernel gets wrong."""
+
+    inputs = ("phi",)
+    outputs = ("tau",)
+    states = ("x",)
+
+    def __init__(self, k: float, bug: float = 0.0, cap: float = 1.0):
+        self.k, self.bug, self.cap = k, bug, cap
+
+    def _outputs(self, t, x, u):
+        return (-self.k * (u[0] + x[0]),)
+
+    def _derivatives(self, t, x, u):
+        return (u[0] - x[0],)
+
+    def _constrain(self, x):
+        return [np.minimum(x[0], self.cap)]
+
+    def lockstep_kernel(self):
+        n = np.size(self.k)
+        return Kernel(_lead, np.column_stack([np.broadcast_to(v, (n,)) for v in (self.k, self.bug, self.cap)]),
+                      constrain=_lead_cap)
+
+
+@numba.njit
+def _lead(t, h, x, u, p, y, dx):
+    if p[1] == 1.0:  # a wrong sign in the output
+        y[0] = p[0] * (u[0] + x[0])
+    elif p[1] == 2.0:  # the output never written
+        pass
+    elif p[1] == 4.0:  # wrong only once the run is under way
+        y[0] = -p[0] * (u[0] + x[0]) * (2.0 if t > 0.1 else 1.0)
+    elif p[1] == 5.0:  # the same law, its terms in another order: rounding only
+        y[0] = -(p[0] * x[0] + p[0] * u[0])
+    else:
+        y[0] = -p[0] * (u[0] + x[0])
+    dx[0] = (x[0] - u[0]) if p[1] == 3.0 else (u[0] - x[0])  # 3: a wrong derivative
+
+
+@numba.njit
+def _lead_cap(x, p):
+    if x[0] > p[2] * (0.5 if p[1] == 6.0 else 1.0):  # 6: a constraint at another bound
+        x[0] = p[2] * (0.5 if p[1] == 6.0 else 1.0)
+
+
+@pytest.mark.parametrize("bug, what", [(1.0, "output 'tau'"), (2.0, "output 'tau' is nan from the kernel"),
+                                       (3.0, "derivative of state 'x'"), (6.0, "state 'x' after the Euler step")])
+def test_a_kernel_that_disagrees_with_its_block_is_refused(pendulum, bug, what):
+    from pyco.lockstep import KernelMismatch
+
+    runs = [[Lead(2.0)], [Lead(3.0, bug=bug, cap=1e-4)]]  # the cap bites at the first step
+    settings = RunSettings(stop_time=0.05, step=1e-3, initial_state={"phi": 0.5})
+    with pytest.raises(KernelMismatch, match=r"Lead's lockstep kernel disagrees .* at t = 0 \(run 1 of the batch\): " + what):
+        BatchMaster(pendulum, runs).run([settings] * 2, kernels=True)
+    BatchMaster(pendulum, runs).run([settings] * 2, kernels=False)  # the block itself is fine
+
+
+def test_a_kernel_wrong_only_later_is_refused_at_a_return_of_the_loop(pendulum, monkeypatch):
+    import pyco.lockstep
+    from pyco.lockstep import KernelMismatch
+
+    runs = [[Lead(2.0, bug=4.0)], [Lead(3.0)]]
+    settings = RunSettings(stop_time=0.3, step=1e-3, initial_state={"phi": 0.5})
+    monkeypatch.setattr(pyco.lockstep, "SLICE", 0.0)  # the loop hands back every 8 steps: checked each time
+    with pytest.raises(KernelMismatch, match=r"disagrees with the block's Python at t = 0\.10[1-8] \(run 0"):
+        BatchMaster(pendulum, runs).run([settings] * 2, kernels=True)
+
+
+def test_a_kernel_that_rounds_otherwise_is_accepted_and_agrees(pendulum, monkeypatch):
+    import pyco.lockstep
+
+    monkeypatch.setattr(pyco.lockstep, "SLICE", 0.0)
+    runs = [[Lead(2.0 + k, bug=5.0, cap=0.2)] for k in range(3)]
+    res = _check(pendulum, runs, RunSettings(stop_time=0.3, step=1e-3, initial_state={"phi": 0.5}))
+    assert all(r.ok for r in res)
+    assert res[0].data["tau"].iloc[0] == -2.0 * 0.5  # the hand-typed law at t = 0: x = 0
+
+
+def test_a_wrong_kernel_is_refused_through_a_process_runner_in_one_line(pendulum_fmu):
+    from pyco.lockstep import KernelMismatch
+    from pyco.runners import ProcessRunner, RunSpec
+
+    settings = RunSettings(stop_time=0.05, step=1e-3, initial_state={"phi": 0.5})
+    specs = [RunSpec(plant=str(pendulum_fmu), blocks=[Lead(2.0 + k, bug=1.0)], settings=settings) for k in range(4)]
+    with ProcessRunner(workers=1) as runner:
+        with pytest.raises(KernelMismatch, match=r"^Lead's lockstep kernel disagrees") as info:
+            runner.run(specs, progress=False)
+    assert "\n" not in str(info.value)

@@ -134,6 +134,7 @@ def execute_many(specs: Sequence[RunSpec], cache: PlantCache, batch_size: int = 
     """
     beat = progress or (lambda busy=0.0: None)
     from ..batch import BatchMaster
+    from ..lockstep import KernelMismatch
 
     results: list[Result | None] = [None] * len(specs)
     for idx in chunks(specs, batch_size):
@@ -145,6 +146,8 @@ def execute_many(specs: Sequence[RunSpec], cache: PlantCache, batch_size: int = 
         try:
             master = BatchMaster(cache.get(group[0].plant, group[0].interface), [s.blocks for s in group])
             batch = master.run([s.settings for s in group], [s.tag for s in group], progress=progress)
+        except KernelMismatch:
+            raise  # alone, the run would not use the kernel: the wrong kernel would go unnoticed
         except Exception:
             # an exception the batch cannot pin on one run (a block raising on arrays): each run
             # alone gets the status the scalar path gives it (configuration errors raise there)

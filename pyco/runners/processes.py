@@ -24,6 +24,7 @@ from multiprocessing.connection import wait
 from typing import Sequence
 
 from ..heap import retain_freed_memory
+from ..lockstep import KernelMismatch
 from ..result import Result, Status
 from .base import (DEFAULT_BATCH, PlantCache, Runner, RunnerClosed, RunSpec, execute_many, failed, progress_bar,
                    worker_chunks)
@@ -233,6 +234,8 @@ class ProcessRunner(Runner):
                                "its runs have no results")
         if call.error is not None:
             exc, tb = call.error
+            if isinstance(exc, KernelMismatch):
+                raise exc  # its message says all (the worker's traceback would only show pyco's code)
             raise RuntimeError(f"a run failed with an exception in its worker:\n{tb}") from exc
         return call.results  # type: ignore[return-value]
 
