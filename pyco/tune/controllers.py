@@ -27,6 +27,7 @@ import importlib
 import inspect
 import math
 import sys
+from pathlib import Path
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
@@ -142,14 +143,44 @@ class ControllerDesign:
         return [self.source(), self.controller(values)]
 
 
+def _same_file(where: str | None, here: Path) -> bool:
+    # the same file, or one with the same bytes (two copies of a study's folder, in one process)
+    try:
+        return where is not None and (Path(where).resolve() == here.resolve() or
+                                      Path(where).read_bytes() == here.read_bytes())
+    except OSError:
+        return False
+
+
+def _study_module_first(kind: str, top: str, folder: Path) -> None:
+    """Make the module ``top`` found in the study's ``folder`` the one imported (a module of that
+    name in the working directory or anywhere else on ``sys.path`` would otherwise be found first,
+    and the study would tune another controller than the one beside it); refuse when a module of
+    that name from elsewhere is already imported in this process."""
+    here = next((f for f in (folder / f"{top}.py", folder / top / "__init__.py") if f.is_file()), None)
+    if here is None:
+        if str(folder) not in sys.path:
+            sys.path.append(str(folder))  # nothing of that name beside the study: found where it is installed
+        return
+    loaded = sys.modules.get(top)
+    where = getattr(loaded, "__file__", None) if loaded is not None else None
+    if loaded is not None and where != str(here) and not _same_file(where, here):
+        raise StudyError(f"[controller] kind {kind!r}: a module {top} is already imported from {where or 'elsewhere'}, "
+                         f"not the study's {here}: rename one of them")
+    if not sys.path or sys.path[0] != str(folder):
+        if str(folder) in sys.path:
+            sys.path.remove(str(folder))
+        sys.path.insert(0, str(folder))
+
+
 def load_block_class(kind: str, search_path: str | None = None) -> type:
     """The class named by ``"package.module:BlockClass"`` (the study file's folder is importable)."""
     module, sep, name = kind.partition(":")
     if not sep or not module or not name:
         raise StudyError(f"[controller] kind {kind!r} is not one of {', '.join(BUILTIN)} nor a block "
                          "\"package.module:BlockClass\"")
-    if search_path and search_path not in sys.path:
-        sys.path.append(search_path)  # lets a study name a module beside it
+    if search_path:
+        _study_module_first(kind, module.partition(".")[0], Path(search_path))
     try:
         mod = importlib.import_module(module)
     except Exception as exc:

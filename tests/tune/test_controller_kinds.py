@@ -170,3 +170,92 @@ def test_the_dfjm_fbl_example_runs_through_the_generic_tuner(tmp_path):
 
     best = outcome.runs["least_iae"]
     assert best.summary.iae == pytest.approx(dfjm_iae(best.data, "theta"), rel=1e-12)
+
+
+USER_BLOCK_WRONG_KERNEL = USER_BLOCK + '''
+import numba
+import numpy as np
+from pyco.lockstep import Kernel
+
+
+@numba.njit
+def _law(t, h, x, u, p, y, dx):
+    y[0] = p[0] * (u[1] - u[0]) + p[1]  # the error's sign turned: not what _outputs computes
+
+
+class WithKernel(Proportional):
+    def lockstep_kernel(self):
+        n = np.size(self.gain)
+        return Kernel(_law, np.column_stack([np.broadcast_to(self.gain, (n,)), np.broadcast_to(self.bias, (n,))]))
+'''
+
+
+def test_a_user_block_whose_kernel_disagrees_fails_the_study_in_one_line(tmp_path, capsys):
+    """In a batch the kernel runs, alone the block's Python: a wrong kernel would make a run's
+    objectives depend on its batch-mates (and the report's re-runs disagree with the front)."""
+    from pyco.cli import main
+
+    (tmp_path / "my_kernels.py").write_text(USER_BLOCK_WRONG_KERNEL)
+    text = COMMON + """
+[controller]
+kind = "my_kernels:WithKernel"
+measure = "phi"
+actuate = "tau"
+args = { bias = 0.05 }
+[variables]
+gain = [0.5, 8.0]
+"""
+    (tmp_path / "study.toml").write_text(text)
+    assert main(["tune", str(tmp_path / "study.toml"), "--budget", "smoke", "--out", str(tmp_path / "out")]) == 2
+    lines = [line for line in capsys.readouterr().err.strip().splitlines() if "gen/s]" not in line]  # the progress bar
+    assert len(lines) == 1 and lines[0].startswith("pyco tune: error: WithKernel's lockstep kernel disagrees "
+                                                   "with the block's Python at t = 0"), lines
+    assert "output 'tau'" in lines[0]
+
+
+def test_the_module_beside_the_study_is_the_one_imported(tmp_path, monkeypatch):
+    """A module of the same name in the working directory came first on sys.path: the study
+    tuned another controller than the one beside it, without a word."""
+    import subprocess
+    import sys
+
+    study_dir, cwd = tmp_path / "study", tmp_path / "elsewhere"
+    study_dir.mkdir(), cwd.mkdir()
+    (study_dir / "my_shadowed.py").write_text(USER_BLOCK)
+    (cwd / "my_shadowed.py").write_text(USER_BLOCK.replace("+ self.bias,)", "+ self.bias + 100.0,)"))
+    (study_dir / "study.toml").write_text(COMMON + """
+[controller]
+kind = "my_shadowed:Proportional"
+measure = "phi"
+actuate = "tau"
+[variables]
+gain = [0.5, 8.0]
+""")
+    code = ("import sys; from pyco.tune.study import load_study; from pyco.tune.controllers import make_design; "
+            "b = make_design(load_study(sys.argv[1])).blocks({'gain': 2.0})[1]; import my_shadowed; "
+            "print(my_shadowed.__file__); "
+            "print(b.outputs_at(0.0, [], [0.5, 0.0])[0])")
+    res = subprocess.run([sys.executable, "-c", code, str(study_dir / "study.toml")], cwd=cwd, capture_output=True,
+                         text=True, env={**__import__("os").environ, "PYTHONPATH": str(ROOT)})
+    assert res.returncode == 0, res.stderr
+    where, value = res.stdout.split()
+    assert Path(where).parent == study_dir and float(value) == 2.0 * 0.5  # gain (r - phi), no bias
+
+
+def test_a_module_of_that_name_already_imported_from_elsewhere_is_refused(tmp_path):
+    first, second = tmp_path / "a", tmp_path / "b"
+    for d in (first, second):
+        d.mkdir()
+        (d / "my_twice.py").write_text(USER_BLOCK + f"# {d.name}\n")  # not the same bytes
+        (d / "study.toml").write_text(COMMON + """
+[controller]
+kind = "my_twice:Proportional"
+measure = "phi"
+actuate = "tau"
+[variables]
+gain = [0.5, 8.0]
+""")
+    load_study(first / "study.toml")
+    with pytest.raises(StudyError, match=r"a module my_twice is already imported from .*a/my_twice.py, not the study's "
+                                         r".*b/my_twice.py: rename one of them"):
+        load_study(second / "study.toml")
