@@ -279,10 +279,9 @@ def wire(plant: Plant, blocks: Sequence[Block], recorded: Sequence[str] = ()) ->
 
     A block output must go somewhere: to a plant input, a tunable plant parameter, another
     block, or be declared a recorded-only signal (in ``recorded``, or in the block's own
-    ``recorded`` attribute). A block none of whose outputs goes anywhere is refused, and so is an
-    output that goes nowhere while its name is close to an unwritten plant input or parameter (a
-    typo), both with the plant's inputs listed; a controller's diagnostic signals beside an output
-    the plant reads stay allowed.
+    ``recorded`` attribute). Any other output is refused, with the plant's inputs and the nearest
+    name: a typo (``tua`` beside ``tau``, ``K_S`` for ``K_s``, ``hh`` for ``h``) is never a new signal,
+    and a controller's diagnostic signals are declared as such.
     """
     roles = plant.roles
     signals = list(roles.outputs) + list(roles.parameters)
@@ -353,28 +352,25 @@ def _check_outputs_used(plant: Plant, blocks: Sequence[Block], recorded: Sequenc
     read = {i for blk in blocks for i in blk.inputs}
     tunable = [r for r in roles.parameters if plant.is_tunable(r)]
     declared = set(recorded) | {n for blk in blocks for n in getattr(blk, "recorded", ())}
-    written = {o for blk in blocks for o in blk.outputs}
-    targets = [r for r in (*roles.inputs, *tunable) if r not in written]
 
     def used(name: str) -> bool:
         return name in roles.inputs or name in tunable or name in read or name in declared
 
     inputs = ", ".join(roles.inputs) or "none"
+    # nearest names compared without case (K_S for K_s), any plant input or tunable parameter
+    # (written by another output of the same block or not: tua beside tau is still a typo)
+    pool = {n.lower(): n for n in (*tunable, *roles.inputs)}
     for blk in blocks:
-        unused = [o for o in blk.outputs if not used(o)]
-        if not unused:
-            continue
-        for out in unused:
-            close = difflib.get_close_matches(out, targets, n=1, cutoff=0.8)
-            if close or len(unused) == len(blk.outputs):
-                hint = f" Did you mean {close[0]!r}?" if close else (
-                    " Did you mean " + repr(difflib.get_close_matches(out, [*roles.inputs, *tunable], n=1, cutoff=0.5)[0]) + "?"
-                    if difflib.get_close_matches(out, [*roles.inputs, *tunable], n=1, cutoff=0.5) else "")
-                raise WiringError(
-                    f"block {blk.name} writes {out!r}, which is no plant input, no tunable parameter and read by no "
-                    f"block, so the plant would never see it.{hint} The plant's inputs: {inputs}. "
-                    f"(A signal meant for recording only: list it in the block's `recorded` or Master(recorded=...).)"
-                )
+        for out in blk.outputs:
+            if used(out):
+                continue
+            close = difflib.get_close_matches(out.lower(), list(pool), n=1, cutoff=0.5)
+            hint = f" Did you mean {pool[close[0]]!r}?" if close else ""
+            raise WiringError(
+                f"block {blk.name} writes {out!r}, which is no plant input, no tunable parameter and read by no "
+                f"block, so the plant would never see it.{hint} The plant's inputs: {inputs}. "
+                f"(A signal meant for recording only: list it in the block's `recorded` or Master(recorded=...).)"
+            )
 
 
 def _sort(blocks: Sequence[Block], producer: Mapping[str, int]) -> list[int]:

@@ -240,6 +240,7 @@ def test_unknown_role_in_toml_lists_the_fmu_names(dfjm_fmu, tmp_path):
 def test_block_contract_is_checked(plant):
     class Wrong(Block):
         outputs = ("u", "v")
+        recorded = ("v",)
 
         def _outputs(self, t, x, u):
             return (1.0,)
@@ -308,6 +309,7 @@ class _Diagnostic(Block):
     def __init__(self, length=None):
         self.length = length
         self.outputs = ("tau", "diag") if length is None else ("tau", "l")
+        self.recorded = ("diag",) if length is None else ()
 
     def _outputs(self, t, x, u):
         if self.length is not None:
@@ -334,6 +336,7 @@ class _Huge(Block):
 
     inputs = ("phi",)
     outputs = ("tau", "d1", "d2")
+    recorded = ("d1", "d2")
 
     def _outputs(self, t, x, u):
         return (u[0] * 0.0, 1e308 + 0.0 * u[0], 1e308 + 0.0 * u[0])
@@ -451,3 +454,37 @@ def test_settings_that_cannot_mean_anything_are_refused_before_the_run(pendulum_
                 run()
             assert str(info.value) == message
         assert Master(p, []).run(RunSettings(stop_time=0.1, step=0.01, bound=math.inf, wall_clock_limit=math.inf)).ok
+
+
+class _Writes(Block):
+    """Writes a constant to each of ``names`` (the Pendulum's tau among them, so the plant sees one)."""
+
+    inputs = ()
+
+    def __init__(self, *names):
+        self.outputs = names
+
+    def _outputs(self, t, x, u):
+        return tuple(0.0 for _ in self.outputs)
+
+
+@pytest.mark.parametrize("outputs, nearest", [(("tau", "tua"), "tau"), (("tau", "Tau"), "tau"),
+                                              (("tau", "bb"), "b"), (("tau", "diag"), None)])
+def test_an_output_that_reaches_nothing_is_refused_beside_one_that_does(pendulum_fmu, outputs, nearest):
+    """Only a block all of whose outputs went nowhere was refused before: a typo beside a real
+    output (or of a parameter by one letter, or in case) ran ok with its column recorded."""
+    with Plant(pendulum_fmu) as p:
+        with pytest.raises(WiringError, match=rf"block _Writes writes {outputs[1]!r}, which is no plant input.*"
+                                              + (rf"Did you mean {nearest!r}\?" if nearest else r"never see it\. The plant")):
+            Master(p, [_Writes(*outputs)])
+        blk = _Writes(*outputs)
+        blk.recorded = (outputs[1],)  # declared a recorded-only signal: accepted, and recorded
+        res = Master(p, [blk]).run(RunSettings(stop_time=0.01, step=1e-3))
+        assert res.ok and outputs[1] in res.data
+
+
+def test_a_schedule_of_a_misspelt_parameter_beside_a_right_one_is_refused(plant):
+    with pytest.raises(WiringError, match=r"writes 'hh'.*Did you mean 'h'\?"):
+        Master(plant, [Schedule({"m": [(0.0, 0.403), (5.0, 0.42)], "hh": [(0.0, 0.06), (5.0, 0.063)]})])
+    with pytest.raises(WiringError, match=r"writes 'K_S'.*Did you mean 'K_s'\?"):
+        Master(plant, [Schedule({"m": [(0.0, 0.403)], "K_S": [(0.0, 1.2)]})])

@@ -24,6 +24,7 @@ class Integrator(Block):
 
     inputs = tuple(STATES)
     outputs = ("u", "z_out")
+    recorded = ("z_out",)
     states = ("z",)
 
     def __init__(self, ki: float, c: float = 0.0):

@@ -50,6 +50,10 @@ class Block:
         parameter schedule), or signals for other blocks.
     states:
         Names of its continuous states, integrated by the master.
+    recorded:
+        Those of its outputs that are meant for the record only (diagnostics no plant input or block
+        reads, such as a sliding surface). Any other output must reach a plant input, a tunable
+        plant parameter or another block, or the master refuses it as a probable typo.
     sample_step:
         The communication step (s) the block's law was built for, when it has one (a PID's
         derivative divides by it); the masters refuse a run of another step instead of running a
@@ -59,6 +63,7 @@ class Block:
     inputs: Sequence[str] = ()
     outputs: Sequence[str] = ()
     states: Sequence[str] = ()
+    recorded: Sequence[str] = ()
     sample_step: float | None = None
 
     @property

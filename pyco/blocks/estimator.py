@@ -28,6 +28,11 @@ class EstimatorBlock(Block):
         self._key = None
         self._cache = None
 
+    @property
+    def recorded(self) -> tuple:
+        """Every estimate: a controller reads those it needs, the record keeps them all."""
+        return tuple(self.outputs)
+
     def _outputs(self, t, x, u):
         key = tuple(np.asarray(v, float).tobytes() for v in u)
         if key != self._key:

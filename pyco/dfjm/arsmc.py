@@ -108,6 +108,11 @@ class ARSMCController(ModelKnowledge, Block):
     def initial_state(self):
         return [self.K0, self.phi0]
 
+    @property
+    def recorded(self) -> tuple:
+        """The command in y'''' units and the diagnostics: recorded, read by no plant input."""
+        return tuple(self.outputs[1:])
+
     def _outputs(self, t, x, u):
         ops = ops_for(u[0])
         lin = linearise(*u[:4], *self._believed(u), ops=ops)

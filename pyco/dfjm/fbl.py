@@ -73,6 +73,11 @@ class FBLController(ModelKnowledge, Block):
         self.inputs = STATE_ROLES + self.measured
         self.outputs = (output, "v_cmd")
 
+    @property
+    def recorded(self) -> tuple:
+        """The command in y'''' units and the diagnostics: recorded, read by no plant input."""
+        return tuple(self.outputs[1:])
+
     def _outputs(self, t, x, u):
         lin = linearise(*u[:4], *self._believed(u), ops=ops_for(u[0]))
         k1, k2, k3, k4 = self.k
