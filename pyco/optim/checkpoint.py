@@ -35,7 +35,7 @@ from pymoo.core.problem import Problem
 
 CHECKPOINT_EVERY = 5.0  # s: the most work an interruption inside a generation loses
 
-__all__ = ["run_checkpointed", "identity", "plant_identity", "save_checkpoint", "load_checkpoint",
+__all__ = ["run_checkpointed", "run_identity", "identity", "plant_identity", "save_checkpoint", "load_checkpoint",
            "CheckpointError", "CheckpointMismatch", "DirectoryLock", "DirectoryLocked"]
 
 FORMAT = 2  # version 1 was the bare pickled state, without identity
@@ -232,6 +232,12 @@ class DirectoryLock:
             self._fd = None
 
 
+def run_identity(ident: Mapping[str, Any] | None, n_gen: int, seed: int) -> dict[str, Any]:
+    """The identity :func:`run_checkpointed` writes and checks (``ident`` with the generations and the
+    seed), compared with ``ignore=("generations",)``: a caller can check a checkpoint with it early."""
+    return {**(ident or identity()), "generations": n_gen, "seed": seed}
+
+
 def run_checkpointed(algorithm: Algorithm, problem: Problem, n_gen: int, path: str | Path, seed: int,
                      resume: bool = False, on_generation: Callable[[Algorithm, int], None] | None = None,
                      ident: Mapping[str, Any] | None = None,
@@ -282,7 +288,7 @@ def run_checkpointed(algorithm: Algorithm, problem: Problem, n_gen: int, path: s
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    ident = {**(ident or identity()), "generations": n_gen, "seed": seed}
+    ident = run_identity(ident, n_gen, seed)
     state = load_checkpoint(path, ident, ignore=("generations",)) if resume else None
     if state is not None:
         algorithm, done = state["algorithm"], state["generations_done"]

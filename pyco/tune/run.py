@@ -70,27 +70,48 @@ def file_hash(path: Path) -> str:
     return h.hexdigest()
 
 
-def study_identity(study: Study, budget: Budget) -> str:
-    """A digest of what a checkpoint belongs to: the resolved study, the population and the plant's bytes.
+def study_identity(study: Study, budget: Budget) -> dict:
+    """What a checkpoint belongs to, as plain data (a refused resume names the innermost key that
+    differs): the resolved study, the population, the plant (its FMU's and role file's bytes,
+    :func:`pyco.optim.checkpoint.plant_identity`) and a user block's module file.
 
-    The numbers of generations are left out: resuming a search to run it longer is the same search.
+    The numbers of generations are left out (resuming a search to run it longer is the same search),
+    and so is the study file's own name (a copy elsewhere is the same study). A user block's
+    module is taken by its file's bytes only: a module it imports in turn is not followed.
     """
-    import json
+    from ..optim.checkpoint import plant_identity
 
     d = study.as_dict()
+    d.pop("path", None)
     d["optimiser"].pop("generations")
     d["optimiser"]["smoke"] = d["optimiser"]["smoke"][0]
-    text = json.dumps({"study": d, "population": budget.population, "plant": file_hash(study.plant.fmu)},
-                      sort_keys=True)
-    return hashlib.sha256(text.encode()).hexdigest()
+    ident = {"study": d, "population": budget.population, **plant_identity(study.plant.fmu)}
+    source = _block_source(study)
+    if source is not None:
+        ident["controller_module"] = {"file": source.name, "sha256": file_hash(source)}
+    return ident
+
+
+def _block_source(study: Study) -> Path | None:
+    """The file of a user block's module (None for pyco's own controllers, or a module without one)."""
+    import inspect
+    import sys
+
+    from .controllers import BUILTIN, load_block_class
+
+    kind = study.controller.kind
+    if kind in BUILTIN:
+        return None
+    cls = load_block_class(kind, str(study.path.parent))
+    try:
+        where = inspect.getsourcefile(sys.modules[cls.__module__])
+    except (TypeError, KeyError):  # a built-in or compiled module: nothing to hash
+        return None
+    return Path(where) if where else None
 
 
 def _checkpoint_kwargs(study: Study, budget: Budget) -> dict:
-    """``ident=`` for a run_checkpointed that checks what a checkpoint belongs to (when it does)."""
-    import inspect
-
-    if "ident" not in inspect.signature(run_checkpointed).parameters:
-        return {}
+    """``ident=``: what the checkpoint belongs to."""
     from ..optim import checkpoint
 
     return {"ident": checkpoint.identity(tune_study=study_identity(study, budget), budget=budget.name)}
@@ -123,6 +144,12 @@ def tune(study: Study, budget: Budget, out: Path, resume: bool = False, workers:
 
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.time()
+    kwargs = _checkpoint_kwargs(study, budget)
+    if resume:  # a checkpoint of other settings refused now, in one line, before a progress bar is drawn
+        from ..optim.checkpoint import load_checkpoint, run_identity
+
+        load_checkpoint(out / "checkpoint.pkl", run_identity(kwargs["ident"], budget.generations, study.optimiser.seed),
+                        ignore=("generations",))
     scenario = make_scenario(study)
     runner = make_runner(workers, scheduler)
     try:
@@ -141,7 +168,7 @@ def tune(study: Study, budget: Budget, out: Path, resume: bool = False, workers:
         try:
             alg = run_checkpointed(make_algorithm(study, budget), problem, budget.generations, out / "checkpoint.pkl",
                                    seed=study.optimiser.seed, resume=resume, on_generation=report,
-                                   **_checkpoint_kwargs(study, budget))
+                                   **kwargs)
         except _Stop:
             return None
         finally:

@@ -354,3 +354,44 @@ def test_a_step_exactly_two_steps_before_the_end_is_accepted(tmp_path, stop, ste
             .replace('kind = "step", value = 0.5, at = 0.0', f'kind = "step", value = 0.5, at = {at}'))
     study = load_study(_study(tmp_path, text))
     assert study.scenario.reference.at == at
+
+
+@pytest.mark.parametrize("change, key", [
+    ("roles", "tune_study.plant_sha256"),           # the role file beside the FMU: another output measured
+    ("block", "tune_study.controller_module.sha256"),  # the user block's code
+    ("parameter", "tune_study.study.plant.parameters.b"),  # a value in the study file
+])
+def test_a_resume_after_the_roles_the_block_or_the_study_changed_is_refused_naming_it(tmp_path, capsys, change, key):
+    """Only the study file and the FMU's bytes were in the identity: a resume after the role file
+    or the user block's module changed went on, its front mixing two problems."""
+    (tmp_path / "fmus").mkdir()
+    for f in ("Pendulum.fmu", "Pendulum.toml"):
+        shutil.copy(ROOT / "fmus" / f, tmp_path / "fmus")
+    module = f"my_resumed_{change}"  # one per case: in this process a module is imported once
+    (tmp_path / f"{module}.py").write_text(
+        "from pyco.blocks import Block\n\n"
+        "GAIN = 1.0\n\n"
+        "class P(Block):\n"
+        "    def __init__(self, kp, reference, measure, actuate):\n"
+        "        self.inputs, self.outputs, self.kp = (reference, measure), (actuate,), kp\n\n"
+        "    def _outputs(self, t, x, u):\n"
+        "        return (GAIN * self.kp * (u[0] - u[1]),)\n")
+    text = ISSUE_STUDY.replace('kind = "pid"', f'kind = "{module}:P"').replace(
+        "limits = [-2.0, 2.0]                 # actuator saturation (optional)\n", "").replace(
+        "ki = [0.0, 20.0]\nkd = [0.0, 5.0]\n", "").replace("population = 40\ngenerations = 30",
+                                                         "population = 6\ngenerations = 3")
+    study = _study(tmp_path, text)
+    out = tmp_path / "out"
+    assert pyco_here("tune", study, "--out", out, "--stop-after", "1") == 0
+    if change == "roles":
+        roles = tmp_path / "fmus" / "Pendulum.toml"
+        roles.write_text(roles.read_text().replace('phi = "phi"', 'phi = "x_tip"').replace('x_tip = "x_tip"', ""))
+    elif change == "block":
+        mod = tmp_path / f"{module}.py"
+        mod.write_text(mod.read_text().replace("GAIN = 1.0", "GAIN = 0.01"))
+    else:
+        study.write_text(text.replace("b = 0.1", "b = 0.2"))
+    capsys.readouterr()
+    assert pyco_here("tune", study, "--out", out, "--resume") == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "belongs to other settings (" + key + " " in err[0], err[0]
