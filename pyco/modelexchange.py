@@ -97,6 +97,9 @@ class MEInstance(FMICalls):
         self.time = 0.0
         self._next_event: float | None = None
         self._pending: list = []  # writes made in continuous-time mode, applied in event mode at the next step
+        # the value last written to each variable ((kind, value reference) -> value): a write of the same
+        # value in continuous-time mode is no input event (a held input restarted CVode every step)
+        self._written: dict = {}
 
     # -- logging and calls -----------------------------------------------------------------------
 
@@ -171,14 +174,31 @@ class MEInstance(FMICalls):
         self.log.clear()
         self._solver = None
         self._pending = []
+        self._written = {}
         self._call(self._fn("Reset"), self._model.reset)
 
     # -- values ----------------------------------------------------------------------------------
 
+    def _unchanged(self, keys: list, values: list) -> bool:
+        """Whether every value is the one last written there (floats bit for bit, sign of zero included)."""
+        for key, v in zip(keys, values):
+            if key not in self._written:
+                return False
+            w = self._written[key]
+            if type(w) is not type(v) or not w == v:  # NaN is never unchanged: written again
+                return False
+            if isinstance(v, float) and math.copysign(1.0, v) != math.copysign(1.0, w):
+                return False
+        return True
+
     def set_real(self, vrs: Sequence[int], values: Sequence[float]) -> None:
+        values = [float(v) for v in values]
+        keys = [("float", int(r)) for r in vrs]
         if self._solver is not None:  # continuous-time mode: applied in event mode at the next step
-            self._pending.append((self.set_real, list(vrs), [float(v) for v in values]))
+            if not self._unchanged(keys, values):
+                self._pending.append((self.set_real, list(vrs), values))
             return
+        self._written.update(zip(keys, values))
         if self._v3:
             self._call("fmi3SetFloat64", self._model.setFloat64, list(vrs), [float(v) for v in values])
         else:
@@ -190,9 +210,12 @@ class MEInstance(FMICalls):
         return self._call("fmi2GetReal", self._model.getReal, list(vrs))
 
     def set_values(self, variables: Sequence[Variable], values: Sequence) -> None:
+        keys = [(v.kind, v.value_reference) for v in variables]
         if self._solver is not None:  # continuous-time mode: applied in event mode at the next step
-            self._pending.append((self.set_values, list(variables), list(values)))
+            if not self._unchanged(keys, list(values)):
+                self._pending.append((self.set_values, list(variables), list(values)))
             return
+        self._written.update(zip(keys, values))
         if self._v3:
             from .fmi3 import fmi3_set_values
 

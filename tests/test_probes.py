@@ -470,3 +470,20 @@ def test_the_default_step_divides_the_run(capsys, dfjm_fmu, tmp_path):
     np.testing.assert_allclose(np.diff(t), 0.008, rtol=1e-9)
     code, out, err = run(capsys, "crosscheck", dfjm_fmu)
     assert code == 0 and out.strip().endswith("agree"), out + err
+
+
+@pytest.mark.parametrize("tolerance", [1e-4, 1e-6])
+def test_a_held_input_is_no_input_event_in_model_exchange(pendulum_fmu, tolerance):
+    """Every value written at a communication point was an input event with a CVode restart, the
+    same value too: a held input restarted the integrator at order 1 every step, 4.5e-5 off fmpy's
+    own ME run (which does not restart) at the default tolerance, where the two now agree to the
+    last digits. fmpy's simulate_fmu is the independent reference."""
+    from pyco import Plant, RunSettings
+    from pyco.crosscheck import crosscheck
+
+    with Plant(pendulum_fmu, interface="me") as plant:
+        report = crosscheck(plant, {"tau": 0.05}, RunSettings(stop_time=2.0, step=0.01, tolerance=tolerance),
+                            rtol=1e-9, atol=1e-12)
+    assert not report.problems
+    worst = max(d.max_rel for d in report.differences)
+    assert worst < 1e-9, [(d.name, d.max_rel) for d in report.differences]
