@@ -273,7 +273,7 @@ def _add_tune_parser(sub) -> None:
     tn.add_argument("--budget", default="default", metavar="{smoke,default}", help="smoke (a quick check) or default (the study's own)")
     tn.add_argument("--out", metavar="DIR", help="output folder (default: results/tune/<study name>)")
     tn.add_argument("--resume", action="store_true", help="continue from the checkpoint in --out")
-    tn.add_argument("--workers", type=int, metavar="N", help="local worker processes (default 1: this process)")
+    tn.add_argument("--workers", type=int, metavar="N", help="local worker processes (default 1; runs are always in worker processes, so a crashing FMU fails only its run)")
     tn.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler address: evaluate on that cluster")
     tn.add_argument("--stop-after", type=int, metavar="N", help="stop after N generations (resume with --resume)")
     tn.set_defaults(func=_cmd_tune)

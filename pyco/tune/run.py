@@ -151,7 +151,7 @@ def tune(study: Study, budget: Budget, out: Path, resume: bool = False, workers:
         load_checkpoint(out / "checkpoint.pkl", run_identity(kwargs["ident"], budget.generations, study.optimiser.seed),
                         ignore=("generations",))
     scenario = make_scenario(study)
-    runner = make_runner(workers, scheduler)
+    runner = make_runner(workers, scheduler, isolate=True)  # a crashing or hanging FMU fails its run, not the study
     try:
         problem = make_problem(study, runner, scenario)
         bar = tqdm(total=budget.generations, desc=f"tune {study.path.stem}", unit="gen", dynamic_ncols=True,
