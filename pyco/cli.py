@@ -295,7 +295,7 @@ def _cmd_linearize(args) -> int:
 
 def _add_linearize_parser(sub) -> None:
     ln = sub.add_parser("linearize", help="A, B, C, D of an FMU (Model Exchange) at an operating point")
-    ln.add_argument("fmu", help="an FMI 2.0 FMU with a Model Exchange interface (linearize takes FMI 2.0 only)")
+    ln.add_argument("fmu", help="an FMI 2.0 or 3.0 FMU with a Model Exchange interface")
     ln.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                     help="a start value (parameter, initial state parameter) set before initialisation")
     ln.add_argument("--input", action="append", default=[], metavar="NAME=VALUE", help="an input at the point")

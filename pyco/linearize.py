@@ -5,14 +5,21 @@ For ``dx/dt = f(x, u)``, ``y = g(x, u)`` at an operating point ``(x0, u0)``::
     A = df/dx   B = df/du   C = dg/dx   D = dg/du
 
 over the FMU's continuous states (in the order of ``ModelStructure/Derivatives``), its Real inputs
-and its Real outputs. The columns come from ``fmi2GetDirectionalDerivative`` when the FMU
-provides it, else from central differences ``(F(z + d) - F(z - d)) / 2d`` with ``d = 1e-6 *
-max(1, |z|)`` (truncation error of order ``d^2``). Directional derivatives are checked against
-the differences, and an FMU whose own derivatives contradict what it evaluates (beyond 1e-5,
-scaled) gets the differences instead, with the disagreement named in ``method``. The operating point is where the FMU
-initialises with the given parameters and inputs, optionally moved on by simulating to a later
-time with the inputs held. It is an equilibrium when every ``|dx/dt|`` there is at most
-``1e-8 * max(1, |x|)``.
+and its Real outputs. The columns come from the FMU's directional derivatives
+(``fmi2GetDirectionalDerivative``, ``fmi3GetDirectionalDerivative``) when it provides them, else
+from central differences ``(F(z + d) - F(z - d)) / 2d`` with ``d = 1e-6 * max(|z|, nominal)``,
+``nominal`` the variable's declared nominal (1 where none is declared; truncation error of order
+``d^2``). Directional derivatives are checked against the differences (within 1e-5, scaled). Where
+an entry disagrees, its column is differenced again with steps 10, 100 and 1000 times smaller: a
+difference that moves onto the FMU's value had a truncation error, and the FMU's value is kept
+(the differences' error named in ``method``); one that stays put at a smaller step while the
+FMU's value differs shows a derivative that contradicts what the FMU evaluates, and the
+difference is used for that entry instead (the contradiction named in ``method``). An entry
+whose differences settle on neither keeps the FMU's value, marked unconfirmed in ``method``.
+
+The operating point is where the FMU initialises with the given parameters and inputs, optionally
+moved on by simulating to a later time with the inputs held. It is an equilibrium when every
+``|dx/dt|`` there is at most ``1e-8 * max(|x|, nominal)``: relative to the state's own scale.
 
 Co-simulation gives no access to ``f``: an FMU without Model Exchange is refused. FMI 2.0 and 3.0
 Model Exchange FMUs are evaluated through the FMI layer's Model Exchange API
@@ -32,8 +39,10 @@ import numpy as np
 
 __all__ = ["LinearModel", "LinearizeError", "LinearizeFailed", "linearize", "format_model", "EQUILIBRIUM_TOLERANCE"]
 
-EQUILIBRIUM_TOLERANCE = 1e-8  # |dx/dt| <= this * max(1, |x|) for every state
-_REL_STEP = 1e-6  # central-difference step, relative to max(1, |z|)
+EQUILIBRIUM_TOLERANCE = 1e-8  # |dx/dt| <= this * max(|x|, nominal) for every state
+_REL_STEP = 1e-6  # central-difference step, relative to max(|z|, nominal)
+_REFINE = (10.0, 100.0, 1000.0)  # smaller steps (d / these) that decide a disagreement
+_AGREE = 1e-5  # directional derivatives and differences agree within this (scaled)
 
 
 class LinearizeError(ValueError):
@@ -62,7 +71,11 @@ class LinearModel:
         Time of the operating point.
     method:
         How the matrices were computed: ``"directional derivatives ..."`` or ``"central
-        differences ..."`` (with the reason when directional derivatives were rejected).
+        differences ..."``, with what the check of one against the other found when they
+        disagreed.
+    x_nominal:
+        The states' declared nominal values (1 where none is declared; ``None``: all 1), the
+        scale of the equilibrium test.
     """
 
     A: np.ndarray
@@ -78,6 +91,7 @@ class LinearModel:
     dx0: np.ndarray
     time: float
     method: str
+    x_nominal: np.ndarray | None = None
 
     @property
     def poles(self) -> np.ndarray:
@@ -87,8 +101,11 @@ class LinearModel:
 
     @property
     def equilibrium(self) -> bool:
-        """Whether every ``|dx/dt|`` at the point is within :data:`EQUILIBRIUM_TOLERANCE` of 0 (scaled)."""
-        scale = np.maximum(1.0, np.abs(self.x0))
+        """Whether every ``|dx/dt|`` at the point is within :data:`EQUILIBRIUM_TOLERANCE` of 0, relative to
+        its state's scale ``max(|x|, nominal)``: a state of nominal 1e-7 that moves by 1 % of itself per
+        second is not at rest, though 1e-9/s is below 1e-8 absolute."""
+        nominal = self.x_nominal if self.x_nominal is not None else np.ones(len(self.x0))
+        scale = np.maximum(np.abs(self.x0), nominal)
         return bool(np.all(np.abs(self.dx0) <= EQUILIBRIUM_TOLERANCE * scale))
 
     @property
@@ -152,9 +169,10 @@ def linearize(fmu: str | Path, parameters: Mapping[str, float] | None = None, in
     states:
         State values to linearise at, by state name, replacing the ones reached.
     method:
-        ``"auto"`` (directional derivatives where the FMU provides them and they agree with
-        central differences, else the differences), ``"directional"`` (the FMU's directional
-        derivatives, unchecked) or ``"differences"``.
+        ``"auto"`` (the FMU's directional derivatives where it provides them, checked against
+        central differences: the differences where smaller steps show the FMU's contradict
+        what it evaluates), ``"directional"`` (the FMU's directional derivatives, unchecked)
+        or ``"differences"``.
     """
     from .fmi import FMUError
     from .master import RunSettings, SettingsError, start_instance
@@ -192,6 +210,8 @@ def linearize(fmu: str | Path, parameters: Mapping[str, float] | None = None, in
             raise LinearizeError(f"{path.name} has no input named {', '.join(map(repr, bad))}. "
                                  f"Its inputs: {', '.join(in_names) or 'none'}")
         st_names = [v.name for v in state_vars]
+        declared = {v.name: v for v in md.modelVariables}
+        nominal = np.array([_nominal(declared[v.name]) for v in state_vars + in_vars])
         bad = [n for n in states if n not in st_names]
         if bad:
             raise LinearizeError(f"{path.name} has no state named {', '.join(map(repr, bad))}. "
@@ -225,25 +245,24 @@ def linearize(fmu: str | Path, parameters: Mapping[str, float] | None = None, in
                 return dx, y
 
             dx0, y0 = evaluate(x0, u0)
-            nx, nu, ny = len(state_vars), len(in_vars), len(out_vars)
-            # central differences always: the ground truth a directional derivative is checked against
-            fd = _differences(evaluate, x0, u0, ny)
-            how = "central differences"
+            nx, ny = len(state_vars), len(out_vars)
+            z0 = np.concatenate([x0, u0])
+            steps = _steps(z0, nominal)
+            # central differences always: what a directional derivative is checked against
+            fd = _differences(evaluate, z0, nx, nx + ny, steps)
+            J, how = fd, "central differences"
             if use_dd:
-                dd = _directional(me, der_vars + out_vars, state_vars + in_vars, nx, nu, ny)
+                dd = _directional(me, der_vars + out_vars, state_vars + in_vars)
                 evaluate(x0, u0)
-                scale = max(1.0, float(np.max(np.abs(np.concatenate([dx0, y0]))))) if nx + ny else 1.0
-                bad = _disagreement(dd, fd, scale, st_names, [v.name for v in in_vars], [v.name for v in out_vars])
-                if method == "directional" or bad is None:
-                    A, B, C, D = dd
-                    how = "directional derivatives" + ("" if method == "directional" else
-                                                       " (agreeing with central differences)")
+                if method == "directional":
+                    J, how = dd, "directional derivatives"
                 else:
-                    # the FMU's own derivatives contradict its equations: trust what it evaluates
-                    A, B, C, D = fd
-                    how = f"central differences (the FMU's directional derivatives disagree with them: {bad})"
-            else:
-                A, B, C, D = fd
+                    scale = max(1.0, float(np.max(np.abs(np.concatenate([dx0, y0]))))) if nx + ny else 1.0
+                    names = ([f"der({s})" for s in st_names] + [v.name for v in out_vars],
+                             st_names + [v.name for v in in_vars], nx)
+                    J, how = _check(dd, fd, scale, names, lambda j, d: _column(evaluate, z0, nx, j, d), steps)
+                    evaluate(x0, u0)
+            A, B, C, D = J[:nx, :nx], J[:nx, nx:], J[nx:, :nx], J[nx:, nx:]
         except (VariableValueError, SettingsError) as exc:
             # no allow_out_of_range here: the advice to pass it does not apply
             raise LinearizeError(f"{path.name}: {str(exc).replace(RANGE_ADVICE, '')}") from None
@@ -255,56 +274,123 @@ def linearize(fmu: str | Path, parameters: Mapping[str, float] | None = None, in
         raise LinearizeError(f"{path.name}: the linearisation is not finite at this operating point")
     return LinearModel(A=A, B=B, C=C, D=D, states=tuple(st_names), inputs=tuple(v.name for v in in_vars),
                        outputs=tuple(v.name for v in out_vars), x0=np.asarray(x0, float), u0=u0, y0=y0, dx0=dx0,
-                       time=t_op, method=how)
+                       time=t_op, method=how, x_nominal=nominal[:nx])
 
 
-def _differences(evaluate, x0: np.ndarray, u0: np.ndarray, ny: int):
-    """A, B, C, D by central differences ``(F(z + d) - F(z - d)) / 2d``, ``d = 1e-6 max(1, |z|)``."""
-    nx, nu = len(x0), len(u0)
-    A, B, C, D = np.zeros((nx, nx)), np.zeros((nx, nu)), np.zeros((ny, nx)), np.zeros((ny, nu))
-    z0 = np.concatenate([x0, u0])
-    for j in range(nx + nu):
-        d = _REL_STEP * max(1.0, abs(z0[j]))
-        zp, zm = z0.copy(), z0.copy()
-        zp[j] += d
-        zm[j] -= d
-        fp, gp = evaluate(zp[:nx], zp[nx:])
-        fm, gm = evaluate(zm[:nx], zm[nx:])
-        width = zp[j] - zm[j]  # the step actually taken, after rounding
-        if j < nx:
-            A[:, j], C[:, j] = (fp - fm) / width, (gp - gm) / width
-        else:
-            B[:, j - nx], D[:, j - nx] = (fp - fm) / width, (gp - gm) / width
-    evaluate(x0, u0)  # leave the instance at the operating point
-    return A, B, C, D
-
-
-def _directional(me, unknown: list, known: list, nx: int, nu: int, ny: int):
-    """A, B, C, D column by column from the FMU's directional derivatives (seed 1 on one known)."""
-    A, B, C, D = np.zeros((nx, nx)), np.zeros((nx, nu)), np.zeros((ny, nx)), np.zeros((ny, nu))
-    for j, var in enumerate(known):
-        col = me.directional_derivative(unknown, [var], [1.0])
-        if j < nx:
-            A[:, j], C[:, j] = col[:nx], col[nx:]
-        else:
-            B[:, j - nx], D[:, j - nx] = col[:nx], col[nx:]
-    return A, B, C, D
-
-
-def _disagreement(dd, fd, scale: float, states, inputs, outputs) -> str | None:
-    """The worst entry where directional derivatives and differences differ beyond 1e-5 (scaled), or None."""
-    rows = {"A": [f"der({s})" for s in states], "B": [f"der({s})" for s in states], "C": outputs, "D": outputs}
-    cols = {"A": states, "B": inputs, "C": states, "D": inputs}
-    worst, where = 0.0, None
-    for name, a, b in zip("ABCD", dd, fd):
-        if not a.size:
+def _nominal(v) -> float:
+    """A variable's declared ``nominal`` (its own, else its declared type's), 1 where none is declared
+    or it is not a finite non-zero number (FMI: the default nominal is 1; a nominal is positive)."""
+    for text in (getattr(v, "nominal", None), getattr(getattr(v, "declaredType", None), "nominal", None)):
+        try:
+            value = abs(float(text))
+        except (TypeError, ValueError):
             continue
-        err = np.abs(a - b) / (1e-5 * np.maximum(scale, np.maximum(np.abs(a), np.abs(b))))
-        i, j = np.unravel_index(int(np.argmax(err)), err.shape)
-        if err[i, j] > 1 and err[i, j] > worst:
-            worst = err[i, j]
-            where = f"{name}[{rows[name][i]}, {cols[name][j]}] = {a[i, j]:.6g} against {b[i, j]:.6g}"
-    return where
+        if math.isfinite(value) and value > 0:
+            return value
+    return 1.0
+
+
+def _steps(z0: np.ndarray, nominal: np.ndarray) -> np.ndarray:
+    """Central-difference steps ``d = 1e-6 * max(|z|, nominal)`` for states and inputs alike.
+
+    A step must be small against the variable's own scale, or the difference measures the curvature
+    over the step (``f = y^3`` at ``y = 1e-7`` differenced with ``d = 1e-6`` gives ``3y^2 + d^2``, 34
+    times the slope). The FMU declares that scale as the variable's ``nominal`` (an input's nominal as
+    much as a state's: both are the columns' variables); ``|z|`` keeps the step far above the
+    rounding of ``z`` itself where the variable sits far from its nominal. Without a nominal (1) this
+    is the former ``1e-6 * max(1, |z|)``. The floor keeps a step from underflowing to 0.
+    """
+    return np.maximum(_REL_STEP * np.maximum(np.abs(z0), nominal), np.finfo(float).tiny)
+
+
+def _column(evaluate, z0: np.ndarray, nx: int, j: int, d: float) -> np.ndarray:
+    """Column ``j`` of ``d[f; g] / d[x; u]`` by a central difference of step ``d``."""
+    zp, zm = z0.copy(), z0.copy()
+    zp[j] += d
+    zm[j] -= d
+    fp, gp = evaluate(zp[:nx], zp[nx:])
+    fm, gm = evaluate(zm[:nx], zm[nx:])
+    width = zp[j] - zm[j]  # the step actually taken, after rounding
+    return np.concatenate([fp - fm, gp - gm]) / width
+
+
+def _differences(evaluate, z0: np.ndarray, nx: int, rows: int, steps: np.ndarray) -> np.ndarray:
+    """``[[A, B], [C, D]]`` by central differences ``(F(z + d) - F(z - d)) / 2d`` (``d``: :func:`_steps`)."""
+    columns = [_column(evaluate, z0, nx, j, steps[j]) for j in range(len(z0))]
+    evaluate(z0[:nx], z0[nx:])  # leave the instance at the operating point
+    return np.column_stack(columns) if columns else np.zeros((rows, 0))
+
+
+def _directional(me, unknown: list, known: list) -> np.ndarray:
+    """``[[A, B], [C, D]]`` column by column from the FMU's directional derivatives (seed 1 on one known)."""
+    J = np.zeros((len(unknown), len(known)))
+    for j, var in enumerate(known):
+        J[:, j] = me.directional_derivative(unknown, [var], [1.0])
+    return J
+
+
+def _check(dd: np.ndarray, fd: np.ndarray, scale: float, names, column, steps: np.ndarray) -> tuple[np.ndarray, str]:
+    """The Jacobian to use, and how it was decided, from the FMU's directional derivatives ``dd`` and
+    the central differences ``fd``.
+
+    Two values agree within ``1e-5 * max(scale, |a|, |b|)``. Where they do not, the disagreement
+    alone does not say which is wrong: a difference is off by its truncation error (of order
+    ``d^2``), an FMU's derivative code can be wrong. So each disagreeing column is differenced
+    again at steps 10, 100, 1000 times smaller (``column(j, d)``). An entry whose difference comes
+    to agree with ``dd`` had a truncation error: ``dd`` is right. One whose difference stops moving
+    (two steps in a row agree) away from ``dd`` is what the FMU evaluates: its ``dd`` contradicts
+    that, and that entry is the difference. One that does neither keeps ``dd``, marked unconfirmed.
+    Decided entry by entry: an FMU can be exact on A and wrong on C (the Reference FMUs' outputs).
+    """
+    rows, cols, nx = names
+
+    def tol(a, b):
+        return _AGREE * np.maximum(scale, np.maximum(np.abs(a), np.abs(b)))
+
+    def where(i, j):
+        mat = "AB"[j >= nx] if i < nx else "CD"[j >= nx]
+        return (f"{mat}[{rows[i]}, {cols[j]}] = {dd[i, j]:.6g} (the FMU's) against {fd[i, j]:.6g} "
+                f"(differences, step {steps[j]:.3g})")
+
+    off = np.abs(dd - fd) / tol(dd, fd)
+    open_ = {(int(i), int(j)) for i, j in zip(*np.nonzero(off > 1))}
+    if not open_:
+        return dd, "directional derivatives (agreeing with central differences)"
+    converged, settled = set(), {}
+    previous = fd.copy()
+    for factor in _REFINE:
+        for j in sorted({j for _, j in open_}):
+            now = column(j, steps[j] / factor)
+            for i in [i for i, jj in open_ if jj == j]:
+                if abs(now[i] - dd[i, j]) <= tol(now[i], dd[i, j]):
+                    converged.add((i, j))
+                elif abs(now[i] - previous[i, j]) <= tol(now[i], previous[i, j]):
+                    settled[i, j] = now[i]
+            previous[:, j] = now
+        open_ -= converged | set(settled)
+        if not open_:
+            break
+
+    def worst(entries):
+        return where(*max(sorted(entries), key=lambda e: off[e]))  # the first of the worst
+
+    def count(entries):
+        return f"{len(entries)} entr{'y' if len(entries) == 1 else 'ies'}"
+
+    J, parts = dd.copy(), []
+    if settled:
+        # where the FMU's derivatives contradict what it evaluates at every step: trust what it evaluates
+        for (i, j), value in settled.items():
+            J[i, j] = value
+        parts.append(f"central differences instead for {count(settled)} where the FMU's contradict what it "
+                     f"evaluates, the differences the same at smaller steps: {worst(settled)}")
+    if converged:
+        parts.append("central differences at pyco's step disagree by their truncation error and come to agree "
+                     f"at smaller steps: {worst(converged)}")
+    if open_:
+        parts.append(f"unconfirmed for {count(open_)}: central differences disagree and do not settle at smaller "
+                     f"steps: {worst(open_)}")
+    return J, "directional derivatives (" + "; ".join(parts) + ")"
 
 
 def format_model(model: LinearModel) -> str:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import re
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -131,9 +132,11 @@ def test_directional_derivatives_where_the_fmu_provides_them(reference_fmus, tmp
 def test_directional_derivatives_that_contradict_the_fmu_are_not_used(reference_fmus, tmp_path):
     fmu = van_der_pol(reference_fmus, tmp_path)
     m = linearize(fmu, parameters={"x0": 1.5, "x1": 0.5, "mu": 2.0})
-    assert m.method.startswith("central differences (the FMU's directional derivatives disagree")
-    assert "C[x0, x0] = 0 against 1" in m.method
+    assert m.method == ("directional derivatives (central differences instead for 2 entries where the FMU's "
+                        "contradict what it evaluates, the differences the same at smaller steps: C[x0, x0] = 0 "
+                        "(the FMU's) against 1 (differences, step 1.5e-06))")
     np.testing.assert_allclose(m.C, np.eye(2), atol=1e-9)  # the outputs are the states
+    np.testing.assert_allclose(m.A, van_der_pol_A(1.5, 0.5, 2.0), rtol=1e-15, atol=1e-15)  # the FMU's, exact
     unchecked = linearize(fmu, parameters={"x0": 1.5, "x1": 0.5, "mu": 2.0}, method="directional")
     assert unchecked.method == "directional derivatives" and not unchecked.C.any()
     with pytest.raises(LinearizeError, match="does not provide directional derivatives"):
@@ -167,3 +170,97 @@ def test_a_time_that_is_not_finite_is_refused(when):
     """nan and inf passed the only check (before the start time?), and the model was linearised at t = 0."""
     with pytest.raises(LinearizeError, match="--at-time must be finite"):
         linearize("fmus/Pendulum.fmu", at_time=when)
+
+
+# in a package: the exporter's rumoca front end (the flat-model pymoca one drops nominal attributes)
+SMALL = """package P
+model Small
+  "der(y) = -k y^3 + k u^3 / 2 at y = u = 1e-7, both declared of nominal 1e-7"
+  parameter Real k = 1e12;
+  input Real u(start = 1e-7, nominal = 1e-7);
+  output Real y(start = 1e-7, fixed = true, nominal = 1e-7);
+equation
+  der(y) = -k*y^3 + k*u^3/2;
+end Small;
+end P;
+"""
+
+
+def test_the_step_follows_the_nominal_of_states_and_inputs(tmp_path):
+    """A step of 1e-6 on a variable of 1e-7 differenced the cube's curvature: A was -1.03, B 0.515.
+
+    By hand: A = -3 k y^2 = -0.03, B = 3 k u^2 / 2 = 0.015, C = 1, D = 0. der(y) = -0.5e-9 is y
+    shrinking by 0.5 % of itself per second: not an equilibrium, though below 1e-8 absolute.
+    """
+    pytest.importorskip("rumoca")
+    from pyco.export import export_fmu
+
+    (tmp_path / "Small.mo").write_text(SMALL)
+    fmu = export_fmu(tmp_path / "Small.mo", tmp_path / "Small.fmu", model="P.Small").path
+    assert 'nominal="1e-07"' in zipfile.ZipFile(fmu).read("modelDescription.xml").decode()
+    m = linearize(fmu)
+    assert m.method == "central differences" and m.states == ("y",) and m.inputs == ("u",)
+    np.testing.assert_allclose(m.A, [[-3e12 * 1e-14]], rtol=1e-8)
+    np.testing.assert_allclose(m.B, [[1.5e12 * 1e-14]], rtol=1e-8)
+    np.testing.assert_allclose(m.C, [[1.0]], rtol=1e-12)
+    np.testing.assert_allclose(m.D, [[0.0]], atol=1e-12)
+    np.testing.assert_allclose(m.dx0, [-0.5e-9], rtol=1e-12)
+    assert not m.equilibrium
+    out = pyco("linearize", fmu)
+    assert out.returncode == 0 and "equilibrium: no" in out.stdout, out.stderr
+
+
+def cubic(tmp_path, monkeypatch, fmi_version: int) -> Path:
+    """The Reference FMUs' Van der Pol made ``der(x1) = -mu x0^3 - x1`` (x0 = 1e-7, mu = 1e12, no nominal
+    declared) with its directional derivatives rewritten to match: -3 mu x0^2 and -1, exact."""
+    if shutil.which("gcc") is None:
+        pytest.skip("building the Reference FMUs needs gcc")
+    sys.path.insert(0, str(Path(__file__).parent / "fmus"))
+    import build_reference
+
+    src = build_reference.SOURCES / "VanDerPol"
+    root = tmp_path / "sources"
+    (root / "Cubic").mkdir(parents=True)
+    for sub in ("include", "src"):
+        (root / sub).symlink_to(build_reference.SOURCES / sub)
+    for name in ("FMI2.xml", "FMI3.xml", "config.h"):
+        (root / "Cubic" / name).write_text((src / name).read_text().replace("VanDerPol", "Cubic"))
+    code = (src / "model.c").read_text()
+    for old, new in (
+            ("M(der_x1) = M(mu) * ((1.0 - M(x0) * M(x0)) * M(x1)) - M(x0);",
+             "M(der_x1) = -M(mu) * M(x0) * M(x0) * M(x0) - M(x1);"),
+            ("*partialDerivative = -2 * M(x0) * M(x1) * M(mu) - 1;",
+             "*partialDerivative = -3 * M(mu) * M(x0) * M(x0);"),
+            ("*partialDerivative = M(mu) * (1 - M(x0) * M(x0));", "*partialDerivative = -1;")):
+        assert code.count(old) == 1, old
+        code = code.replace(old, new)
+    (root / "Cubic" / "model.c").write_text(code)
+    monkeypatch.setattr(build_reference, "SOURCES", root)
+    return build_reference.build("Cubic", fmi_version, tmp_path / f"{fmi_version}.0")
+
+
+@pytest.mark.parametrize("fmi_version", [2, 3])
+def test_exact_directional_derivatives_win_over_differences_off_by_truncation(tmp_path, monkeypatch, fmi_version):
+    """At x0 = 1e-7 (no nominal: step 1e-6) the differences give d der(x1)/dx0 = -mu (3 x0^2 + d^2) = -1.03;
+    the FMU's -3 mu x0^2 = -0.03 is right. pyco kept -1.03 and said the FMU's derivatives disagree:
+    now smaller steps show the differences converging on the FMU's value, which is kept. In the same
+    FMU the outputs' derivatives are wrong (0 for d x0/d x0, as the Reference FMUs have them): those
+    entries come from the differences, which stay at 1 as the step shrinks."""
+    fmu = cubic(tmp_path, monkeypatch, fmi_version)
+    m = linearize(fmu, parameters={"x0": 1e-7, "x1": 0.0, "mu": 1e12})
+    np.testing.assert_allclose(m.A, [[0.0, 1.0], [-3e12 * 1e-14, -1.0]], rtol=1e-15, atol=1e-15)
+    np.testing.assert_allclose(m.C, np.eye(2), atol=1e-9)
+    assert m.method == ("directional derivatives (central differences instead for 2 entries where the FMU's "
+                        "contradict what it evaluates, the differences the same at smaller steps: C[x0, x0] = 0 "
+                        "(the FMU's) against 1 (differences, step 1e-06); central differences at pyco's step "
+                        "disagree by their truncation error and come to agree at smaller steps: A[der(x1), x0] = "
+                        "-0.03 (the FMU's) against -1.03 (differences, step 1e-06))"), m.method
+    # the differences alone keep their truncation error: a state needs its nominal declared
+    np.testing.assert_allclose(linearize(fmu, parameters={"x0": 1e-7, "mu": 1e12}, method="differences").A[1, 0],
+                               -1e12 * (3e-14 + 1e-12), rtol=1e-6)
+
+
+def test_the_help_names_both_fmi_versions():
+    out = pyco("linearize", "--help")
+    assert out.returncode == 0 and "FMI 2.0 only" not in out.stdout
+    assert "FMI 2.0 or 3.0" in " ".join(out.stdout.split())
