@@ -6,17 +6,20 @@ attributes; pymoca 0.12 drops the ``output``/``input`` prefix of variables whose
 locally (silently: an FMU without outputs), drops units from types and crashes on arrays.  On a
 single flat model of built-in ``Real`` declarations both are right, and pymoca's route is what
 built the committed FMUs, which must stay byte-identical: so that route is kept for exactly that
-subset, and rumoca's flattening is cross-checked against it (every variable's causality and unit)
-so a disagreement is refused rather than exported. A flat file that pymoca itself cannot read
-(an error raised inside pymoca) goes to rumoca's route alone.
+subset, and rumoca's flattening is cross-checked against it (every variable's causality, unit,
+``min``, ``max``, ``nominal`` and, for states, ``initial``) so a disagreement is refused rather than
+exported. A flat file that pymoca itself cannot read (an error raised inside pymoca), and one with
+a state whose start is a number (settable before initialization, which only the rumoca route's
+``fmu_hybrid.c`` implements), go to rumoca's route alone.
 """
 
 from __future__ import annotations
 
 import os
 import traceback
-
 from pathlib import Path
+
+import casadi as ca
 
 from .source import tokenize
 from .translate import FlatModel
@@ -63,7 +66,13 @@ def _pymoca_route(path: Path, model: str | None) -> FlatModel | None:
         if frames and f"{os.sep}pymoca{os.sep}" in frames[-1].filename:
             return None
         raise
+    if any(v.initial in ("exact", "approx") for v in flat.states):
+        # a literal state start is settable before initialization (initial="exact"/"approx"),
+        # which only fmu_hybrid.c implements; fmu.c, the pymoca route's wrapper, stays as the
+        # committed FMUs ship it (their states start from parameters): the rumoca route builds it
+        return None
     theirs = {v.name: v for v in dae.variables if not v.structural}
+    state_names = {v.name for v in flat.states}
     for v in flat.states + flat.inputs + flat.algebraics + flat.parameters + flat.derived:
         other = theirs.get(v.name)
         mine = "output" if v.causality == "output" else ("input" if v.causality == "input" else None)
@@ -72,6 +81,18 @@ def _pymoca_route(path: Path, model: str | None) -> FlatModel | None:
             raise UnsupportedModelError(
                 f"{flat.name}: pymoca and rumoca read variable {v.name} differently "
                 f"(causality {mine or 'local'} vs {their or 'local'}, unit {v.unit} vs {other and other.unit}); "
+                "this is a bug in pyco.export: please report it with the model")
+        differ = [f"{a} {getattr(v, a)} vs {getattr(other, a)}" for a in ("min", "max", "nominal")
+                  if getattr(v, a) != getattr(other, a)]
+        if v.name in state_names:
+            # solve.py: a start that is a number (or absent) is "exact"/"approx", one bound to parameters "calculated"
+            literal = other.start is None or ca.SX(other.start).is_constant()
+            their_initial = ("exact" if other.fixed else "approx") if literal else None
+            if v.initial != their_initial:
+                differ.append(f"initial {v.initial or 'calculated'} vs {their_initial or 'calculated'}")
+        if differ:
+            raise UnsupportedModelError(
+                f"{flat.name}: pymoca and rumoca read variable {v.name} differently ({', '.join(differ)}); "
                 "this is a bug in pyco.export: please report it with the model")
     return flat
 

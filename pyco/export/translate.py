@@ -20,7 +20,7 @@ from pathlib import Path
 
 import casadi as ca
 
-from .source import equation_lines
+from .source import equation_lines, tokenize
 from .unsupported import UnsupportedModelError, check_supported
 
 __all__ = ["ModelVariable", "Experiment", "FlatModel", "translate"]
@@ -93,6 +93,33 @@ def _to_float(expr) -> float:
     if not math.isfinite(value):
         raise UnsupportedModelError(f"a start or parameter value evaluates to {value}")
     return value
+
+
+def _bound(value, known_subst, default_zero: bool = False) -> float | None:
+    """A ``min``/``max``/``nominal`` as the number modelDescription.xml writes, or ``None``.
+
+    pymoca fills absent bounds with -inf/inf and an absent nominal with the integer 0; those are
+    left out. A bound that depends on a parameter has no single value to write: it is left out,
+    as the rumoca route does (a missing bound is conservative; a stale one would be wrong).
+    """
+    if _is_symbolic(value):
+        value = known_subst([value])[0]
+        if ca.symvar(value):
+            return None
+        value = float(ca.evalf(value))
+    elif default_zero and type(value) is int and value == 0:
+        return None
+    value = float(value)
+    return value if math.isfinite(value) else None
+
+
+def _declaration_line(source: str, name: str) -> int | None:
+    """The line of ``Real name`` in a flat model (pymoca's AST has no line numbers)."""
+    tokens = tokenize(source)
+    for prev, tok in zip(tokens, tokens[1:]):
+        if tok.text == name and prev.text == "Real":
+            return tok.line
+    return None
 
 
 def _der_unit(unit: str | None) -> str | None:
@@ -192,6 +219,28 @@ def translate(path: str | Path, model: str | None = None) -> FlatModel:
         if unknown:
             raise UnsupportedModelError(f"{model}: parameter {sym.name()} depends on {unknown}, which are not parameters")
 
+    # min/max/nominal as declared, from pymoca's variables (the route's modelDescription writes
+    # them like the rumoca route's: the front ends are cross-checked on them, front_end.py)
+    declared = {v.symbol.name(): v for group in (casadi_model.states, casadi_model.alg_states, casadi_model.inputs,
+                                                 casadi_model.parameters) for v in group}
+
+    def bounds(name: str) -> tuple[float | None, float | None, float | None]:
+        v = declared.get(name)
+        if v is None:
+            return None, None, None
+        subst = lambda e: ca.substitute(list(e), subs_syms, subs_vals)  # noqa: E731  (constants only)
+        return _bound(v.min, subst), _bound(v.max, subst), _bound(v.nominal, subst, default_zero=True)
+
+    # min/max of the values known at export time: a violated bound is an error in the model
+    # (the same refusal, in the same words, as the rumoca route's in solve.py)
+    for sym, value in zip(free_syms, free_vals):
+        vmin, vmax, _ = bounds(sym.name())
+        if (vmin is not None and value < vmin) or (vmax is not None and value > vmax):
+            line = _declaration_line(source, sym.name())
+            raise UnsupportedModelError(
+                f"{model}: {'' if line is None else f'line {line}: '}parameter {sym.name()} = {value:g} is outside "
+                f"its range [{vmin if vmin is not None else '-inf'}, {vmax if vmax is not None else 'inf'}]")
+
     states = [s.symbol for s in casadi_model.states]
     ders = [s.symbol for s in casadi_model.der_states]
     algs = [s.symbol for s in casadi_model.alg_states]
@@ -275,11 +324,23 @@ def translate(path: str | Path, model: str | None = None) -> FlatModel:
     outputs = set(casadi_model.outputs)
     dyn = ca.vertcat(xdot, z)
 
-    def var(sym, causality, variability, start=None, unit=None):
+    def var(sym, causality, variability, start=None, unit=None, initial=None):
         desc, u_ = meta(sym.name())
-        return ModelVariable(sym.name(), desc, unit if unit is not None else u_, causality, variability, start)
+        vmin, vmax, nominal = bounds(sym.name())
+        return ModelVariable(sym.name(), desc, unit if unit is not None else u_, causality, variability, start,
+                             vmin, vmax, initial, nominal)
 
-    state_vars = [var(s, "output" if s.name() in outputs else "local", "continuous") for s in states]
+    state_vars = []
+    for s, start in zip(casadi_model.states, x0_list):
+        # as in solve.py: a literal start value (or none, which is 0) is the state's initial value,
+        # settable before initialization: initial="exact" with fixed = true, "approx" without (FMI
+        # 2.0, section 2.2.7; fixed = false makes the start a guess). A start bound to parameters
+        # is "calculated" from them. fmu.c cannot set a state's start: front_end.py hands such
+        # models to the rumoca route, whose fmu_hybrid.c can.
+        literal = None if ca.symvar(start) else float(ca.evalf(start))
+        initial = None if literal is None else ("exact" if bool(s.fixed) else "approx")
+        state_vars.append(var(s.symbol, "output" if s.symbol.name() in outputs else "local", "continuous",
+                              literal, initial=initial))
     der_vars = [
         ModelVariable(f"der({v.name})", f"Time derivative of {v.name}", _der_unit(v.unit), "local", "continuous")
         for v in state_vars
