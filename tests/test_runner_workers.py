@@ -111,3 +111,26 @@ def test_dask_task_runs_in_process_and_unpacks_the_plant_files(dfjm_fmu, tmp_pat
     _same(want[4:], got[4:])
     with pytest.raises(ValueError, match="scheduler address or a client"):
         DaskRunner()
+
+
+def test_a_script_without_a_main_guard_is_told_so_not_that_its_runs_died(tmp_path, pendulum_fmu):
+    """multiprocessing imports the main script again in each worker; without the guard the worker
+    dies starting a runner of its own. Every run came back as fmu_error 'the worker process running
+    this run died (exited with code 1)', a fresh worker per run, blaming the FMU."""
+    import subprocess
+    import sys
+
+    script = tmp_path / "no_guard.py"
+    script.write_text(
+        "from pyco import Constant, RunSettings\n"
+        "from pyco.runners import ProcessRunner, RunSpec\n"
+        f"specs = [RunSpec(plant={str(pendulum_fmu)!r}, blocks=[Constant('tau', 0.1)], "
+        "settings=RunSettings(stop_time=0.01, step=1e-3))] * 3\n"
+        "with ProcessRunner(workers=1) as runner:\n"
+        "    print([r.status.value for r in runner.run(specs, progress=False)])\n")
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    res = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120, cwd=tmp_path,
+                         env={**os.environ, "PYTHONPATH": root})
+    assert res.returncode != 0 and "fmu_error" not in res.stdout
+    assert "a worker process exited with code 1 before it started; in a script, create the runner and run under " \
+           "`if __name__ == \"__main__\":`" in res.stderr, res.stderr[-2000:]

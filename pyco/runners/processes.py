@@ -54,6 +54,8 @@ def _watch_parent(parent: int, poll: float = 0.5) -> None:
 def _worker(conn, parent: int, beat=None) -> None:
     # Ctrl-C reaches the whole process group; the parent decides what to do with its workers
     # (only a process's main thread may set handlers: a worker process runs this there)
+    if beat is not None:
+        beat.value = time.monotonic()  # started: a worker that dies with 0 here never got this far
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGINT, signal.SIG_IGN)
     threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
@@ -387,6 +389,17 @@ class ProcessRunner(Runner):
                     if w.process.sentinel in ready:
                         w.process.join()
                         death = _death(w.process.exitcode)
+                        if w.beat.value == 0.0:
+                            # it died before pyco's worker code ran (multiprocessing re-imports the
+                            # main script in each worker): not the run's fault, nor the FMU's
+                            w.conn.close()
+                            call.fail(RuntimeError(
+                                f"ProcessRunner: a worker process {death} before it started; in a script, create the "
+                                "runner and run under `if __name__ == \"__main__\":` (each worker imports the script "
+                                "again), and see the worker's own error above"))
+                            self._finish(w)
+                            self._replace(w)
+                            continue
                         self._lost(w, lambda spec: f"the worker process running this run died ({death})")
             for w in self._workers:  # before handing over: no worker idles while another call waits
                 if w.job is None and w.process.is_alive():

@@ -56,10 +56,12 @@ def test_the_worker_loop_answers_jobs_reports_progress_and_stops(dfjm_fmu):
     for got, want in zip(results, expected):
         assert got.status is want.status
         assert got.data.equals(want.data)
-    # a sign of life when the job arrived and during the batch (its steps), on the monotonic clock;
-    # only the compile ahead may be announced as a time in the future (its allowance)
-    assert len(beats.values) > 2
-    assert before <= beats.values[0] <= after and before <= beats.values[-1] <= after
+    # a sign of life when the loop started (before any job: the runner tells a worker that died
+    # starting from one that died running), when the job arrived and during the batch (its steps),
+    # on the monotonic clock; only the compile ahead may be announced as a time in the future
+    assert len(beats.values) > 3
+    assert 0.0 < beats.values[0] <= before
+    assert before <= beats.values[1] <= after and before <= beats.values[-1] <= after
 
 
 def test_a_failing_job_travels_back_as_an_exception(dfjm_fmu):
