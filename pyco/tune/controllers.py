@@ -318,9 +318,10 @@ def check_study(study: Study) -> None:
             raise StudyError(f"[controller] {c.kind} writes {', '.join(blocks[1].outputs) or 'nothing'}, not the "
                              f"actuated input {c.actuate!r}")
         try:
-            wire(plant, blocks)
+            wiring = wire(plant, blocks)
         except WiringError as exc:
             raise StudyError(f"[controller] {exc}") from None
+        _check_record_fits(study, wiring)
         # the start values as every run sets them (a variable set twice, an initial state out of
         # its range), here rather than at the first run
         s = study.scenario
@@ -331,6 +332,26 @@ def check_study(study: Study) -> None:
             raise StudyError(str(exc).replace(RANGE_ADVICE, "")) from None
     finally:
         plant.close()
+
+
+def _check_record_fits(study: Study, wiring) -> None:
+    """Refuse a horizon whose one run's record (every signal at every step: a study records all)
+    could not be held in this machine's memory, before anything runs (it failed at the first run,
+    advising a decimation a study has no key for)."""
+    import os
+
+    s = study.scenario
+    rows = int(round(s.stop_time / s.step)) + 1
+    columns = 1 + wiring.n_out + sum(len(o) for o in wiring.block_out)
+    need = rows * columns * 8
+    try:
+        have = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):  # not a POSIX system: the first run says it
+        return
+    if need > have:
+        raise StudyError(f"[scenario] stop_time / step = {rows - 1} steps: one run's record ({columns} columns) needs "
+                         f"{need / 1e9:.3g} GB, more than this machine's {have / 1e9:.3g} GB: use a larger step or a "
+                         "shorter stop_time")
 
 
 def _check_names(study: Study, plant) -> None:
@@ -345,6 +366,13 @@ def _check_names(study: Study, plant) -> None:
                              f"the plant's {kind}s: {', '.join(pool) or 'none'}")
 
     need("[controller] actuate", [c.actuate], list(roles.inputs), "input")
+    act = plant.variable(c.actuate)
+    if c.kind in BUILTIN and act.kind != "float":
+        # every run would fail at its first step (a Real for an Integer is never truncated): the
+        # whole budget spent for a front of nothing, the reason only in evaluations.csv
+        raise StudyError(f"[controller] a {c.kind} controller writes real numbers, and {c.actuate!r} ({act.name}) is "
+                         f"a{'n' if act.type[0] in 'AEIOU' else ''} {act.type} input: actuate a Real input, or write a block "
+                         "of your own that rounds")
     need("[controller] measure", c.measure, list(roles.outputs), "output")
     need("[scenario] reference output", [ref.output], list(roles.outputs), "output")
     if c.kind == "pid" and len(c.measure) != 1:
@@ -353,16 +381,24 @@ def _check_names(study: Study, plant) -> None:
         raise StudyError(f"[controller] the pid measures {c.measure[0]!r} but the reference is for {ref.output!r}")
     if c.kind in ("state-feedback", "lqr") and ref.output not in c.measure:
         raise StudyError(f"[controller] the reference output {ref.output!r} must be among the measured {list(c.measure)}")
-    need("[scenario] initial_state", list(study.scenario.initial_state), list(roles.initial_state), "initial-state role")
+    bad = [n for n in study.scenario.initial_state if n not in roles.initial_state]
+    if bad:
+        starts = [n for n in bad if n in plant.fmu.variables and plant.fmu.variables[n].settable_at_start]
+        advice = (f"; {', '.join(map(repr, starts))} {'takes' if len(starts) == 1 else 'take'} a start value: set "
+                  f"{'it' if len(starts) == 1 else 'them'} under [plant] parameters, or name the states in a roles "
+                  "file's [initial_state]") if starts else ""
+        raise StudyError(f"[scenario] initial_state {', '.join(map(repr, bad))} is not a plant initial-state role "
+                         f"({where}); the plant's initial-state roles: {', '.join(roles.initial_state) or 'none'}{advice}")
     for name in study.plant.parameters:
         try:
             v = plant.variable(name)
         except KeyError:
             raise StudyError(f"[plant] parameters: the plant has no parameter {name!r} ({where}); its parameters: "
                              f"{', '.join(roles.parameters) or 'none'}") from None
-        if v.causality not in ("parameter",) or v.variability not in ("fixed", "tunable"):
-            raise StudyError(f"[plant] parameters: {name!r} ({v.name}) is not a settable parameter "
-                             f"(causality={v.causality}, variability={v.variability})")
+        if not v.settable_at_start:  # the rule of every run's start values (pyco.master.start_values)
+            raise StudyError(f"[plant] parameters: {name!r} ({v.name}) takes no start value "
+                             f"(causality={v.causality}, variability={v.variability}, initial={v.initial}); settable: "
+                             "parameters, inputs and variables with an exact or approx start")
         try:  # the value too, here rather than at the first run (a study has no allow-out-of-range)
             v.coerce(study.plant.parameters[name])
         except VariableValueError as exc:

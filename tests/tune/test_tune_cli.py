@@ -395,3 +395,101 @@ def test_a_resume_after_the_roles_the_block_or_the_study_changed_is_refused_nami
     assert pyco_here("tune", study, "--out", out, "--resume") == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "belongs to other settings (" + key + " " in err[0], err[0]
+
+
+TANK = """\
+model Tank "a tank with inflow q and outflow level: A der(level) = q - level"
+  input Real q;
+  output Real y;
+  parameter Real A = 2;
+  Real level(start = 0.0, fixed = true);
+equation
+  A * der(level) = q - level;
+  y = level;
+end Tank;
+"""
+
+TANK_STUDY = """\
+[plant]
+fmu = "Tank.fmu"
+{plant}
+[scenario]
+stop_time = 2.0
+step = 0.01
+reference = {{ output = "y", kind = "step", value = 0.5 }}
+{scenario}
+[controller]
+kind = "pid"
+measure = "y"
+actuate = "{actuate}"
+[variables]
+kp = [0.0, 5.0]
+ki = [0.0, 1.0]
+kd = [0.0, 0.1]
+[objectives]
+minimise = ["iae", "effort"]
+[optimiser]
+smoke = {{ population = 4, generations = 1 }}
+"""
+
+
+@pytest.fixture(scope="module")
+def tank(tmp_path_factory):
+    """An own FMU without a roles file, exported by pyco.export (its state takes a start value)."""
+    pytest.importorskip("rumoca")
+    from pyco.export import export_fmu
+
+    d = tmp_path_factory.mktemp("tank")
+    (d / "Tank.mo").write_text(TANK)
+    return export_fmu(d / "Tank.mo", d / "Tank.fmu", model="Tank").path
+
+
+def _tank_study(tmp_path, tank, plant="", scenario="", actuate="q", fmu=None) -> Path:
+    shutil.copy(fmu or tank, tmp_path / "Tank.fmu")
+    p = tmp_path / "tank.toml"
+    p.write_text(TANK_STUDY.format(plant=plant, scenario=scenario, actuate=actuate))
+    return p
+
+
+def test_an_own_fmus_state_is_set_under_plant_parameters_and_initial_state_says_so(tmp_path, tank, capsys):
+    """Without a roles file a state has no initial-state role: [scenario.initial_state] was refused
+    with 'roles: none' and [plant] parameters refused the state as 'not a settable parameter',
+    although every run (and pyco simulate --set) takes its start value."""
+    study = _tank_study(tmp_path, tank, scenario="initial_state = { level = 0.3 }")
+    assert pyco_here("tune", study, "--budget", "smoke", "--out", tmp_path / "a") == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "'level' takes a start value: set it under [plant] parameters" in err[0], err
+    study = _tank_study(tmp_path, tank, plant="parameters = { level = 0.3 }")
+    assert pyco_here("tune", study, "--budget", "smoke", "--out", tmp_path / "b") == 0
+    picked = pd.read_csv(tmp_path / "b" / "evaluations.csv")
+    assert (picked["status"] == "ok").all()
+    from pyco.tune.study import load_study
+    from pyco.tune.problem import make_scenario
+
+    run = make_scenario(load_study(study)).open_loop_spec()
+    from pyco.runners import run_many
+
+    data = run_many([run])[0].data
+    assert data["y"].iloc[0] == 0.3  # the start value reached the run (the open loop from level = 0.3)
+
+
+def test_a_horizon_whose_record_cannot_fit_is_refused_before_any_run(tmp_path, tank, capsys):
+    study = _tank_study(tmp_path, tank)
+    study.write_text(study.read_text().replace("stop_time = 2.0", "stop_time = 1e9"))
+    assert pyco_here("tune", study, "--budget", "smoke", "--out", tmp_path / "out") == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "[scenario] stop_time / step = 100000000000 steps: one run's record" in err[0], err
+    assert "use a larger step or a shorter stop_time" in err[0] and "decimation" not in err[0]
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_pid_on_an_integer_input_is_refused_before_any_run(tmp_path, reference_fmus, capsys):
+    """Every run failed at its first step ('a Real value for an integer variable'), the budget spent
+    for a front of nothing, the reason only in evaluations.csv."""
+    study = _tank_study(tmp_path, None, actuate="Int32_input", fmu=reference_fmus("Feedthrough"))
+    study.write_text(study.read_text().replace('output = "y"', 'output = "Float64_continuous_output"')
+                     .replace('measure = "y"', 'measure = "Float64_continuous_output"'))
+    assert pyco_here("tune", study, "--budget", "smoke", "--out", tmp_path / "out") == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "a pid controller writes real numbers, and 'Int32_input' (Int32_input) is an Integer " \
+                             "input" in err[0], err
