@@ -44,7 +44,7 @@ from .lockstep import AFTER, DONE
 from .lockstep import plan as lockstep_plan
 from .master import (RunSettings, WiringError, _getter, _plain, begin_instance, block_value_message,
                      check_sample_steps, diverged_message, record_slots, sized, typed_frame, wire, write_parameter)
-from .variables import InexactIntegerError, VariableValueError
+from .variables import INEXACT_ADVICE, InexactIntegerError, VariableValueError
 from .record import BatchRecord
 from .plant import Plant
 from .result import Result, Status
@@ -166,7 +166,9 @@ class BatchMaster:
 
         def _batch_limit(exc: VariableValueError, t: float) -> None:
             if isinstance(exc, InexactIntegerError):  # the stacking's rounding, not the run's value: no status
-                raise WiringError(block_value_message(self.blocks, w, exc, t)) from None
+                raise WiringError(block_value_message(self.blocks, w, exc, t).replace(
+                    INEXACT_ADVICE, " (the batch stacks the blocks' numbers into float64 arrays, exact to 2**53 only: "
+                    "run these runs alone, with Master, or a runner's batch_size=1)")) from None
 
         left_initializing = False  # an instance stopped in initialization mode: the next batch needs new ones
 

@@ -59,6 +59,9 @@ def _num(text, kind: str):
         return None
 
 
+# what a refusal of a float beyond 2**53 for an integer advises (pyco.batch, which made the float, says otherwise)
+INEXACT_ADVICE = ": pass a Python int"
+
 # what a range refusal advises, for callers that have no such option to offer (pyco tune's studies)
 RANGE_ADVICE = " (pass allow_out_of_range / --allow-out-of-range to set it anyway)"
 
@@ -160,7 +163,7 @@ class Variable:
             elif math.isfinite(value) and float(value).is_integer():
                 if abs(value) > 2 ** 53:  # a float this large stands for many integers: which one is lost
                     raise InexactIntegerError(f"{where} got the float {value!r}, beyond 2**53 where floats skip "
-                                             "integers: pass a Python int (the batch master carries floats)")
+                                             f"integers{INEXACT_ADVICE}")
                 v = int(value)
             else:
                 raise VariableValueError(f"{where} takes an integer, got {value!r}: a Real value for an integer "

@@ -396,8 +396,10 @@ def test_fmi3_64_bit_integers_and_strings_pass_exactly(reference_fmus):
         batch = BatchMaster(plant, [small, small]).run([RunSettings(stop_time=0.1, step=0.05)] * 2)
         for r in batch:
             assert r.ok and (r.data["UInt64_output"] == 2 ** 53).all() and (r.data["String_output"] == "hi").all()
-        with pytest.raises(WiringError, match="beyond 2..53 where floats skip integers"):
+        with pytest.raises(WiringError, match="beyond 2..53 where floats skip integers") as info:
             BatchMaster(plant, [blocks, blocks]).run([RunSettings(stop_time=0.1, step=0.05)] * 2)
+        # the batch made the float from the user's int: the advice is to run alone, not to pass an int
+        assert "pass a Python int" not in str(info.value) and "run these runs alone, with Master" in str(info.value)
 
 
 def test_cli_binary_values_in_and_out_as_hex(reference_fmus, tmp_path):
