@@ -223,6 +223,9 @@ def _cmd_simulate(args) -> int:
 def _cmd_crosscheck(args) -> int:
     from .crosscheck import crosscheck
 
+    for name, value in (("--rtol", args.rtol), ("--atol", args.atol)):
+        if not (math.isfinite(value) and value >= 0):  # a negative tolerance would fail every output: DISAGREE
+            raise ValueError(f"{name} must be a finite number >= 0, got {value:g}")
     plant, inputs, settings = _open_loop(args)
     try:
         report = crosscheck(plant, inputs, settings, rtol=args.rtol, atol=args.atol)

@@ -134,6 +134,7 @@ def main(argv=None) -> int:
                                             # what was read: our points only beyond the smoke budget
                                             "table2": str(args.table2) if any("ours" in p for p in pts) else None})
     print(text)
+    print(f"done in {time.time() - t0:.1f} s; results in {out}")
     return 0
 
 

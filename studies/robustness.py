@@ -213,6 +213,7 @@ def main(argv=None) -> int:
                                            "designs": list(ds), "table2": str(args.table2) if
                                            args.table2.exists() else None})
     print(text)
+    print(f"done in {time.time() - t0:.1f} s; results in {out}")
     return 0
 
 

@@ -147,8 +147,8 @@ class Budget:
 
 
 BUDGETS = {
-    "smoke": Budget(pop=12, gens=3, note="a quick check of the whole pipeline (under 3 minutes)"),
-    # the paper's scale: about 7 minutes for both controllers on 2 cores with the batched master
+    "smoke": Budget(pop=12, gens=3, note="a quick check of the whole pipeline (about 15 s)"),
+    # the paper's scale: about 1 minute of searches for both controllers on 2 cores (README, speed)
     "default": Budget(pop=100, gens=100, note="the paper's scale: 100 generations of 100"),
     "paper": Budget(pop=100, gens=100, note="the paper's scale: 100 generations of 100"),
 }

@@ -487,3 +487,11 @@ def test_a_held_input_is_no_input_event_in_model_exchange(pendulum_fmu, toleranc
     assert not report.problems
     worst = max(d.max_rel for d in report.differences)
     assert worst < 1e-9, [(d.name, d.max_rel) for d in report.differences]
+
+
+@pytest.mark.parametrize("option, value", [("--rtol", "-1"), ("--atol", "nan"), ("--rtol", "inf")])
+def test_crosscheck_refuses_a_tolerance_no_difference_can_meet(capsys, pendulum_fmu, option, value):
+    """--rtol -1 ran both simulations and called every output DISAGREE (exit 1): bad input, exit 2."""
+    code, out, err = run(capsys, "crosscheck", pendulum_fmu, option, value)
+    assert code == 2 and not out
+    one_line(err, f"pyco crosscheck: error: {option} must be a finite number >= 0")

@@ -55,6 +55,7 @@ def test_convergence_study_at_smoke_budget(tmp_path):
     proc = subprocess.run([sys.executable, str(ROOT / "studies" / "convergence.py"), "--budget", "smoke", "--out",
                            str(tmp_path)], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stdout.strip().splitlines()[-1].endswith(f"results in {tmp_path}")
     t = pd.read_csv(tmp_path / "convergence.csv")
     b = t[t["point"] == "B (paper)"].astype({"step [ms]": str}).set_index("step [ms]")
     # ERRATA / README: 1 ms is within 0.5 % of continuous time for B, and the error grows with the step

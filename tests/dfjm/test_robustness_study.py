@@ -20,6 +20,7 @@ def study(tmp_path_factory):
                            "4", "--out", str(out), "--table2", str(out / "none.csv")], capture_output=True, text=True,
                           timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
+    assert proc.stdout.strip().splitlines()[-1].endswith(f"results in {out}")  # where to look, last
     return out
 
 
