@@ -698,18 +698,19 @@ class CompiledLoop:
             blk = self.blocks[b]
             xb = [np.asarray(x, float) for x in states.get(b, ())]
             u = [np.broadcast_to(np.asarray(values[s], float), (n,)) for s in w.block_in[b]]
-            try:
-                with np.errstate(all="ignore"):
-                    out = [np.broadcast_to(np.asarray(v, float), (n,)) for v in blk._outputs(t, list(xb), list(u))]
-                    dx = [np.broadcast_to(np.asarray(v, float), (n,)) for v in blk._derivatives(t, list(xb), list(u))] \
-                        if blk.states else []
-                    nxt = [x + h * d for x, d in zip(xb, dx)]
-                    if blk.states and k.constrain is not None:
-                        nxt = [np.broadcast_to(np.asarray(v, float), (n,)) for v in blk._constrain(nxt)]
-            except Exception:  # noqa: BLE001 -- the block's Python fails on arrays: the batch's own loop says so
-                return
-            if len(out) != len(w.block_out[b]) or len(dx) != len(blk.states):
-                return  # the contract's own error, raised where the interpreted loop calls the block
+            # the block's Python on arrays, as the interpreted loop calls it: an exception it raises
+            # (a scalar-only law) goes to the caller, never a kernel run unchecked (a runner then
+            # runs each run alone, on the block's Python)
+            with np.errstate(all="ignore"):
+                out = [np.broadcast_to(np.asarray(v, float), (n,))
+                       for v in blk._check("outputs", blk._outputs(t, list(xb), list(u)), blk.outputs)]
+                dx = [np.broadcast_to(np.asarray(v, float), (n,))
+                      for v in blk._check("state derivatives", blk._derivatives(t, list(xb), list(u)), blk.states)] \
+                    if blk.states else []
+                nxt = [x + h * d for x, d in zip(xb, dx)]
+                if blk.states and k.constrain is not None:
+                    nxt = [np.broadcast_to(np.asarray(v, float), (n,)) for v in blk._check("states", blk._constrain(nxt),
+                                                                                          blk.states)]
             for j, v in zip(w.block_out[b], out):
                 values[j] = v
             if not check:

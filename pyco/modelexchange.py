@@ -197,6 +197,7 @@ class MEInstance(FMICalls):
         if self._solver is not None:  # continuous-time mode: applied in event mode at the next step
             if not self._unchanged(keys, values):
                 self._pending.append((self.set_real, list(vrs), values))
+                self._written.update(zip(keys, values))  # what the FMU will hold: the last write wins
             return
         self._written.update(zip(keys, values))
         if self._v3:
@@ -214,6 +215,7 @@ class MEInstance(FMICalls):
         if self._solver is not None:  # continuous-time mode: applied in event mode at the next step
             if not self._unchanged(keys, list(values)):
                 self._pending.append((self.set_values, list(variables), list(values)))
+                self._written.update(zip(keys, values))
             return
         self._written.update(zip(keys, values))
         if self._v3:

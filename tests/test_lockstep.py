@@ -387,3 +387,26 @@ def test_a_wrong_kernel_is_refused_through_a_process_runner_in_one_line(pendulum
         with pytest.raises(KernelMismatch, match=r"^Lead's lockstep kernel disagrees") as info:
             runner.run(specs, progress=False)
     assert "\n" not in str(info.value)
+
+
+class ScalarCap(Lead):
+    """Lead with a scalar-only _constrain (fine in the scalar master, raises on arrays) and a kernel
+    whose derivative is wrong (bug 3)."""
+
+    def _constrain(self, x):
+        return [x[0] if x[0] <= self.cap else self.cap]
+
+
+def test_a_block_whose_python_fails_on_arrays_never_runs_its_kernel_unchecked(pendulum, pendulum_fmu):
+    """The check returned without checking when the block's Python raised on arrays: the wrong
+    kernel ran, ok, 0.54 against 0.45 alone. Now the exception goes out of the batch and a runner
+    runs each run alone on the block's Python."""
+    from pyco.runners import RunSpec, SerialRunner, run_many
+
+    settings = RunSettings(stop_time=0.05, step=1e-3, initial_state={"phi": 0.5})
+    runs = [[ScalarCap(2.0, bug=3.0)], [ScalarCap(3.0, bug=3.0)]]
+    with pytest.raises(ValueError, match="truth value of an array"):
+        BatchMaster(pendulum, runs).run([settings] * 2, kernels=True)
+    specs = [RunSpec(plant=str(pendulum_fmu), blocks=r, settings=settings) for r in runs]
+    alone = [Master(pendulum, r).run(settings) for r in runs]
+    _same(alone, run_many(specs, SerialRunner(), progress=False))

@@ -495,3 +495,26 @@ def test_crosscheck_refuses_a_tolerance_no_difference_can_meet(capsys, pendulum_
     code, out, err = run(capsys, "crosscheck", pendulum_fmu, option, value)
     assert code == 2 and not out
     one_line(err, f"pyco crosscheck: error: {option} must be a finite number >= 0")
+
+
+def test_in_model_exchange_the_last_write_at_a_communication_point_wins(pendulum_fmu):
+    """A value written and then written back within one communication interval: the second write
+    equalled the value last applied and was dropped, so the FMU ran on the first (tau = 1 instead
+    of 0). The reference: the same instance with only the final write."""
+    from pyco import Plant
+
+    def phi_after(writes):
+        with Plant(pendulum_fmu, interface="me") as p:
+            inst, tau, phi = p.instance, p.variable("tau").value_reference, p.variable("phi").value_reference
+            inst.reset()
+            inst.setup_experiment(0.0, None, 1.0)
+            inst.enter_initialization_mode()
+            inst.set_real([tau], [0.0])
+            inst.exit_initialization_mode()
+            for v in writes:
+                inst.set_real([tau], [v])
+            inst.do_step(0.0, 0.5)
+            return inst.get_real([tau])[0], inst.get_real([phi])[0]
+
+    assert phi_after([1.0, 0.0]) == phi_after([0.0]) == phi_after([])
+    assert phi_after([0.0, 1.0]) == phi_after([1.0]) and phi_after([1.0])[0] == 1.0

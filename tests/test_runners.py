@@ -90,9 +90,14 @@ def test_a_dying_worker_fails_its_run_only(dfjm_fmu):
 
 
 def test_configuration_errors_still_raise_from_workers(dfjm_fmu):
+    """As themselves (a caller handles them by kind: the command line says one line, exit 2), with
+    the worker's traceback as a note (they came wrapped in a RuntimeError, a traceback at the CLI)."""
+    from pyco import WiringError
+
     bad = [RunSpec(str(dfjm_fmu), [StateFeedback(["nope"], [1.0])], RunSettings(stop_time=0.1))]
-    with ProcessRunner(workers=1) as runner, pytest.raises(RuntimeError, match="nothing provides"):
+    with ProcessRunner(workers=1) as runner, pytest.raises(WiringError, match="nothing provides") as info:
         runner.run(bad, progress=False)
+    assert "raised in a ProcessRunner worker" in info.value.__notes__[0]
 
 
 @pytest.fixture(scope="module")

@@ -24,14 +24,10 @@ class EstimatorBlock(Block):
     def __init__(self, estimator, names: Sequence[str], inputs: Sequence[str] = ("m", "h")):
         self.estimator = estimator
         self.outputs = tuple(names)
+        self.recorded = tuple(names)  # every estimate: a controller reads those it needs, the record keeps all
         self.inputs = tuple(inputs)
         self._key = None
         self._cache = None
-
-    @property
-    def recorded(self) -> tuple:
-        """Every estimate: a controller reads those it needs, the record keeps them all."""
-        return tuple(self.outputs)
 
     def _outputs(self, t, x, u):
         key = tuple(np.asarray(v, float).tobytes() for v in u)

@@ -95,6 +95,7 @@ class ARSMCController(ModelKnowledge, Block):
         self.inputs = STATE_ROLES + self.measured + (ONLINE_COEFFICIENTS if self.online else ())
         self.expose_states = bool(expose_states)
         self.outputs = (output, "v_cmd", "sigma") + (("K", "phi") if self.expose_states else ())
+        self.recorded = self.outputs[1:]  # the command in y'''' units and the diagnostics: read by no plant input
         self._last = None
         # the sliding surface's coefficients, once (arrays when stacked into a batch)
         self._c1, self._c2, self._c3 = 3 * self.lam, 3 * self.lam ** 2, self.lam ** 3
@@ -107,11 +108,6 @@ class ARSMCController(ModelKnowledge, Block):
 
     def initial_state(self):
         return [self.K0, self.phi0]
-
-    @property
-    def recorded(self) -> tuple:
-        """The command in y'''' units and the diagnostics: recorded, read by no plant input."""
-        return tuple(self.outputs[1:])
 
     def _outputs(self, t, x, u):
         ops = ops_for(u[0])

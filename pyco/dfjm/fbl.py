@@ -72,11 +72,7 @@ class FBLController(ModelKnowledge, Block):
         self._init_model(model, measured)
         self.inputs = STATE_ROLES + self.measured
         self.outputs = (output, "v_cmd")
-
-    @property
-    def recorded(self) -> tuple:
-        """The command in y'''' units and the diagnostics: recorded, read by no plant input."""
-        return tuple(self.outputs[1:])
+        self.recorded = self.outputs[1:]  # the command in y'''' units and the diagnostics: read by no plant input
 
     def _outputs(self, t, x, u):
         lin = linearise(*u[:4], *self._believed(u), ops=ops_for(u[0]))

@@ -297,6 +297,10 @@ def run_checkpointed(algorithm: Algorithm, problem: Problem, n_gen: int, path: s
                                      f"for: resume with at least {done} generations, or run without --resume to "
                                      "start afresh")
         algorithm.problem.runner = problem.runner
+        if hasattr(problem, "scenario"):
+            # this session's specifications (the identity says they are the checkpoint's settings),
+            # with its paths: a study folder moved since then still finds its plant
+            algorithm.problem.scenario = problem.scenario
         if on_resume is not None:
             on_resume(algorithm, done)
     else:

@@ -236,9 +236,11 @@ class ProcessRunner(Runner):
                                "its runs have no results")
         if call.error is not None:
             exc, tb = call.error
-            if isinstance(exc, KernelMismatch):
-                raise exc  # its message says all (the worker's traceback would only show pyco's code)
-            raise RuntimeError(f"a run failed with an exception in its worker:\n{tb}") from exc
+            # raised as itself, so a caller handles it by its kind (the command line: one line, exit 2
+            # for a configuration error), with the worker's traceback as a note for a reader of tracebacks
+            if not isinstance(exc, KernelMismatch):  # its message says all (the traceback shows pyco's code)
+                exc.add_note(f"raised in a ProcessRunner worker:\n{tb}")
+            raise exc
         return call.results  # type: ignore[return-value]
 
     def _ensure(self) -> None:

@@ -152,21 +152,39 @@ def _same_file(where: str | None, here: Path) -> bool:
         return False
 
 
+def _counterpart(name: str, where: str, folder: Path) -> Path:
+    """Where module ``name`` (loaded from ``where``) would be in the study's ``folder``."""
+    parts = name.split(".")
+    if Path(where).name == "__init__.py":
+        return folder.joinpath(*parts, "__init__.py")
+    return folder.joinpath(*parts[:-1], parts[-1] + Path(where).suffix)
+
+
 def _study_module_first(kind: str, top: str, folder: Path) -> None:
-    """Make the module ``top`` found in the study's ``folder`` the one imported (a module of that
-    name in the working directory or anywhere else on ``sys.path`` would otherwise be found first,
-    and the study would tune another controller than the one beside it); refuse when a module of
-    that name from elsewhere is already imported in this process."""
-    here = next((f for f in (folder / f"{top}.py", folder / top / "__init__.py") if f.is_file()), None)
-    if here is None:
+    """Make the module or package ``top`` found in the study's ``folder`` the one imported (one of
+    that name in the working directory or anywhere else on ``sys.path`` would otherwise be found
+    first, and the study would tune another controller than the one beside it); refuse when ``top``
+    or any of its submodules is already imported in this process from elsewhere (with other bytes:
+    two copies of one study folder are the same code)."""
+    candidates = (folder / f"{top}.py", folder / top)
+    if not any(c.is_file() if c.suffix == ".py" else c.is_dir() for c in candidates):
         if str(folder) not in sys.path:
             sys.path.append(str(folder))  # nothing of that name beside the study: found where it is installed
         return
-    loaded = sys.modules.get(top)
-    where = getattr(loaded, "__file__", None) if loaded is not None else None
-    if loaded is not None and where != str(here) and not _same_file(where, here):
-        raise StudyError(f"[controller] kind {kind!r}: a module {top} is already imported from {where or 'elsewhere'}, "
-                         f"not the study's {here}: rename one of them")
+    for name, loaded in list(sys.modules.items()):
+        if loaded is None or (name != top and not name.startswith(top + ".")):
+            continue
+        where = getattr(loaded, "__file__", None)
+        if where is None:  # a namespace package (no __init__.py): its folders
+            mine = folder.joinpath(*name.split("."))
+            ok = mine.resolve() in [Path(p).resolve() for p in getattr(loaded, "__path__", [])]
+            where = ", ".join(map(str, getattr(loaded, "__path__", []))) or "elsewhere"
+        else:
+            mine = _counterpart(name, where, folder)
+            ok = _same_file(where, mine)
+        if not ok:
+            raise StudyError(f"[controller] kind {kind!r}: a module {name} is already imported from {where}, not the "
+                             f"study's {mine}: rename one of them")
     if not sys.path or sys.path[0] != str(folder):
         if str(folder) in sys.path:
             sys.path.remove(str(folder))

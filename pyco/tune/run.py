@@ -76,13 +76,14 @@ def study_identity(study: Study, budget: Budget) -> dict:
     :func:`pyco.optim.checkpoint.plant_identity`) and a user block's module file.
 
     The numbers of generations are left out (resuming a search to run it longer is the same search),
-    and so is the study file's own name (a copy elsewhere is the same study). A user block's
+    and so are the study file's and the FMU's paths (the study's folder moved is the same study). A user block's
     module is taken by its file's bytes only: a module it imports in turn is not followed.
     """
     from ..optim.checkpoint import plant_identity
 
     d = study.as_dict()
     d.pop("path", None)
+    d["plant"].pop("fmu", None)  # where the folder is; the FMU itself is in plant_identity (name, GUID, bytes)
     d["optimiser"].pop("generations")
     d["optimiser"]["smoke"] = d["optimiser"]["smoke"][0]
     ident = {"study": d, "population": budget.population, **plant_identity(study.plant.fmu)}

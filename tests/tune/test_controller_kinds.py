@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import sys
 from pathlib import Path
 
 import pandas as pd
@@ -259,3 +260,32 @@ gain = [0.5, 8.0]
     with pytest.raises(StudyError, match=r"a module my_twice is already imported from .*a/my_twice.py, not the study's "
                                          r".*b/my_twice.py: rename one of them"):
         load_study(second / "study.toml")
+
+
+@pytest.mark.parametrize("namespace", [False, True])
+def test_a_package_beside_the_study_is_the_one_imported_and_its_submodules_are_checked(tmp_path, namespace,
+                                                                                       monkeypatch):
+    """A package without __init__.py resolved to the working directory's copy; and a second study's
+    package whose empty __init__.py matched the first's took the first study's law.py."""
+    pkg = f"my_pkg_{'ns' if namespace else 'init'}"
+    monkeypatch.syspath_prepend(str(tmp_path / "w"))  # another copy first on the path, as the working directory is
+    for d, bias in (("w", "-3.0"), ("a", "0.0"), ("b", "7.0")):
+        (tmp_path / d / pkg).mkdir(parents=True)
+        if not namespace:
+            (tmp_path / d / pkg / "__init__.py").write_text("")
+        (tmp_path / d / pkg / "law.py").write_text(USER_BLOCK.replace("bias=0.0", f"bias={bias}"))
+        (tmp_path / d / "study.toml").write_text(COMMON + f"""
+[controller]
+kind = "{pkg}.law:Proportional"
+measure = "phi"
+actuate = "tau"
+[variables]
+gain = [0.5, 8.0]
+""")
+    from pyco.tune.controllers import load_block_class
+
+    cls = load_block_class(f"{pkg}.law:Proportional", str(tmp_path / "a"))
+    assert Path(sys.modules[cls.__module__].__file__).parent == tmp_path / "a" / pkg
+    with pytest.raises(StudyError, match=rf"a module {pkg}(\.law)? is already imported from .*a/{pkg}.*, not the "
+                                         rf"study's .*b/{pkg}"):
+        load_study(tmp_path / "b" / "study.toml")

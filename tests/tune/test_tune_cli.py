@@ -493,3 +493,18 @@ def test_a_pid_on_an_integer_input_is_refused_before_any_run(tmp_path, reference
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "a pid controller writes real numbers, and 'Int32_input' (Int32_input) is an Integer " \
                              "input" in err[0], err
+
+
+def test_a_study_folder_moved_between_stop_and_resume_resumes(tmp_path, capsys):
+    """The identity held the FMU's absolute path: the same study, its folder moved, was refused."""
+    a = tmp_path / "A"
+    (a / "fmus").mkdir(parents=True)
+    for f in ("Pendulum.fmu", "Pendulum.toml"):
+        shutil.copy(ROOT / "fmus" / f, a / "fmus")
+    (a / "study.toml").write_text(ISSUE_STUDY.replace("population = 40\ngenerations = 30", "population = 6\ngenerations = 2"))
+    assert pyco_here("tune", a / "study.toml", "--out", a / "out", "--stop-after", "1") == 0
+    b = tmp_path / "B"
+    shutil.move(str(a), str(b))
+    capsys.readouterr()
+    assert pyco_here("tune", b / "study.toml", "--out", b / "out", "--resume") == 0, capsys.readouterr().err
+    assert len(pd.read_csv(b / "out" / "evaluations.csv")) == 12
