@@ -39,6 +39,19 @@ smoke = {{ population = 6, generations = 2 }}
 """
 
 
+def user_block_study(kind: str, args: str = "") -> str:
+    """A study of the user block ``kind`` measuring phi, actuating tau, tuning its gain."""
+    return COMMON + f"""
+[controller]
+kind = "{kind}"
+measure = "phi"
+actuate = "tau"
+{args}
+[variables]
+gain = [0.5, 8.0]
+"""
+
+
 def run_study(tmp_path, text: str):
     study_file = tmp_path / "study.toml"
     study_file.write_text(text)
@@ -89,15 +102,7 @@ class Proportional(Block):
 
 def test_a_user_block_by_import_path(tmp_path):
     (tmp_path / "my_controllers.py").write_text(USER_BLOCK)
-    text = COMMON + """
-[controller]
-kind = "my_controllers:Proportional"
-measure = "phi"
-actuate = "tau"
-args = { bias = 0.05 }
-[variables]
-gain = [0.5, 8.0]
-"""
+    text = user_block_study("my_controllers:Proportional", "args = { bias = 0.05 }")
     outcome, front = run_study(tmp_path, text)
     assert list(front.columns) == ["gain", "iae", "effort"] and len(front)
     for row in front.itertuples():
@@ -107,15 +112,7 @@ gain = [0.5, 8.0]
 
 def test_a_user_block_that_does_not_actuate_is_refused(tmp_path):
     (tmp_path / "my_controllers.py").write_text(USER_BLOCK)
-    text = COMMON + """
-[controller]
-kind = "my_controllers:Proportional"
-measure = "phi"
-actuate = "tau"
-args = { bias = 0.05, unknown_arg = 1.0 }
-[variables]
-gain = [0.5, 8.0]
-"""
+    text = user_block_study("my_controllers:Proportional", "args = { bias = 0.05, unknown_arg = 1.0 }")
     (tmp_path / "study.toml").write_text(text)
     with pytest.raises(StudyError, match="cannot be built.*unknown_arg"):
         load_study(tmp_path / "study.toml")
@@ -197,15 +194,7 @@ def test_a_user_block_whose_kernel_disagrees_fails_the_study_in_one_line(tmp_pat
     from pyco.cli import main
 
     (tmp_path / "my_kernels.py").write_text(USER_BLOCK_WRONG_KERNEL)
-    text = COMMON + """
-[controller]
-kind = "my_kernels:WithKernel"
-measure = "phi"
-actuate = "tau"
-args = { bias = 0.05 }
-[variables]
-gain = [0.5, 8.0]
-"""
+    text = user_block_study("my_kernels:WithKernel", "args = { bias = 0.05 }")
     (tmp_path / "study.toml").write_text(text)
     assert main(["tune", str(tmp_path / "study.toml"), "--budget", "smoke", "--out", str(tmp_path / "out")]) == 2
     lines = [line for line in capsys.readouterr().err.strip().splitlines() if "gen/s]" not in line]  # the progress bar
@@ -224,14 +213,7 @@ def test_the_module_beside_the_study_is_the_one_imported(tmp_path, monkeypatch):
     study_dir.mkdir(), cwd.mkdir()
     (study_dir / "my_shadowed.py").write_text(USER_BLOCK)
     (cwd / "my_shadowed.py").write_text(USER_BLOCK.replace("+ self.bias,)", "+ self.bias + 100.0,)"))
-    (study_dir / "study.toml").write_text(COMMON + """
-[controller]
-kind = "my_shadowed:Proportional"
-measure = "phi"
-actuate = "tau"
-[variables]
-gain = [0.5, 8.0]
-""")
+    (study_dir / "study.toml").write_text(user_block_study("my_shadowed:Proportional"))
     code = ("import sys; from pyco.tune.study import load_study; from pyco.tune.controllers import make_design; "
             "b = make_design(load_study(sys.argv[1])).blocks({'gain': 2.0})[1]; import my_shadowed; "
             "print(my_shadowed.__file__); "
@@ -248,14 +230,7 @@ def test_a_module_of_that_name_already_imported_from_elsewhere_is_refused(tmp_pa
     for d in (first, second):
         d.mkdir()
         (d / "my_twice.py").write_text(USER_BLOCK + f"# {d.name}\n")  # not the same bytes
-        (d / "study.toml").write_text(COMMON + """
-[controller]
-kind = "my_twice:Proportional"
-measure = "phi"
-actuate = "tau"
-[variables]
-gain = [0.5, 8.0]
-""")
+        (d / "study.toml").write_text(user_block_study("my_twice:Proportional"))
     load_study(first / "study.toml")
     with pytest.raises(StudyError, match=r"a module my_twice is already imported from .*a/my_twice.py, not the study's "
                                          r".*b/my_twice.py: rename one of them"):
@@ -274,14 +249,7 @@ def test_a_package_beside_the_study_is_the_one_imported_and_its_submodules_are_c
         if not namespace:
             (tmp_path / d / pkg / "__init__.py").write_text("")
         (tmp_path / d / pkg / "law.py").write_text(USER_BLOCK.replace("bias=0.0", f"bias={bias}"))
-        (tmp_path / d / "study.toml").write_text(COMMON + f"""
-[controller]
-kind = "{pkg}.law:Proportional"
-measure = "phi"
-actuate = "tau"
-[variables]
-gain = [0.5, 8.0]
-""")
+        (tmp_path / d / "study.toml").write_text(user_block_study(f"{pkg}.law:Proportional"))
     from pyco.tune.controllers import load_block_class
 
     cls = load_block_class(f"{pkg}.law:Proportional", str(tmp_path / "a"))
