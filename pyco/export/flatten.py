@@ -168,6 +168,7 @@ class _Graph:
         self.relations: list[tuple[ca.SX, ca.SX, int | None]] = []
         self._relation_keys: dict[str, int] = {}
         self.continuous: set[str] = set()  # names of time, states, algebraics, inputs, der()
+        self.active_calls: list[int] = []  # the functions being inlined, outermost first
 
     def line(self, i: int):
         try:
@@ -237,6 +238,8 @@ class _Graph:
             a, b = ev(body["lhs"]), ev(body["rhs"])
             if name == "multiply":
                 return _multiply(a, b)
+            if name == "power" and (_is_array(a) or _is_array(b)):
+                return self._matrix_power(i, body, a, b)
             if name in _RELATIONS and not env.get(_NO_EVENT):
                 frozen = self._relation(i, name, a, b)
                 if frozen is not None:
@@ -261,14 +264,26 @@ class _Graph:
                 self.refuse(i, "indexing a scalar")
             idx = []
             for sub in self.subscripts[i]:
-                (sk, sv), = sub.items()
+                if sub == "whole":  # x[:, 1]: the whole dimension
+                    if len(idx) >= base.ndim:
+                        self.refuse(i, "more subscripts than the array has dimensions")
+                    idx.append(slice(None))
+                    continue
+                (sk, sv), = sub.items() if isinstance(sub, dict) else ((sub, None),)
                 if sk != "index":
-                    self.refuse(i, f"a {sk} subscript (slices)")
+                    what = "a range subscript such as x[2:n]" if sk == "slice" else f"a {sk} subscript"
+                    self.refuse(i, f"{what} (a slice; a whole dimension x[:, 1] and single indices are supported)")
+                if len(idx) >= base.ndim:
+                    self.refuse(i, "more subscripts than the array has dimensions")
                 k = _number(ev(sv), "an array index", self.line(i))
                 if k != int(k) or not 1 <= k <= base.shape[len(idx)]:
                     raise UnsupportedModelError(f"line {self.line(i)}: array index {k:g} is out of range 1..{base.shape[len(idx)]}")
                 idx.append(int(k) - 1)
             return base[tuple(idx)]
+        if kind == "comprehension":  # {body for i in a:b}; rumoca writes a for-loop sum as sum() of one
+            return self._comprehension(i, body, env)
+        if kind == "array_update":  # y[k] := v in a function: a copy of y with element k replaced
+            return self._array_update(i, body, env)
         if kind == "builtin":
             if body["builtin"] in ("no_event", "smooth"):
                 quiet = {**env, _NO_EVENT: True}
@@ -279,6 +294,79 @@ class _Graph:
         if kind == "runtime_quotient_owner":  # mod(), rem(), div(): an integer quotient that changes at events
             self.refuse(i, f"the built-in {body.get('builtin', 'mod')}()")
         self.refuse(i, f"an expression of kind {kind}")
+
+    def _binder_values(self, i: int, d: int) -> list[list[tuple[tuple, ca.SX]]]:
+        """Per binder of domain ``d`` (outermost first), its ``(env key, value)`` for each value of its range."""
+        levels = []
+        for o, b in enumerate(self.domains[d]["domain"]["binders"]):
+            if not all(isinstance(b.get(key), int) for key in ("lower", "upper", "step")) or b["step"] == 0:
+                self.refuse(i, f"a for-loop or array constructor whose range is not constant ({b.get('display_name')})")
+            values = range(int(b["lower"]), int(b["upper"]) + (1 if b["step"] > 0 else -1), int(b["step"]))
+            levels.append([(("binder", d, o), ca.SX(float(v))) for v in values])
+        return levels
+
+    def _comprehension(self, i: int, body: dict, env: dict):
+        levels = self._binder_values(i, body["domain"])
+        if any(not level for level in levels):
+            self.refuse(i, "an empty for-loop range or array constructor")
+        items = [self.eval(body["body"], {**env, **dict(combo)}) for combo in itertools.product(*levels)]
+        shape = [len(level) for level in levels]
+        if any(_is_array(x) for x in items):
+            if len({x.shape if _is_array(x) else () for x in items}) != 1:
+                self.refuse(i, "an array constructor whose elements differ in size")
+            return np.stack(items).reshape(shape + list(items[0].shape))
+        return np.array(items, dtype=object).reshape(shape)
+
+    def _array_update(self, i: int, body: dict, env: dict):
+        base = self.eval(body["base"], env)
+        value = self.eval(body["value"], env)
+        if not _is_array(base):
+            self.refuse(i, "an indexed assignment to a scalar")
+        idx = []
+        for sub in self.subscripts.get(i, []):
+            if sub == "whole":
+                idx.append(slice(None))
+                continue
+            (sk, sv), = sub.items() if isinstance(sub, dict) else ((sub, None),)
+            if sk != "index" or len(idx) >= base.ndim:
+                self.refuse(i, "an assignment to a slice of an array in a function")
+            k = _number(self.eval(sv, env), "an array index", self.line(i))
+            if k != int(k) or not 1 <= k <= base.shape[len(idx)]:
+                raise UnsupportedModelError(f"line {self.line(i)}: array index {k:g} is out of range 1..{base.shape[len(idx)]}")
+            idx.append(int(k) - 1)
+        out = base.copy()
+        target = out[tuple(idx)]
+        if _is_array(target):
+            out[tuple(idx)] = _as_array(value, list(target.shape), f"line {self.line(i)}: an assignment")
+        elif _is_array(value):
+            self.refuse(i, "an array assigned to one element")
+        else:
+            out[tuple(idx)] = value
+        return out
+
+    def _matrix_power(self, i: int, body: dict, a, b):
+        """``A^k`` of a square matrix: the matrix power (MLS §10.6.8), ``A^0`` the identity.
+
+        Only a literal non-negative Integer ``k`` is read (repeated products); anything else is
+        refused, never mapped element-wise (that is ``.^``).
+        """
+        rhs = self.nodes[body["rhs"]] if 0 <= body["rhs"] < len(self.nodes) else None
+        literal = rhs.get("literal") if isinstance(rhs, dict) else None
+        k = literal.get("integer") if isinstance(literal, dict) else None
+        if _is_array(b):
+            self.refuse(i, "'^' with an array exponent (write .^ for an element-wise power)")
+        if a.ndim != 2 or a.shape[0] != a.shape[1]:
+            self.refuse(i, f"'^' of an array of size {list(a.shape)} (the matrix power needs a square matrix; "
+                           "write .^ for an element-wise power)")
+        if isinstance(k, bool) or not isinstance(k, int) or k < 0:
+            self.refuse(i, "the matrix power A^k with an exponent that is not a literal non-negative Integer "
+                           "(write the products out, or .^ for an element-wise power)")
+        if k == 0:
+            return np.array([[ca.SX(float(r == c)) for c in range(a.shape[0])] for r in range(a.shape[0])], dtype=object)
+        out = a
+        for _ in range(k - 1):
+            out = np.dot(out, a)
+        return out
 
     def _relation(self, i: int, op: str, a, b):
         """The discrete symbol of relation ``a op b`` if it depends on time or variables, else None."""
@@ -322,6 +410,17 @@ class _Graph:
             for x in (args[0].flat if _is_array(args[0]) else [args[0]]):
                 out = out * x
             return out
+        if name == "size":  # also what x[end] becomes
+            if not args or not _is_array(args[0]):
+                self.refuse(i, "size() of a scalar")
+            shape = args[0].shape
+            if len(args) == 1:
+                return np.array([ca.SX(float(d)) for d in shape], dtype=object)
+            k = _number(args[1], "the dimension in size()", self.line(i))
+            if k != int(k) or not 1 <= k <= len(shape):
+                raise UnsupportedModelError(f"line {self.line(i)}: size() of dimension {k:g} of an array with "
+                                            f"{len(shape)} dimension(s)")
+            return ca.SX(float(shape[int(k) - 1]))
         if name == "transpose":
             return args[0].T
         if name in ("fill", "zeros", "ones", "identity"):
@@ -351,6 +450,12 @@ class _Graph:
         if body.get("derivative") is not None:
             self.refuse(i, f"a derivative of function {fn['name']}")
         f_id = body["function"]
+        if f_id in self.active_calls:
+            # inlining would not end (rumoca hands over the body, not a bound on the depth)
+            chain = " -> ".join(self.functions[f]["name"] for f in [*self.active_calls[self.active_calls.index(f_id):], f_id])
+            self.refuse(i, f"a recursive function ({chain}; pyco.export inlines functions, so a function may "
+                           "not call itself)")
+        self.active_calls.append(f_id)
 
         def run(statements: list) -> None:
             for stmt in statements:
@@ -371,7 +476,10 @@ class _Graph:
                 else:
                     self.refuse(i, f"a '{sk}' statement in function {fn['name']}")
 
-        run(fn["statements"])
+        try:
+            run(fn["statements"])
+        finally:
+            self.active_calls.pop()
         key = ("value", f_id, body["output"])
         if key not in env:
             self.refuse(i, f"function {fn['name']} never assigns its output")
@@ -380,7 +488,7 @@ class _Graph:
 
 def _rumoca_error(rumoca, filename: str, text: str, model: str, exc: Exception) -> str:
     """One line for a model rumoca cannot compile: its first diagnostic, with the line if it has one."""
-    first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+    first = _one_line(str(exc)) or type(exc).__name__
     try:
         diagnostics = [d for d in rumoca.validate_source(text, model=model, filename=filename) if d.level == "error"]
     except Exception:  # noqa: BLE001 -- the diagnostics only improve the message
@@ -388,10 +496,48 @@ def _rumoca_error(rumoca, filename: str, text: str, model: str, exc: Exception) 
     if diagnostics:
         message = diagnostics[0].message
         where = re.search(r"\[[^\]]*?:(\d+):\d+\]", message)
-        summary = next((ln.strip(" ×│╭─") for ln in message.splitlines()[1:] if ln.strip(" ×│╭─")), first)
+        summary = _diagnostic_text(message) or first
         if where:
             return f"line {where.group(1)}: {summary} (rumoca could not compile {model})"
+    where = re.search(r"\s*\[[^\]\s]*?:(\d+):\d+\]", first)  # rumoca names the temporary copy's path
+    if where:
+        return f"line {where.group(1)}: rumoca could not flatten {model}: {first.replace(where.group(0), '')}"
     return f"rumoca could not flatten {model}: {first}"
+
+
+def _one_line(text: str) -> str:
+    return " ".join(ln.strip() for ln in text.splitlines() if ln.strip())
+
+
+def _diagnostic_text(message: str) -> str:
+    """A rumoca diagnostic (code, "× message" wrapped over "│" lines, a source excerpt, "help: ..."
+    wrapped over indented lines) as one line: the whole message and its help, without the excerpt."""
+    lines = message.splitlines()
+    text: list[str] = []
+    help_: list[str] = []
+    state = "code"
+    for ln in lines:
+        bare = ln.strip()
+        if state == "code" and bare.startswith("×"):
+            state = "message"
+            text.append(bare.lstrip("× "))
+        elif state == "message":
+            if bare.startswith("│") and not bare.startswith("│ ") or bare.startswith("╭") or "╭─[" in bare:
+                state = "excerpt"
+            elif bare.startswith("│"):
+                text.append(bare.lstrip("│ "))
+            elif bare:
+                text.append(bare)
+        elif state in ("excerpt", "help") and bare.startswith("help:"):
+            state = "help"
+            help_.append(bare)
+        elif state == "help":
+            if not bare:
+                break
+            help_.append(bare)
+    if not text:  # another layout: its first line of words
+        text = [next((ln.strip(" ×│╭─") for ln in lines[1:] if ln.strip(" ×│╭─")), "")]
+    return " ".join(text + ([f"({' '.join(help_)})"] if help_ else [])).strip()
 
 
 def _line_finder(text: str):
@@ -504,8 +650,13 @@ def flatten(path: str | Path, model: str) -> Dae:
         vt = value_types[var["value_type"]]
         dims = [int(d) for d in vt.get("dimensions") or []]
         if vt["scalar"] not in ("real", "integer", "boolean"):
-            raise UnsupportedModelError(f"line {span_line(var.get('declaration'))}: {var['name']} is of type "
-                                        f"{vt['scalar']}; pyco.export exports Real variables; {OMC_HINT}")
+            what = {"parameter": "parameter ", "constant": "constant "}.get(var["role"], "")
+            kind_of = "an enumeration type" if vt["scalar"] == "enumeration" else f"type {vt['scalar']}"
+            raise UnsupportedModelError(
+                f"line {span_line(var.get('declaration'))}: {what}{var['name']} has {kind_of}, which is not supported "
+                "by pyco.export (only Real variables and Integer or Boolean parameters are); "
+                + ("use an Integer parameter instead, or build the FMU with OpenModelica (`make fmu-omc`)"
+                   if vt["scalar"] == "enumeration" else OMC_HINT))
         if vt["scalar"] != "real" and var["role"] not in ("parameter", "constant"):
             raise UnsupportedModelError(f"line {span_line(var.get('declaration'))}: {var['name']} is a "
                                         f"{vt['scalar'].capitalize()} variable; only Real variables are exported; {OMC_HINT}")

@@ -54,6 +54,10 @@ def _pymoca_route(path: Path, model: str | None) -> FlatModel | None:
     from .translate import translate
 
     dae = flatten(path, model or path.stem)  # rumoca first: its errors name the problem clearly
+    if any(v.kind == "algebraic" and v.fixed for v in dae.variables):
+        # fixed = true on a variable that is not a state: pymoca's route would drop its start without
+        # a word; the rumoca route checks it (solve.py) and refuses it unless it changes nothing
+        return None
     try:
         flat = translate(path, model)
     except UnsupportedModelError:

@@ -333,6 +333,9 @@ def solve(dae: Dae, source_text: str) -> FlatModel:
                                         "which are not parameters")
         x0.append(start)
 
+    _check_fixed_non_states(name, [a for a in algs if a.kind == "algebraic"], z_expr, states, x0, u, c, known,
+                            free_syms, free_vals, t)
+
     def vec(items):
         return ca.vertcat(*items) if items else ca.SX(0, 1)
 
@@ -386,6 +389,52 @@ def _check_consistent_start(name, s: DaeVariable, value, kept, known, free_syms,
         raise UnsupportedModelError(
             f"{name}: line {s.line}: {s.name} has start = {want:g} with fixed = true, but the equations fix it "
             f"to {got:g} from the other states' start values: make them agree, or drop fixed = true")
+
+
+def _check_fixed_non_states(name, algs, z_expr, states, x0, u, c, known, free_syms, free_vals, t) -> None:
+    """``fixed = true`` on a variable that is not a state asks ``v = start`` at initialization.
+
+    The FMU starts only its states (from their own start values), so such a start would be dropped
+    without a word (``Real T(start = 300, fixed = true); U = C*T; der(U) = Q;`` started U at 0).
+    It is accepted only where it changes nothing: the equations give the variable its start value
+    from start values that are themselves fixed (checked at the parameters' values and at perturbed
+    ones). Otherwise refused, naming the state to give the start value to.
+    """
+    fixed_states = {s.symbol.name() for s in states if s.fixed}
+    syms = [*free_syms, t, *(s.symbol for s in states)]
+    for a, expr in zip(algs, z_expr):
+        if not a.fixed:
+            continue
+        expr = ca.SX(expr)
+        want = known([a.start if a.start is not None else ca.SX(0)])[0]
+        deps = [s for s in states if ca.depends_on(expr, s.symbol)]
+        free_of_inputs = not (u and ca.depends_on(expr, ca.vertcat(*u))) and not (c and ca.depends_on(expr, ca.vertcat(*c)))
+        gaps = []
+        for scale, shift in ((1.0, 0.0), (1.37, 0.11)):  # defaults at t = 0, then perturbed parameters and time
+            p = [ca.SX(v * scale + shift) for v in free_vals]
+            x_start = _subst(x0, free_syms, p)
+            got, wanted = (_const(_subst([e], syms, [*p, ca.SX(shift), *x_start])[0]) for e in (expr, want))
+            gaps.append((got, wanted))
+        start = gaps[0][1]
+        shown = f"start = {start:g}" if start is not None else "a start value"
+        consistent = free_of_inputs and all(g is not None and w is not None and abs(g - w) <= 1e-9 * (1 + abs(w))
+                                            for g, w in gaps)
+        if consistent and all(s.symbol.name() in fixed_states for s in deps):
+            continue
+        carriers = ", ".join(s.name for s in deps)
+        if free_of_inputs and all(s.symbol.name() in fixed_states for s in deps):
+            got = gaps[0][0]
+            fix = f"to {got:g}" if got is not None and got != start else "differently at other parameter values or start times"
+            frm = f"from the start values of {carriers}" if deps else "from the parameters"
+            raise UnsupportedModelError(
+                f"{name}: line {a.line}: {a.name} has {shown} with fixed = true, but {a.name} is not a state and the "
+                f"equations fix it {fix} {frm}: make them agree, or drop fixed = true on {a.name}")
+        target = f"the state {carriers}" if len(deps) == 1 else (f"the states {carriers}" if deps else "a state")
+        raise UnsupportedModelError(
+            f"{name}: line {a.line}: {a.name} has {shown} with fixed = true, but {a.name} is not a state"
+            f"{f' (the equations compute it from {target})' if deps else ''} and pyco.export starts only states, "
+            f"so this start would be ignored: give {target} the start value that matches it (with fixed = true) "
+            f"and drop fixed = true on {a.name}")
 
 
 def _explicit_chain(model: str, residuals: list, z: list) -> dict[str, ca.SX]:

@@ -159,3 +159,171 @@ def test_a_parameter_whose_start_is_written_or_typed_still_builds(tmp_path):
     for decl in ("  parameter Real p2(start = 0);\n", "  type T = Real(start = 3);\n  parameter T p2;\n"):
         path = _write(tmp_path, "der(x) = -k*p2*x;", decl)
         assert export_fmu(path, tmp_path / "M.fmu").path.exists()
+
+
+def _cli_refusal(tmp_path, capsys, name: str, text: str) -> str:
+    """The CLI's one line for ``text`` (exit status 2, no FMU)."""
+    path = tmp_path / f"{name}.mo"
+    path.write_text(textwrap.dedent(text).lstrip())
+    assert main([str(path), "-o", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and err.count("\n") == 1 and "Traceback" not in err
+    assert not list(tmp_path.glob("*.fmu"))
+    return err
+
+
+# fixed = true on a variable that is not a state: the FMU started the state at 0, without a word
+_NOT_A_STATE = {
+    "Thermal": ("""
+        model Thermal
+          parameter Real C = 10;
+          parameter Real Q = 5;
+          Real T(start = 300, fixed = true);
+          Real U "internal energy";
+          output Real To;
+        equation
+          U = C*T;
+          der(U) = Q;
+          To = T;
+        end Thermal;""", "line 4: T has start = 300 with fixed = true, but T is not a state", "U"),
+    "ThermalP": ("""
+        model ThermalP
+          parameter Real C = 10;
+          parameter Real T0 = 300;
+          type Energy = Real(unit = "J");
+          Real T(start = T0, fixed = true);
+          Energy U;
+        equation
+          U = C*T;
+          der(U) = 5;
+        end ThermalP;""", "line 5: T has start = 300 with fixed = true, but T is not a state", "U"),
+    "DerAlg": ("""
+        model DerAlg
+          Real x(start = 1, fixed = true);
+          Real y;
+          output Real xo, yo;
+        equation
+          y = 2*x;
+          der(y) = -y;
+          xo = x; yo = y;
+        end DerAlg;""", "line 2: x has start = 1 with fixed = true, but x is not a state", "y"),
+    "SS2": ("""
+        model SS2
+          Real x;
+          Real y(start = 3, fixed = true, stateSelect = StateSelect.always);
+        equation
+          der(x) = -x;
+          y = 3*x;
+        end SS2;""", "line 3: y has start = 3 with fixed = true, but y is not a state", "x"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(_NOT_A_STATE))
+def test_fixed_start_of_a_variable_that_is_not_a_state_is_refused(tmp_path, capsys, name):
+    text, words, state = _NOT_A_STATE[name]
+    err = _cli_refusal(tmp_path, capsys, name, text)
+    assert words in err
+    assert f"(the equations compute it from the state {state})" in err
+    assert f"give the state {state} the start value" in err
+
+
+def test_fixed_start_of_a_non_state_is_kept_only_where_it_changes_nothing(tmp_path, capsys):
+    """y = 2*x with x(start = p) fixed: y(start = 2*p, fixed = true) agrees for every p, and builds;
+    y(start = 3) contradicts the state's start, and y(start = 2) agrees only at p = 1."""
+    ok = textwrap.dedent("""\
+        model Ok
+          parameter Real p = 1;
+          Real x(start = p, fixed = true);
+          Real y(start = 2*p, fixed = true);
+        equation
+          der(x) = -x;
+          y = 2*x;
+        end Ok;
+        """)
+    (tmp_path / "ok").mkdir()
+    (tmp_path / "ok" / "Ok.mo").write_text(ok)
+    assert export_fmu(tmp_path / "ok" / "Ok.mo", tmp_path / "ok" / "Ok.fmu").path.exists()
+    err = _cli_refusal(tmp_path, capsys, "Ok", ok.replace("start = 2*p", "start = 3"))
+    assert "line 4: y has start = 3 with fixed = true, but y is not a state and the equations fix it to 2 " \
+           "from the start values of x" in err
+    err = _cli_refusal(tmp_path, capsys, "Ok", ok.replace("start = 2*p", "start = 2"))
+    assert "fix it differently at other parameter values" in err
+
+
+_MODEL_WITH = """
+    model {name}
+      parameter Real A[2,2] = [0, 1; -2, -3];
+      parameter Integer n = 2;
+      parameter Real B[2,3] = [1, 2, 3; 4, 5, 6];
+      Real x[2](each fixed = true, start = {{1, 0}});
+      output Real y;
+    equation
+      der(x) = -x;
+      y = {expr};
+    end {name};"""
+
+
+@pytest.mark.parametrize(
+    "expr, words",
+    [
+        ("sum(A^n*x)", "line 9: the matrix power A^k with an exponent that is not a literal non-negative Integer"),
+        ("sum(A^(-1)*x)", "line 9: the matrix power A^k with an exponent that is not a literal non-negative Integer"),
+        # rumoca's own refusal: its message named the temporary copy's path instead of the line
+        ("sum(B^2)", "line 9: rumoca could not flatten M: typecheck failed: M failed in Typecheck: matrix power "
+                     "base must be a square matrix, got dimensions [2, 3] (MLS §10.6.8)"),
+        ("sum(x[2:2])", "line 9: a range subscript such as x[2:n] (a slice; a whole dimension x[:, 1] and single "
+                        "indices are supported) is not supported"),
+    ],
+    ids=["integer-parameter", "negative", "not-square", "range-slice"],
+)
+def test_matrix_power_and_slices_beyond_what_is_read_are_refused(tmp_path, capsys, expr, words):
+    err = _cli_refusal(tmp_path, capsys, "M", _MODEL_WITH.format(name="M", expr=expr))
+    assert words in err
+    assert "/tmp" not in err.split(": ", 2)[2]
+
+
+def test_a_recursive_function_is_refused_in_one_line(tmp_path, capsys):
+    """fact(n) calling fact(n - 1) was 'internal error' (RecursionError), exit 1."""
+    err = _cli_refusal(tmp_path, capsys, "Fact", """
+        model Fact
+          function fact
+            input Real n;
+            output Real y;
+          algorithm
+            y := if n <= 1 then 1 else n*fact(n - 1);
+          end fact;
+          Real x(start = 1, fixed = true);
+          output Real y;
+        equation
+          der(x) = -x;
+          y = fact(3)*x;
+        end Fact;""")
+    assert "line 6: a recursive function (Fact.fact -> Fact.fact; pyco.export inlines functions, so a function " \
+           "may not call itself) is not supported" in err
+
+
+def test_an_enumeration_parameter_is_refused_by_name(tmp_path, capsys):
+    """Was refused as 'pyco.export exports Real variables'."""
+    err = _cli_refusal(tmp_path, capsys, "Enum", """
+        model Enum
+          type Mode = enumeration(off, slow, fast);
+          parameter Mode mode = Mode.fast;
+          Real x(start = 1, fixed = true);
+        equation
+          der(x) = if mode == Mode.fast then -3*x else -x;
+        end Enum;""")
+    assert "line 3: parameter mode has an enumeration type, which is not supported by pyco.export (only Real " \
+           "variables and Integer or Boolean parameters are); use an Integer parameter instead" in err
+
+
+def test_a_parse_error_keeps_rumocas_whole_message(tmp_path, capsys):
+    """rumoca wraps the message over two lines; only the first was kept ('require explicit')."""
+    err = _cli_refusal(tmp_path, capsys, "PE", """
+        model PE
+          Real x(start = 1, fixed = true);
+          output Real y;
+        equation
+          der(x) = -x;
+          y = x^2^3;
+        end PE;""")
+    assert "parse error: multiple exponentiation operators require explicit parentheses" in err
