@@ -155,7 +155,7 @@ def tune(study: Study, budget: Budget, out: Path, resume: bool = False, workers:
     runner = make_runner(workers, scheduler, isolate=True)  # a crashing or hanging FMU fails its run, not the study
     try:
         problem = make_problem(study, runner, scenario)
-        bar = tqdm(total=budget.generations, desc=f"tune {study.path.stem}", unit="gen", dynamic_ncols=True,
+        bar = tqdm(total=budget.generations, desc=f"tune {study.path.stem}", unit="gen", dynamic_ncols=True, leave=False,
                    disable=not progress)
 
         def report(alg, done):

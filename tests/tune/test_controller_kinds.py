@@ -197,7 +197,8 @@ def test_a_user_block_whose_kernel_disagrees_fails_the_study_in_one_line(tmp_pat
     text = user_block_study("my_kernels:WithKernel", "args = { bias = 0.05 }")
     (tmp_path / "study.toml").write_text(text)
     assert main(["tune", str(tmp_path / "study.toml"), "--budget", "smoke", "--out", str(tmp_path / "out")]) == 2
-    lines = [line for line in capsys.readouterr().err.strip().splitlines() if "gen/s]" not in line]  # the progress bar
+    # the progress bar (drawn, then erased, on a stream that is no terminal) aside
+    lines = [line for line in capsys.readouterr().err.splitlines() if line.strip() and "gen/s]" not in line]
     assert len(lines) == 1 and lines[0].startswith("pyco tune: error: WithKernel's lockstep kernel disagrees "
                                                    "with the block's Python at t = 0"), lines
     assert "output 'tau'" in lines[0]
