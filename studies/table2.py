@@ -19,12 +19,14 @@ at a time per ``--out`` directory. Ctrl-C stops it with one line saying how to r
   normalised over the front) on the ARSMC-FBL front and D (the same compromise) on the FBL front;
 * the paper's own points A-D re-simulated by the same pipeline, and u = 0;
 * ``table2.md`` / ``table2.csv`` in the paper's layout, ours beside the paper's;
-* ``fig7_pareto.png`` and ``fig8_control.png`` .. ``fig12_alpha_dot.png``;
+* ``fig7_pareto.png`` and ``fig8_control.png`` .. ``fig12_alpha_dot.png`` (our A-D solid, the paper's
+  A-D re-simulated dashed in the same colour per letter, u = 0; every title says the budget, seed,
+  reading and g);
 * ``hypervolume.json``: for the first seed, each front's hypervolume in objectives normalised over
   the union of the fronts (reference point 5 % beyond the union's nadir) and the two-way coverage
   C(ARSMC-FBL, FBL), C(FBL, ARSMC-FBL) (the paper's claim is about the first);
 * ``statistics.json`` / ``statistics.md``: the same over every seed of ``--seeds`` (the first seed's
-  results are the ones above; the others go to ``seed_<n>/``), as mean +/- sd;
+  results are the ones above; the others go to ``seed_<n>/``): n, mean +/- sd (when n > 1), per seed;
 * ``manifest.json``: budget, seeds, readings, commit, times.
 
 ``--readings errata,gradient`` tunes ARSMC-FBL under each reading of the phi law (fronts
@@ -44,6 +46,7 @@ import json
 import math
 import os
 import sys
+import textwrap
 import threading
 import time
 from dataclasses import asdict, dataclass, field
@@ -408,13 +411,22 @@ def strict_json(data) -> str:
 
 
 def write_statistics(out: Path, stats: dict) -> None:
+    """``statistics.json`` and ``statistics.md``: each measure's n (the seeds with a value: a measure of
+    an empty front has none), its mean +/- sd when n > 1 (one seed has no spread to show) and its
+    value per seed."""
     (out / "statistics.json").write_text(strict_json(stats) + "\n")
     keys = list(stats["mean"])
-    lines = ["| measure | mean +/- sd | " + " | ".join(f"seed {s}" for s in stats["seeds"]) + " |",
-             "|---|---:|" + "---:|" * len(stats["seeds"])]
+    seeds = stats["seeds"]
+    many = len(seeds) > 1
+    lines = ["| measure | n | " + ("mean +/- sd | " if many else "") + " | ".join(f"seed {s}" for s in seeds) + " |",
+             "|---|---:|" + ("---:|" if many else "") + "---:|" * len(seeds)]
     for k in keys:
-        lines.append(f"| {k} | {stats['mean'][k]:.4g} +/- {stats['sd'][k]:.2g} | "
-                     + " | ".join(f"{stats['per_seed'][str(s)][k]:.4g}" for s in stats["seeds"]) + " |")
+        values = [stats["per_seed"][str(s)][k] for s in seeds]
+        n = sum(1 for v in values if v is not None and math.isfinite(v))
+        mean, sd = stats["mean"][k], stats["sd"][k]
+        summary = "-" if n == 0 else f"{mean:.4g}" if n == 1 else f"{mean:.4g} +/- {sd:.2g}"
+        lines.append(f"| {k} | {n} | " + (f"{summary} | " if many else "")
+                     + " | ".join("-" if v is None or not math.isfinite(v) else f"{v:.4g}" for v in values) + " |")
     (out / "statistics.md").write_text(
         "# Table 2 over seeds: normalised hypervolume and coverage\n\n"
         "For each ARSMC-FBL front against FBL's: objectives (f1, f2) scaled to [0, 1] by the ideal and nadir of "
@@ -422,7 +434,9 @@ def write_statistics(out: Path, stats: dict) -> None:
             f"{c}: ideal {[float(f'{v:.4g}') for v in fr['ideal']]}, nadir {[float(f'{v:.4g}') for v in fr['nadir']]}"
             for c, fr in stats["frames"].items())
         + f"); hypervolume against ({1 + HV_MARGIN:g}, {1 + HV_MARGIN:g}). "
-        "C(A, B) = share of B's front weakly dominated by A's. The design spaces are nested (lam = K0 = gamma1 "
+        "C(A, B) = share of B's front weakly dominated by A's. n = the seeds with a value (a measure of an empty "
+        "front has none); the mean +/- sd over them is shown when there are several seeds. The design spaces are "
+        "nested (lam = K0 = gamma1 "
         "= 0 is FBL), so C(ARSMC-FBL, FBL) near 1 is what a good optimiser must find, not a discovery.\n\n"
         + "\n".join(lines) + "\n")
 
@@ -547,8 +561,7 @@ def run_study(args, budget: Budget, out: Path, progress: Progress, seeds: list[i
     under = made_under(readings, args.g, args.plant)
     columns = write_table(stage, ours, results, readings, under)
     write_figures(stage, fronts, ours, results, readings,
-                  note="" if args.g is None else f"g = {args.g:+g} in plant and model (the published points are for "
-                                                 "Table 1's g = -9.81)")
+                  note=figure_note(args.budget, budget, seeds, readings, args.g, args.plant))
     stats = front_statistics({s: fr for s, fr in per_seed.items()})
     write_statistics(stage, stats)
     first = stats["per_seed"][str(seeds[0])]
@@ -577,8 +590,10 @@ def run_study(args, budget: Budget, out: Path, progress: Progress, seeds: list[i
     for c in fronts:
         if c != "fbl":
             m, sd = stats["mean"], stats["sd"]
-            print(f"coverage over {len(seeds)} seed(s): C({c}, FBL) = {m[f'C({c}, fbl)']:.2f} +/- "
-                  f"{sd[f'C({c}, fbl)']:.2f}, C(FBL, {c}) = {m[f'C(fbl, {c})']:.2f} +/- {sd[f'C(fbl, {c})']:.2f}")
+            spread = (lambda k: f" +/- {sd[k]:.2f}") if len(seeds) > 1 else (lambda k: "")  # one seed: no sd
+            print(f"coverage over n = {len(seeds)} seed{'s' if len(seeds) > 1 else ''}: C({c}, FBL) = "
+                  f"{m[f'C({c}, fbl)']:.2f}{spread(f'C({c}, fbl)')}, C(FBL, {c}) = {m[f'C(fbl, {c})']:.2f}"
+                  f"{spread(f'C(fbl, {c})')}")
     print("(nested design spaces: lam = K0 = gamma1 = 0 is FBL, so ARSMC-FBL covering FBL is expected)")
     empty = [c for c, df in fronts.items() if not len(df)]
     if empty:
@@ -679,6 +694,16 @@ ROWS = ["f1", "f2", "f1 vs paper", "f2 vs paper", "f2_volts", "f2 integral", "f2
         "overshoot_alpha", "status"]
 
 
+# table2.md's row names: table2.csv's, with their units (pyco/dfjm/metrics.py: f2 on the command
+# beta*u, in rad/s^4, so its integral is in rad/s^3; f2_volts on u, in volts)
+ROW_LABELS = {"f1": "f1 [rad·s]", "f2": "f2 [rad/s³ + rad/s⁴] (on βu)", "f2_volts": "f2_volts [V·s + V] (on u)",
+              "f2 integral": "f2 integral ∫|βu| dt [rad/s³]", "f2 peak": "f2 peak max|βu| [rad/s⁴]",
+              "K0": "K0 [rad/s⁴]", "phi0": "phi0 [rad/s³]", "settling_time_theta": "settling_time_theta [s]",
+              "settling_time_alpha": "settling_time_alpha [s]", "overshoot_theta": "overshoot_theta [rad]",
+              "overshoot_alpha": "overshoot_alpha [rad]"}
+MD_DIGITS = 4  # significant digits in table2.md (table2.csv keeps every digit)
+
+
 def _effort_parts(result) -> tuple[float, float]:
     """f2 split into its integral and its peak (ERRATA: the peak is most of it for B and C)."""
     if not result.ok:
@@ -739,7 +764,8 @@ def write_table(out: Path, ours: dict, results: dict, readings: list[str], under
 
     head = "| | " + " | ".join(table.columns) + " |"
     sep = "|---|" + "---:|" * len(table.columns)
-    body = [f"| {r} | " + " | ".join(_fmt(table.at[r, c], r) for c in table.columns) + " |" for r in ROWS]
+    body = [f"| {ROW_LABELS.get(r, r)} | " + " | ".join(_fmt(table.at[r, c], r, MD_DIGITS) for c in table.columns)
+            + " |" for r in ROWS]
     (out / "table2.md").write_text(
         "# Table 2: optimum points of ARSMC-FBL (A, B, C) and FBL (D)\n\n"
         + (f"{under}\n\n" if under else "") +
@@ -747,21 +773,25 @@ def write_table(out: Path, ours: dict, results: dict, readings: list[str], under
         "the front) on our ARSMC-FBL front; D = the same compromise on our FBL front. f2 is on beta*u "
         "(y'''' units; 'f2 integral' + 'f2 peak' = f2), f2_volts on the armature voltage. '(paper)' is the "
         "paper's Table 2; '(paper, re-simulated)' is the paper's design run through our pipeline; "
-        "'vs paper' is the relative difference to the paper's published value. "
+        "'vs paper' is the relative difference to the paper's published value. Settling time: the last time "
+        "outside the band 2 % of π/180 rad (3.5e-4 rad); overshoot_alpha is the peak |α|. "
+        f"{MD_DIGITS} significant digits (table2.csv has them all). "
         + (f"Did not finish (no objectives shown): {', '.join(diverged)}. " if diverged else "")
         + (f"Columns marked with a reading ({', '.join(readings[1:])}) use that reading of the phi law." if
            readings[1:] else "") + "\n\n" + "\n".join([head, sep, *body]) + "\n")
     return list(table.columns)
 
 
-def _fmt(v, row: str = "") -> str:
+def _fmt(v, row: str = "", digits: int = 6) -> str:
     if v is None or (isinstance(v, float) and np.isnan(v)):
         return "-"
     if isinstance(v, str):
         return v
     if row.endswith("vs paper"):
         return f"{v:+.0%}"
-    return f"{v:.6g}"
+    if 10.0 ** digits <= abs(v) < 1e7:  # 11799 as 11800, not 1.18e+04
+        return f"{float(f'{v:.{digits}g}'):.0f}"
+    return f"{v:.{digits}g}"
 
 
 def print_table(out: Path, columns: list[str]) -> None:
@@ -784,62 +814,137 @@ def print_table(out: Path, columns: list[str]) -> None:
         print(f"{c:{width}}  " + "  ".join(cells))
 
 
-def _place_labels(ax, fig, marks) -> None:
-    """Annotate each (x, y, text) at the first of a few offsets whose box overlaps no label placed yet."""
-    candidates = [(7, 6), (7, -13), (-9, 6), (-9, -13), (7, 18), (-9, 18), (7, -25), (-9, -25)]
+LETTER_COLOUR = {"A": "C0", "B": "C1", "C": "C2", "D": "C3"}  # one colour per point, ours and the paper's
+U0_COLOUR = "0.35"
+U0_TEXT = "u = 0 (f2 = 0: off the log axis)"
+
+
+def _boxes_overlap(a, b) -> bool:
+    return a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]
+
+
+def _place_labels(ax, fig, marks, obstacles=(), avoid=(), vlines=()) -> None:
+    """Annotate each (x, y, text, colour, bold) where its box overlaps no label placed yet, no artist
+    of ``avoid`` (a text already drawn) and as few data points and vertical lines (at the data x of
+    ``vlines``) as can be: ``obstacles`` are (x, y) in data coordinates (the fronts, every marker),
+    each taken as a small square the size of its marker. Near offsets first; if every near one
+    covers something, a farther one with a leader line to the mark."""
+    near = [(7, 6), (7, -13), (-9, 6), (-9, -13), (7, 18), (-9, 18), (7, -25), (-9, -25)]
+    far = [(dx, dy) for r in (1.0, 1.6, 2.3) for dx, dy in ((22, 22), (-24, 22), (22, -30), (-24, -30), (34, 0),
+                                                          (-36, 0), (0, 34), (0, -40))
+           for dx, dy in [(round(dx * r), round(dy * r))]]
     ax.figure.canvas.draw()  # fixes the limits, so data -> pixel is final
+    to_points = lambda xy: ax.transData.transform(xy) / fig.dpi * 72  # noqa: E731
+    bbox = ax.get_window_extent()
+    frame = (bbox.x0 / fig.dpi * 72, bbox.y0 / fig.dpi * 72, bbox.x1 / fig.dpi * 72, bbox.y1 / fig.dpi * 72)
+    pts = to_points(np.asarray(obstacles, dtype=float).reshape(-1, 2)) if len(obstacles) else np.zeros((0, 2))
+    pts = pts[np.isfinite(pts).all(axis=1)]
+    r = 4.0  # half a marker, in points
+    xs = [to_points((v, 1.0))[0] for v in vlines]  # (log axes: any positive y does)
     placed = []
+    for artist in avoid:
+        e = artist.get_window_extent()
+        placed.append((e.x0 / fig.dpi * 72, e.y0 / fig.dpi * 72, e.x1 / fig.dpi * 72, e.y1 / fig.dpi * 72))
     for x, y, text, colour, bold in sorted(marks, key=lambda m: (m[0], m[1])):
-        px, py = ax.transData.transform((x, y)) / fig.dpi * 72  # in points
+        px, py = to_points((x, y))
         w, h = 5.2 * len(text) + 4, 10
-        for dx, dy in candidates:
-            x0 = px + dx if dx > 0 else px + dx - w
-            box = (x0, py + dy, x0 + w, py + dy + h)
-            if not any(box[0] < b[2] and b[0] < box[2] and box[1] < b[3] and b[1] < box[3] for b in placed):
+
+        def box_at(dx, dy):
+            x0 = px + dx if dx > 0 else px + dx - w if dx < 0 else px - w / 2
+            return (x0, py + dy, x0 + w, py + dy + h)
+
+        def cost(box):
+            if any(_boxes_overlap(box, b) for b in placed):
+                return math.inf
+            if box[0] < frame[0] or box[2] > frame[2] or box[1] < frame[1] or box[3] > frame[3]:
+                return math.inf  # outside the axes: cut off, or over the legend
+            inside = ((pts[:, 0] > box[0] - r) & (pts[:, 0] < box[2] + r) & (pts[:, 1] > box[1] - r)
+                      & (pts[:, 1] < box[3] + r))
+            return float(inside.sum()) + sum(box[0] - 2 < v < box[2] + 2 for v in xs)
+
+        best = None
+        for k, (dx, dy) in enumerate(near + far):
+            c = cost(box_at(dx, dy))
+            if best is None or c < best[0]:
+                best = (c, k, dx, dy)
+            if c == 0:
                 break
+        _, k, dx, dy = best
+        box = box_at(dx, dy)
         placed.append(box)
+        leader = k >= len(near) or abs(dy) > 13  # a label off its mark's side: a line says whose it is
         ax.annotate(text, (x, y), textcoords="offset points", xytext=(dx, dy), color=colour, fontsize=8,
-                    fontweight="bold" if bold else "normal", ha="left" if dx > 0 else "right")
+                    fontweight="bold" if bold else "normal", ha="left" if dx > 0 else "right" if dx < 0 else "center",
+                    va="bottom", arrowprops=dict(arrowstyle="-", color=colour, lw=0.6, shrinkA=0, shrinkB=4)
+                    if leader else None)
 
 
-def _front_zoom(ax, fronts: dict, groups: dict) -> None:
-    """An inset on the fronts alone, so a far point (A' at f1 = 0.3) cannot squash them."""
+def _front_zoom(ax, fronts: dict, groups: dict, published: dict, resimulated: dict, u0_f1: float | None) -> None:
+    """An inset on the fronts alone, so a far point (A' at f1 = 0.3) cannot squash them; every marker
+    of the main plot that falls inside its limits is drawn there too (``published``, ``resimulated``:
+    point -> (f1, f2)), and u = 0's f1 as the main plot's line."""
     F = [df[["f1", "f2"]].to_numpy() for df in fronts.values() if len(df)]
     if not F:
         return
     F = np.vstack(F)
     lo, hi = F.min(axis=0), F.max(axis=0)
+    xlim, ylim = (lo[0] / 1.08, hi[0] * 1.08), (lo[1] / 1.15, hi[1] * 1.15)
+    inside = lambda f1, f2: xlim[0] <= f1 <= xlim[1] and ylim[0] <= f2 <= ylim[1]  # noqa: E731
     inset = ax.inset_axes([0.47, 0.06, 0.5, 0.5])
     for c, df in fronts.items():
         if len(df):
             inset.plot(df["f1"], df["f2"], "s" if c == "fbl" else "o", ms=2.5, alpha=0.7)
+    if u0_f1 is not None and xlim[0] <= u0_f1 <= xlim[1]:
+        inset.axvline(u0_f1, color=U0_COLOUR, ls=":", lw=1.2)
     for (f1, f2), names in groups.items():
         inset.plot(f1, f2, "k*", ms=9)
         inset.annotate(" = ".join(names), (f1, f2), textcoords="offset points", xytext=(5, 4), fontsize=7,
                        fontweight="bold")
+    for marks, style, colour, suffix in ((published, "D", "tab:red", " published"),
+                                         (resimulated, "x", "tab:purple", "'")):
+        for n, (f1, f2) in marks.items():
+            if inside(f1, f2):
+                inset.plot(f1, f2, style, color=colour, mfc="none", ms=6)
+                inset.annotate(f"{n}{suffix}", (f1, f2), textcoords="offset points", xytext=(5, -9), fontsize=7,
+                               color=colour)
     inset.set_xscale("log")
     inset.set_yscale("log")
-    inset.set_xlim(lo[0] / 1.08, hi[0] * 1.08)
-    inset.set_ylim(lo[1] / 1.15, hi[1] * 1.15)
+    inset.set_xlim(*xlim)
+    inset.set_ylim(*ylim)
     inset.tick_params(labelsize=7, which="both")
     inset.grid(True, which="both", alpha=0.3)
     inset.set_title("the fronts, magnified", fontsize=8)
 
 
+def figure_note(budget_name: str, budget: Budget, seeds: list[int], readings: list[str], g: float | None,
+                plant: Path = DEFAULT_PLANT) -> str:
+    """What a figure shows was run with, for its title: budget (population x generations), the
+    seed its fronts are of, the reading of the phi law and g (and the plant, if not the default)."""
+    seed = f"seed {seeds[0]}" + (f" (of seeds {', '.join(map(str, seeds))})" if len(seeds) > 1 else "")
+    gravity = ("g = -9.81 (Table 1, the hanging link)" if g is None else
+               f"g = {g:+g} in plant and model (the published points are for Table 1's g = -9.81)")
+    reading = f"{readings[0]} reading" + (f" (also tuned: {', '.join(readings[1:])})" if readings[1:] else "")
+    plant_text = "" if Path(plant).name == DEFAULT_PLANT.name else f", plant {Path(plant).name}"
+    return (f"budget {budget_name}: population {budget.pop} x {budget.gens} generations, {seed}, {reading}, "
+            f"{gravity}{plant_text}")
+
+
 def write_figures(out: Path, fronts: dict, ours: dict, results: dict, readings: list[str], note: str = "") -> None:
-    """Figs. 7-12; ``note`` is added to every title (e.g. the plant variant)."""
+    """Figs. 7-12; ``note`` is added to every title (what was run: :func:`figure_note`)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(10.5, 5.5))
+    fig, ax = plt.subplots(figsize=(10.5, 5.8))
     ax.set_xscale("log")
     ax.set_yscale("log")  # log axes: one far point cannot squash the fronts
+    obstacles = []  # every data point a label must not cover
     for c, df in fronts.items():
         if len(df):
             style = "s" if c == "fbl" else "o"
             ax.plot(df["f1"], df["f2"], style, ms=4, alpha=0.7, label=f"{c.upper()} front ({len(df)} points)")
+            obstacles += df[["f1", "f2"]].to_numpy().tolist()
     marks = []  # (f1, f2, text, colour, bold)
     groups: dict[tuple, list[str]] = {}
     for label in ours:
@@ -850,19 +955,37 @@ def write_figures(out: Path, fronts: dict, ours: dict, results: dict, readings: 
     for (f1, f2), names in groups.items():  # one label for points that coincide (e.g. A = C)
         ax.plot(f1, f2, "k*", ms=11)
         marks.append((f1, f2, " = ".join(names), "black", True))
+        obstacles.append((f1, f2))
     stopped = []
+    published, resimulated = {}, {}
     for n in PAPER:
         res = results[f"{n} (paper, re-simulated)"]
         m = res.summary
-        ax.plot(PAPER[n]["f1"], PAPER[n]["f2"], "D", color="tab:red", mfc="none", ms=8)
-        marks.append((PAPER[n]["f1"], PAPER[n]["f2"], f"{n} published", "tab:red", False))
+        published[n] = (PAPER[n]["f1"], PAPER[n]["f2"])
+        ax.plot(*published[n], "D", color="tab:red", mfc="none", ms=8)
+        marks.append((*published[n], f"{n} published", "tab:red", False))
+        obstacles.append(published[n])
         if m.penalised:
             stopped.append(f"{n}' {m.status} at {res.stop_time:.3g} s")
         else:
+            resimulated[n] = (m.f1, m.f2)
             ax.plot(m.f1, m.f2, "x", color="tab:purple", ms=9)
             marks.append((m.f1, m.f2, f"{n}'", "tab:purple", False))
-    _place_labels(ax, fig, marks)
-    _front_zoom(ax, fronts, groups)
+            obstacles.append(resimulated[n])
+    # u = 0 has f2 = 0, which a log axis cannot show: its f1 as a line (front points right of it
+    # are worse than doing nothing in f1)
+    u0, avoid = results.get("u = 0"), []
+    u0_f1 = None if u0 is None or u0.summary.penalised else float(u0.summary.f1)
+    if u0_f1 is not None:
+        worse = ", ".join(f"{c.upper()} {int((df['f1'] > u0_f1).sum())} of {len(df)}" for c, df in fronts.items()
+                          if len(df))
+        ax.axvline(u0_f1, color=U0_COLOUR, ls=":", lw=1.4,
+                   label=f"u = 0: f1 = {u0_f1:.2g}, f2 = 0 (off the log axis); front points right of it are "
+                         f"worse than u = 0 in f1: {worse}")
+        avoid.append(ax.text(u0_f1, 0.99, U0_TEXT + " ", transform=ax.get_xaxis_transform(), rotation=90,
+                             ha="right", va="top", fontsize=7.5, color=U0_COLOUR))
+    _place_labels(ax, fig, marks, obstacles, avoid, vlines=() if u0_f1 is None else (u0_f1,))
+    _front_zoom(ax, fronts, groups, published, resimulated, u0_f1)
     ax.plot([], [], "D", color="tab:red", mfc="none", label="paper's Table 2 as published")
     ax.plot([], [], "x", color="tab:purple", label="paper's designs re-simulated here (A'..D')")
     ax.plot([], [], "k*", label="our points A-D")
@@ -872,13 +995,26 @@ def write_figures(out: Path, fronts: dict, ours: dict, results: dict, readings: 
     ax.set_xlabel("f1 = ∫|θ| dt + ∫|α| dt  [rad·s]   (θ servo angle, α link deflection)")
     ax.set_ylabel("f2 = ∫|βu| dt + max|βu|  (βu in rad/s⁴)")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
-    ax.set_title("Fig. 7: Pareto fronts of ARSMC-FBL and FBL" + (f"\n{note}" if note else ""))
+    handles, entries = ax.get_legend_handles_labels()
+    ax.legend(handles, [textwrap.fill(e, 42) for e in entries], fontsize=8, loc="upper left",
+              bbox_to_anchor=(1.01, 1.0), frameon=False)
+    fig.suptitle("Fig. 7: Pareto fronts of ARSMC-FBL and FBL" + (f"\n{_wrap(note, 140)}" if note else ""),
+                 fontsize=10.5)
     fig.tight_layout()
     fig.savefig(out / "fig7_pareto.png", dpi=130)
     plt.close(fig)
 
-    labels = [label for label in ours if "," not in label] + ["u = 0"]
+    # our A-D (solid) and the paper's A-D re-simulated (dashed, the same colour per letter), u = 0
+    labels, colours, dashed = [], [], []
+    for n in "ABCD":
+        for label, paper in ((f"{n} (ours)", False), (f"{n} (paper, re-simulated)", True)):
+            if label in results and (paper or label in ours):
+                labels.append(label)
+                colours.append(LETTER_COLOUR[n])
+                dashed.append(paper)
+    labels.append("u = 0")
+    colours.append(U0_COLOUR)
+    dashed.append(False)
     runs = [results[label] for label in labels]
     for name, signals, title in (
         ("fig8_control", ["u", "v_cmd"], "Fig. 8: control input (armature voltage u, command βu)"),
@@ -887,9 +1023,13 @@ def write_figures(out: Path, fronts: dict, ours: dict, results: dict, readings: 
         ("fig11_theta_dot", ["theta_dot"], "Fig. 11: servo angular velocity θ'"),
         ("fig12_alpha_dot", ["alpha_dot"], "Fig. 12: link deflection rate α'"),
     ):
-        time_plot(runs, signals, labels, title + ", all 15 s (first 2 s magnified)" + (f"; {note}" if note else ""),
-                  out / f"{name}.png",
-                  log_abs=("v_cmd",) if name == "fig8_control" else ())
+        time_plot(runs, signals, labels, title + ", all 15 s (first 2 s magnified)" + (f"\n{note}" if note else ""),
+                  out / f"{name}.png", log_abs=("v_cmd",) if name == "fig8_control" else (), colours=colours,
+                  dashed=dashed, legend_title="solid: ours; dashed: the paper's\ndesigns re-simulated here")
+
+
+def _wrap(text: str, width: int = 110) -> str:
+    return "\n".join(textwrap.wrap(text, width))
 
 
 if __name__ == "__main__":

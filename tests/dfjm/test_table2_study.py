@@ -129,6 +129,66 @@ def test_table2_says_what_it_was_made_under(study):
             "(the hanging link), plant DFJM.fmu.") in md
 
 
+def test_statistics_md_says_n_and_shows_no_spread_for_one_seed(study):
+    """One seed printed "1.091 +/- 0": a spread of nothing. n is the number of seeds with a value."""
+    md = (study / "statistics.md").read_text()
+    assert "| measure | n | seed 1 |" in md and "+/- 0" not in md and "mean +/- sd |" not in md
+    stats = json.loads((study / "statistics.json").read_text())
+    value = stats["per_seed"]["1"]["C(arsmc-fbl, fbl)"]
+    assert f"| C(arsmc-fbl, fbl) | 1 | {value:.4g} |" in md
+
+
+def test_table2_md_rows_have_units_and_four_digits(study):
+    md = (study / "table2.md").read_text()
+    table = pd.read_csv(study / "table2.csv", index_col=0)
+    for row in ("f1 [rad·s]", "f2 [rad/s³ + rad/s⁴] (on βu)", "f2_volts [V·s + V] (on u)",
+                "f2 integral ∫|βu| dt [rad/s³]", "f2 peak max|βu| [rad/s⁴]", "settling_time_theta [s]",
+                "overshoot_alpha [rad]"):
+        assert f"| {row} |" in md, row
+    line = next(ln for ln in md.splitlines() if ln.startswith("| f1 [rad·s] |"))
+    assert line.split(" | ")[1] == f"{float(table.at['f1', 'A (ours)']):.4g}"
+    assert "2 % of π/180 rad" in md
+    assert "row" in table.index.name and "f1" in table.index  # the csv keeps its names and every digit
+
+
+def test_figure_titles_say_what_was_run():
+    from table2 import BUDGETS, figure_note
+
+    note = figure_note("smoke", BUDGETS["smoke"], [1], ["errata"], None)
+    assert note == ("budget smoke: population 12 x 3 generations, seed 1, errata reading, g = -9.81 (Table 1, the "
+                    "hanging link)")
+    note = figure_note("default", BUDGETS["default"], [3, 4], ["errata", "gradient"], 9.81)
+    assert "seed 3 (of seeds 3, 4)" in note and "also tuned: gradient" in note
+    assert "g = +9.81 in plant and model" in note
+
+
+def test_pareto_labels_avoid_the_data_points():
+    """'B published' sat on FBL front squares: _place_labels avoided only other labels."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from table2 import _place_labels
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    rng = np.random.default_rng(0)
+    # a dense cloud right of and above the mark, where the first offset would put its label
+    cloud = np.column_stack([0.0058 * (1 + rng.uniform(0.0, 0.4, 300)), 408 * (1 + rng.uniform(0.0, 0.5, 300))])
+    ax.plot(cloud[:, 0], cloud[:, 1], "s", ms=3)
+    ax.plot(0.0058, 408, "D")
+    ax.set_xlim(0.003, 0.02)
+    ax.set_ylim(200, 1000)
+    _place_labels(ax, fig, [(0.0058, 408, "B published", "tab:red", False)], cloud.tolist())
+    fig.canvas.draw()
+    box = ax.texts[0].get_window_extent()
+    px = ax.transData.transform(cloud)
+    inside = (px[:, 0] > box.x0) & (px[:, 0] < box.x1) & (px[:, 1] > box.y0) & (px[:, 1] < box.y1)
+    assert not inside.any()
+    plt.close(fig)
+
+
 def test_the_end_of_the_study_prints_table2(study):
     out = (study / "stdout.txt").read_text()
     table = pd.read_csv(study / "table2.csv", index_col=0)
@@ -381,6 +441,8 @@ def test_gradient_reading_and_seeds_at_smoke_budget(study, tmp_path):
     assert stats["seeds"] == [1, 2] and set(stats["per_seed"]) == {"1", "2"}
     vals = [stats["per_seed"][k]["C(arsmc-fbl, fbl)"] for k in ("1", "2")]
     assert stats["mean"]["C(arsmc-fbl, fbl)"] == pytest.approx(np.mean(vals))
+    md = (tmp_path / "statistics.md").read_text()
+    assert "| measure | n | mean +/- sd | seed 1 | seed 2 |" in md and "| C(arsmc-fbl, fbl) | 2 | " in md
 
 
 def test_bad_readings_are_refused_in_one_line(tmp_path):
