@@ -7,8 +7,8 @@ Each sample draws one plant (the same draws for every design, so designs are com
 plants): m and h uniform over +/-20 % of Table 1 (Table 4's +/-5 % box and beyond), K_s, B_eq and
 J_l uniform over +/-10 %, and the initial servo angle theta0 uniform in magnitude over 0.5-3 degrees
 with a random sign. The controllers' model is Table 1 (nominal): they do not know the draw. Designs:
-the paper's A, B, C (ARSMC-FBL) and D (FBL), our A-D from a Table 2 study (if its table exists) and
-u = 0. For each design: the failure rate (runs that did not finish: diverged, or out of the bound),
+the paper's A, B, C (ARSMC-FBL) and D (FBL), named "(paper, re-simulated)" as in table2.md, our A-D
+from a Table 2 study (if its table exists) and u = 0. For each design: the failure rate (runs that did not finish: diverged, or out of the bound),
 the share not settled by 15 s, and the distributions (median, 5th and 95th percentile) of f1, f2
 and the servo angle's settling time (absolute band 2 % of pi/180 rad, as everywhere). Writes
 ``robustness.csv`` (every run), ``robustness.md``, ``fig_robustness.png`` and ``manifest.json``.
@@ -66,7 +66,7 @@ def designs(table2: Path | None, g: float | None = None) -> dict[str, tuple[str,
     for n in "ABCD":
         c = POINT_CONTROLLER[n]
         keys = DESIGN_VARIABLES if c == "arsmc-fbl" else ("k1", "k2", "k3", "k4")
-        out[f"{n} (paper)"] = (c, {k: PAPER[n][k] for k in keys})
+        out[f"{n} (paper, re-simulated)"] = (c, {k: PAPER[n][k] for k in keys})  # as table2.md names it
     if table2 is not None and table2.exists():
         out.update(our_designs(table2, g=g))  # tuned under the errata reading (the only one simulated here)
     out["u = 0"] = ("none", {})
@@ -90,39 +90,81 @@ def summarise(runs: pd.DataFrame, stop_time: float) -> pd.DataFrame:
 
 
 def figure(runs: pd.DataFrame, summary: pd.DataFrame, path: Path, title: str) -> None:
+    """Box plots of f1, f2 and the settling time over the finished runs, one row per design at the
+    same height in every panel (a design with no box says why: f2 = 0, or no run finished), n
+    (finished runs) beside each box, and the shares of plants that failed or did not settle, with
+    their values written."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     names = list(summary["design"])
-    fig, axes = plt.subplots(1, 4, figsize=(16, 4.8))
+    rows = np.arange(1, len(names) + 1)
+    fig, axes = plt.subplots(1, 4, figsize=(17, 0.5 * len(names) + 2.8), sharey=True)
     for ax, (col, label, log) in zip(axes[:3], (("f1", "f1 [rad·s]", True), ("f2", "f2 (βu, rad/s⁴)", True),
                                                 ("settling_time_theta", "servo angle settling time [s]", False))):
-        data = [runs[(runs["design"] == n) & (runs["status"] == "ok")][col].to_numpy() for n in names]
-        if col == "f2":  # u = 0 has no effort: nothing to show on a log axis
-            data = [d[d > 0] for d in data]
-        keep = [i for i, d in enumerate(data) if len(d)]
-        ax.boxplot([data[i] for i in keep], orientation="horizontal", whis=(5, 95), showfliers=True, flierprops={"ms": 2})
-        ax.set_yticks(range(1, len(keep) + 1), [names[i] for i in keep], fontsize=8)
+        data = [runs[(runs["design"] == n) & (runs["status"] == "ok")][col].dropna().to_numpy() for n in names]
+        # a log axis cannot show 0 (u = 0 spends no effort): such a row keeps its place and says so
+        shown = [d[d > 0] if log else d for d in data]
+        keep = [i for i, d in enumerate(shown) if len(d)]
+        if keep:
+            ax.boxplot([shown[i] for i in keep], positions=rows[keep], orientation="horizontal", whis=(5, 95),
+                       showfliers=True, flierprops={"ms": 2}, widths=0.6)
+        for i, (d, sh) in enumerate(zip(data, shown)):  # n is in the row's name; here what has no box
+            text = ("no run finished" if not len(d) else f"{col} = 0 on all {len(d)}" if not len(sh) else
+                    f"{len(d) - len(sh)} at {col} = 0 not shown" if len(sh) < len(d) else "")
+            if text:
+                ax.annotate(text, (0.5, rows[i]), xycoords=("axes fraction", "data"), ha="center", va="center",
+                            fontsize=7.5, color="0.35")
         ax.set_xlabel(label)
         if log:
             ax.set_xscale("log")
         ax.grid(True, axis="x", alpha=0.3)
-        ax.invert_yaxis()
+    finished = [int(((runs["design"] == n) & (runs["status"] == "ok")).sum()) for n in names]
+    axes[0].set_yticks(rows, [f"{n}\nn = {k} finished" for n, k in zip(names, finished)], fontsize=8)
+    axes[0].set_ylim(len(names) + 0.6, 0.4)  # the first design on top, every panel alike (sharey)
     ax = axes[3]
-    ax.barh(names, summary["failure rate"], color="tab:red", label="did not finish")
-    ax.barh(names, summary["not settled rate"] - summary["failure rate"], left=summary["failure rate"],
-            color="tab:orange", label="finished, not settled by the end")
-    ax.set_xlim(0, 1)
+    fail = summary["failure rate"].to_numpy(float)
+    unsettled = summary["not settled rate"].to_numpy(float)
+    ax.barh(rows, fail, color="tab:red", label="did not finish", height=0.6)
+    ax.barh(rows, unsettled - fail, left=fail, color="tab:orange", label="finished, not settled by the end",
+            height=0.6)
+    for y, f, u in zip(rows, fail, unsettled):  # the values, so that a 0 is seen too
+        ax.annotate(f"{u:.0%} not settled ({f:.0%} failed)", (u, y), xytext=(3, 0), textcoords="offset points",
+                    ha="left", va="center", fontsize=7)
+    ax.set_xlim(0, 1.6)
+    ax.set_xticks([0, 0.25, 0.5, 0.75, 1.0])
     ax.set_xlabel("share of plants")
-    ax.invert_yaxis()
-    ax.tick_params(axis="y", labelsize=8)
-    ax.legend(fontsize=7, loc="lower right")
-    fig.suptitle(title + " (whiskers: 5th-95th percentile of finished runs)")
+    ax.grid(True, axis="x", alpha=0.3)
+    ax.legend(fontsize=7, loc="lower left", bbox_to_anchor=(0.0, 1.0), frameon=False)
+    fig.suptitle(title + "\nboxes: the n finished runs of each design (its row's name says n); whiskers: 5th-95th "
+                 "percentile", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def table2_source(table2: Path | None) -> str:
+    """Where our A-D come from, for the figure's title: the Table 2 study's budget and seed (its
+    manifest.json), or that they are left out."""
+    import json
+
+    if table2 is None or not table2.exists():
+        return "our A-D left out (no Table 2 table)"
+    try:
+        st = json.loads(table2.with_name("manifest.json").read_text())["settings"]
+        return (f"our A-D from a Table 2 study at budget {st['budget']} ({st['population']} x {st['generations']}, "
+                f"seed {st['seeds'][0]})")
+    except (OSError, ValueError, KeyError, IndexError, TypeError):
+        return f"our A-D from {table2}"
+
+
+def figure_note(budget: str, n: int, seed_: int, g: float | None, table2: Path | None) -> str:
+    """What the figure shows was run with: budget, plants, seed, reading, g and our designs' source."""
+    gravity = "g = -9.81 (Table 1)" if g is None else f"g = {g:+g} in plant and model"
+    return (f"budget {budget}: {n} plants, seed {seed_}, errata reading, {gravity}, controller model nominal; "
+            f"{table2_source(table2)}")
 
 
 def main(argv=None) -> int:
@@ -207,7 +249,7 @@ def main(argv=None) -> int:
     (out / "robustness.md").write_text(text)
     summary[cols].to_csv(out / "robustness_summary.csv", index=False, float_format="%.6g")
     figure(runs, summary, out / "fig_robustness.png",
-           f"Robustness over {n} plants, controller model nominal" + (f", g = {args.g}" if args.g is not None else ""))
+           f"Robustness over {n} plants\n{figure_note(args.budget, n, args.seed, args.g, args.table2)}")
     write_manifest(out, "robustness", t0, {"budget": args.budget, "samples": n, "seed": args.seed,
                                            "spread": SPREAD, "theta0_deg": THETA0_DEG, "g": args.g,
                                            "designs": list(ds), "table2": str(args.table2) if

@@ -32,7 +32,8 @@ def test_draws_stay_in_their_ranges_and_are_shared_by_every_design(study):
     assert np.degrees(runs["theta0"].abs()).between(0.5, 3.0).all()
     per_plant = runs.groupby("plant")[["m", "h", "theta0"]].nunique()
     assert (per_plant == 1).all().all()  # common random numbers
-    assert set(runs["design"]) == {"A (paper)", "B (paper)", "C (paper)", "D (paper)", "u = 0"}
+    assert set(runs["design"]) == {"A (paper, re-simulated)", "B (paper, re-simulated)", "C (paper, re-simulated)",
+                                  "D (paper, re-simulated)", "u = 0"}
 
 
 def test_rates_in_the_summary_are_the_runs(study):
