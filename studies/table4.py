@@ -26,6 +26,7 @@ import argparse
 import json
 import pickle
 import sys
+import textwrap
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -183,7 +184,17 @@ def closed_loop_scores(every: pd.DataFrame, samples: pd.DataFrame, designs: dict
     return pd.DataFrame(rows)
 
 
-def figures(samples: pd.DataFrame, out: Path) -> None:
+def figure_note(budget_name: str, budget: Budget, replicates: int, seed_: int) -> str:
+    """What Figs. 4-6 were made with, for their titles: budget, grid, replicates, GA-PSO's size, seed,
+    and the closed loop (sample_scenario: the errata reading, Table 1's g)."""
+    return (f"budget {budget_name}: {budget.grid[0]} x {budget.grid[1]} (m, h) grid, best of {replicates} GA-PSO "
+            f"replicate{'s' if replicates != 1 else ''} (population {budget.pop}; {budget.ga} GA then {budget.pso} "
+            f"PSO iterations), seed {seed_}; errata reading, g = -9.81 (Table 1), controller told the sample's m, h")
+
+
+def figures(samples: pd.DataFrame, out: Path, note: str = "") -> None:
+    """Figs. 4-6: each coefficient of the samples over (m, h); ``note`` (:func:`figure_note`) goes
+    under every title."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -199,7 +210,8 @@ def figures(samples: pd.DataFrame, out: Path) -> None:
             ax.set_title(c)
             ax.set_xlabel("m [kg]")
             ax.set_ylabel("h [m]")
-        fig.suptitle(title)
+        wrapped = textwrap.fill(note, int(4.2 * len(cols) * 12))  # about 12 characters an inch at this size
+        fig.suptitle(title + (f"\n{wrapped}" if note else ""), fontsize=9.5 if note else None)
         fig.tight_layout()
         fig.savefig(out / f"{name}.png", dpi=110)
         plt.close(fig)
@@ -292,7 +304,7 @@ def run_study(args, progress: dict) -> int:
     # the estimators learn the best replicate of each point (the paper's 'optimal sample')
     samples = every.loc[every.groupby(["m", "h"])["f3"].idxmin()].reset_index(drop=True)
     samples.to_csv(out / "samples.csv", index=False, float_format="%.10g")
-    figures(samples, out)
+    figures(samples, out, figure_note(args.budget, budget, replicates, args.seed))
     noise = replicate_noise(every) if replicates > 1 else None
     if noise is not None:
         noise.to_csv(out / "replicate_noise.csv", index=False, float_format="%.6g")
