@@ -817,6 +817,7 @@ def print_table(out: Path, columns: list[str]) -> None:
 LETTER_COLOUR = {"A": "C0", "B": "C1", "C": "C2", "D": "C3"}  # one colour per point, ours and the paper's
 U0_COLOUR = "0.35"
 U0_TEXT = "u = 0 (f2 = 0: off the log axis)"
+U0_REACH = 3.0  # u = 0's f1 line is drawn if within this factor of the plotted points' f1 range
 
 
 def _boxes_overlap(a, b) -> bool:
@@ -843,7 +844,7 @@ def _place_labels(ax, fig, marks, obstacles=(), avoid=(), vlines=()) -> None:
     xs = [to_points((v, 1.0))[0] for v in vlines]  # (log axes: any positive y does)
     placed = []
     for artist in avoid:
-        e = artist.get_window_extent()
+        e = artist.get_tightbbox(fig.canvas.get_renderer())  # an inset with its ticks and title
         placed.append((e.x0 / fig.dpi * 72, e.y0 / fig.dpi * 72, e.x1 / fig.dpi * 72, e.y1 / fig.dpi * 72))
     for x, y, text, colour, bold in sorted(marks, key=lambda m: (m[0], m[1])):
         px, py = to_points((x, y))
@@ -879,18 +880,34 @@ def _place_labels(ax, fig, marks, obstacles=(), avoid=(), vlines=()) -> None:
                     if leader else None)
 
 
-def _front_zoom(ax, fronts: dict, groups: dict, published: dict, resimulated: dict, u0_f1: float | None) -> None:
+INSET_PLACES = ([0.47, 0.06, 0.5, 0.5], [0.47, 0.40, 0.5, 0.5], [0.06, 0.06, 0.5, 0.5], [0.06, 0.40, 0.5, 0.5])
+
+
+def _front_zoom(ax, fronts: dict, groups: dict, published: dict, resimulated: dict, u0_f1: float | None,
+                points=()):
     """An inset on the fronts alone, so a far point (A' at f1 = 0.3) cannot squash them; every marker
     of the main plot that falls inside its limits is drawn there too (``published``, ``resimulated``:
-    point -> (f1, f2)), and u = 0's f1 as the main plot's line."""
+    point -> (f1, f2)), and u = 0's f1 as the main plot's line. It goes to the corner of
+    ``INSET_PLACES`` that hides the fewest of the main plot's ``points`` (data coordinates).
+    Returns the inset (None without fronts)."""
     F = [df[["f1", "f2"]].to_numpy() for df in fronts.values() if len(df)]
     if not F:
-        return
+        return None
     F = np.vstack(F)
     lo, hi = F.min(axis=0), F.max(axis=0)
     xlim, ylim = (lo[0] / 1.08, hi[0] * 1.08), (lo[1] / 1.15, hi[1] * 1.15)
     inside = lambda f1, f2: xlim[0] <= f1 <= xlim[1] and ylim[0] <= f2 <= ylim[1]  # noqa: E731
-    inset = ax.inset_axes([0.47, 0.06, 0.5, 0.5])
+    ax.figure.canvas.draw()  # final limits: data -> axes fraction
+    frac = (ax.transAxes.inverted().transform(ax.transData.transform(np.asarray(points, dtype=float).reshape(-1, 2)))
+            if len(points) else np.zeros((0, 2)))
+
+    def hidden(place):
+        x0, y0, w, h = place
+        pad = 0.02  # the inset's tick labels and title stand outside its frame
+        return int(((frac[:, 0] > x0 - 3 * pad) & (frac[:, 0] < x0 + w + pad) & (frac[:, 1] > y0 - 2 * pad)
+                    & (frac[:, 1] < y0 + h + 3 * pad)).sum())
+
+    inset = ax.inset_axes(min(INSET_PLACES, key=hidden))  # the first (lower right) of the best
     for c, df in fronts.items():
         if len(df):
             inset.plot(df["f1"], df["f2"], "s" if c == "fbl" else "o", ms=2.5, alpha=0.7)
@@ -914,6 +931,7 @@ def _front_zoom(ax, fronts: dict, groups: dict, published: dict, resimulated: di
     inset.tick_params(labelsize=7, which="both")
     inset.grid(True, which="both", alpha=0.3)
     inset.set_title("the fronts, magnified", fontsize=8)
+    return inset
 
 
 def figure_note(budget_name: str, budget: Budget, seeds: list[int], readings: list[str], g: float | None,
@@ -922,7 +940,7 @@ def figure_note(budget_name: str, budget: Budget, seeds: list[int], readings: li
     seed its fronts are of, the reading of the phi law and g (and the plant, if not the default)."""
     seed = f"seed {seeds[0]}" + (f" (of seeds {', '.join(map(str, seeds))})" if len(seeds) > 1 else "")
     gravity = ("g = -9.81 (Table 1, the hanging link)" if g is None else
-               f"g = {g:+g} in plant and model (the published points are for Table 1's g = -9.81)")
+               f"g = {g:+g} in plant and model (the published points: g = -9.81)")
     reading = f"{readings[0]} reading" + (f" (also tuned: {', '.join(readings[1:])})" if readings[1:] else "")
     plant_text = "" if Path(plant).name == DEFAULT_PLANT.name else f", plant {Path(plant).name}"
     return (f"budget {budget_name}: population {budget.pop} x {budget.gens} generations, {seed}, {reading}, "
@@ -979,13 +997,27 @@ def write_figures(out: Path, fronts: dict, ours: dict, results: dict, readings: 
     if u0_f1 is not None:
         worse = ", ".join(f"{c.upper()} {int((df['f1'] > u0_f1).sum())} of {len(df)}" for c, df in fronts.items()
                           if len(df))
-        ax.axvline(u0_f1, color=U0_COLOUR, ls=":", lw=1.4,
-                   label=f"u = 0: f1 = {u0_f1:.2g}, f2 = 0 (off the log axis); front points right of it are "
-                         f"worse than u = 0 in f1: {worse}")
-        avoid.append(ax.text(u0_f1, 0.99, U0_TEXT + " ", transform=ax.get_xaxis_transform(), rotation=90,
-                             ha="right", va="top", fontsize=7.5, color=U0_COLOUR))
-    _place_labels(ax, fig, marks, obstacles, avoid, vlines=() if u0_f1 is None else (u0_f1,))
-    _front_zoom(ax, fronts, groups, published, resimulated, u0_f1)
+        label = (f"u = 0: f1 = {u0_f1:.2g}, f2 = 0 (off the log axis); front points right of it are worse than "
+                 f"u = 0 in f1: {worse}")
+        xs = [x for x, _ in obstacles if x > 0]
+        # u = 0 far beyond every point (the inverted link: f1 = 42) would stretch the axis by decades
+        # and squash the fronts: then it is named at the edge instead
+        far = bool(xs) and not (min(xs) / U0_REACH <= u0_f1 <= max(xs) * U0_REACH)
+        if far:
+            ax.plot([], [], ls=":", color=U0_COLOUR, lw=1.4, label=label + " (beyond this plot)")
+            right = u0_f1 > max(xs)
+            avoid.append(ax.text(0.995 if right else 0.005, 0.99, f"u = 0 at f1 = {u0_f1:.2g} (f2 = 0) "
+                                 + ("→" if right else "←"), transform=ax.transAxes, ha="right" if right else "left",
+                                 va="top", fontsize=7.5, color=U0_COLOUR))
+            u0_f1 = None  # nothing to draw in the inset, nothing for the labels to avoid
+        else:
+            ax.axvline(u0_f1, color=U0_COLOUR, ls=":", lw=1.4, label=label)
+            avoid.append(ax.text(u0_f1, 0.99, U0_TEXT + " ", transform=ax.get_xaxis_transform(), rotation=90,
+                                 ha="right", va="top", fontsize=7.5, color=U0_COLOUR))
+    # the inset first, where it hides the fewest points; then the labels, clear of it too
+    inset = _front_zoom(ax, fronts, groups, published, resimulated, u0_f1, obstacles)
+    _place_labels(ax, fig, marks, obstacles, avoid + ([inset] if inset is not None else []),
+                  vlines=() if u0_f1 is None else (u0_f1,))
     ax.plot([], [], "D", color="tab:red", mfc="none", label="paper's Table 2 as published")
     ax.plot([], [], "x", color="tab:purple", label="paper's designs re-simulated here (A'..D')")
     ax.plot([], [], "k*", label="our points A-D")
