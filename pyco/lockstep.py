@@ -647,6 +647,8 @@ class CompiledLoop:
             x0 += nx
         self.n_x = x0
         self.layout = tuple(layout)
+        # which kernels check_kernels compares with their block (not pyco's own), once per batch
+        self._unchecked = [not _trusted(self.blocks[b], k) for b, k in zip(w.order, self.kernels)]
         clock = _clock()
         self.clocked = clock is not None  # the loop charges the wall clock itself (else Python, every 8 steps)
         self._fns = (*_fmi_functions(st.instances[0]._lib), _memmove(), *(clock or ()))
@@ -685,7 +687,7 @@ class CompiledLoop:
             Which instances are still running.
         """
         w, h = self.wiring, self.settings.step
-        todo = [not _trusted(self.blocks[b], k) for b, k in zip(w.order, self.kernels)]
+        todo = self._unchecked
         if not any(todo) or not alive.any():
             return
         values = list(sig)

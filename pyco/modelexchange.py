@@ -201,9 +201,9 @@ class MEInstance(FMICalls):
             return
         self._written.update(zip(keys, values))
         if self._v3:
-            self._call("fmi3SetFloat64", self._model.setFloat64, list(vrs), [float(v) for v in values])
+            self._call("fmi3SetFloat64", self._model.setFloat64, list(vrs), values)
         else:
-            self._call("fmi2SetReal", self._model.setReal, list(vrs), [float(v) for v in values])
+            self._call("fmi2SetReal", self._model.setReal, list(vrs), values)
 
     def get_real(self, vrs: Sequence[int]) -> list[float]:
         if self._v3:

@@ -23,6 +23,7 @@ the midpoint design and wires it to the plant, so a wrong name fails before any 
 
 from __future__ import annotations
 
+import functools
 import importlib
 import inspect
 import math
@@ -129,8 +130,20 @@ class ControllerDesign:
                        if self.ref_output in self.measure else None, lower=self.lower, upper=self.upper)
         return self._user_block(v)
 
+    def __getstate__(self) -> dict:
+        # without the resolved class: a checkpoint or a worker gets the design, not a module reference
+        state = dict(self.__dict__)
+        state.pop("_block_class", None)
+        return state
+
+    @functools.cached_property
+    def _block_class(self) -> type:
+        # once per design, not once per run: load_block_class compares every loaded module of the
+        # name with the study's files (about 0.1 ms, 2 s of a 20 000-run study's main process)
+        return load_block_class(self.kind, self.search_path)
+
     def _user_block(self, v: Mapping[str, float]) -> Block:
-        cls = load_block_class(self.kind, self.search_path)
+        cls = self._block_class
         context = {"reference": self.reference, "measure": self.measure[0] if len(self.measure) == 1 else self.measure,
                    "actuate": self.actuate, "step": self.step, "limits": self.limits}
         params = inspect.signature(cls).parameters
@@ -358,9 +371,11 @@ def _check_record_fits(study: Study, wiring) -> None:
     advising a decimation a study has no key for)."""
     import os
 
+    from ..master import RunSettings, record_slots
+
     s = study.scenario
     rows = int(round(s.stop_time / s.step)) + 1
-    columns = 1 + wiring.n_out + sum(len(o) for o in wiring.block_out)
+    columns = 1 + len(record_slots(wiring, RunSettings(stop_time=s.stop_time, step=s.step)))  # time + what a run records
     need = rows * columns * 8
     try:
         have = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")

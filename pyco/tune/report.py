@@ -24,7 +24,8 @@ import numpy as np
 import pandas as pd
 
 from ..metrics import MEASURES
-from .run import TuneOutcome, file_hash, study_identity
+from ..optim.checkpoint import file_digest
+from .run import TuneOutcome, study_identity
 
 __all__ = ["write_report", "pyco_version"]
 
@@ -219,7 +220,7 @@ def write_report(outcome: TuneOutcome, out: Path) -> dict[str, Path]:
         "study": study.as_dict(), "seed": study.optimiser.seed, "pyco_version": pyco_version(),
         "budget": {"name": outcome.budget.name, "population": outcome.budget.population,
                    "generations": outcome.budget.generations},
-        "plant": {"fmu": str(study.plant.fmu), "model": model, "guid": guid, "sha256": file_hash(study.plant.fmu)},
+        "plant": {"fmu": str(study.plant.fmu), "model": model, "guid": guid, "sha256": file_digest(study.plant.fmu)},
         "identity": study_identity(study, outcome.budget),
         "runs": len(outcome.evaluations), "failed": failed, "status": by_status, "front": len(outcome.front),
         "seconds": round(outcome.seconds, 1),

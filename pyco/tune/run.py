@@ -8,7 +8,6 @@ are re-simulated with their time series for the report (:mod:`pyco.tune.report`)
 
 from __future__ import annotations
 
-import hashlib
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -16,6 +15,7 @@ from pathlib import Path
 import pandas as pd
 
 from ..optim import ControllerProblem, run_checkpointed
+from ..optim.checkpoint import file_digest, plant_identity
 from ..result import Result
 from ..runners import make_runner, run_many
 from .front import evaluations_table, front_table, pick_points
@@ -61,15 +61,6 @@ def make_algorithm(study: Study, budget: Budget):
     return NSGA2(pop_size=budget.population)
 
 
-def file_hash(path: Path) -> str:
-    """SHA-256 of a file."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def study_identity(study: Study, budget: Budget) -> dict:
     """What a checkpoint belongs to, as plain data (a refused resume names the innermost key that
     differs): the resolved study, the population, the plant (its FMU's and role file's bytes,
@@ -79,8 +70,6 @@ def study_identity(study: Study, budget: Budget) -> dict:
     and so are the study file's and the FMU's paths (the study's folder moved is the same study). A user block's
     module is taken by its file's bytes only: a module it imports in turn is not followed.
     """
-    from ..optim.checkpoint import plant_identity
-
     d = study.as_dict()
     d.pop("path", None)
     d["plant"].pop("fmu", None)  # where the folder is; the FMU itself is in plant_identity (name, GUID, bytes)
@@ -89,7 +78,7 @@ def study_identity(study: Study, budget: Budget) -> dict:
     ident = {"study": d, "population": budget.population, **plant_identity(study.plant.fmu)}
     source = _block_source(study)
     if source is not None:
-        ident["controller_module"] = {"file": source.name, "sha256": file_hash(source)}
+        ident["controller_module"] = {"file": source.name, "sha256": file_digest(source)}
     return ident
 
 
